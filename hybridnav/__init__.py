@@ -1,0 +1,1 @@
+"""hybridnav: crowd navigation for mobile service robots."""

@@ -1,0 +1,109 @@
+"""The differential-drive robot: unicycle kinematics and limits, defined once.
+
+:func:`unicycle_step` is the only definition of the robot's motion model.
+The world steps the robot with it, and the MPC baseline builds its casadi
+prediction model from the same function by passing casadi's ``sin``/``cos``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Robot", "RobotConfig", "unicycle_step", "wrap_angle"]
+
+
+def wrap_angle(a: Any) -> Any:
+    """Wrap an angle (scalar or array) [rad] into ``[-pi, pi)``."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def unicycle_step(
+    x: Any,
+    y: Any,
+    theta: Any,
+    v: Any,
+    w: Any,
+    dt: float,
+    sin: Callable[[Any], Any] = math.sin,
+    cos: Callable[[Any], Any] = math.cos,
+) -> tuple[Any, Any, Any]:
+    """Advance a unicycle by ``dt`` [s] at linear speed ``v`` [m/s] and turn rate ``w`` [rad/s].
+
+    Second-order (midpoint heading) integration: exact for straight motion
+    and for turning on the spot, error O((w dt)^2) on arcs; smooth in all
+    arguments, so that symbolic callers (casadi) can use it. ``theta`` is not
+    wrapped here (the caller decides). Pass ``sin``/``cos`` of another
+    algebra (``numpy``, ``casadi``) to evaluate it there.
+    """
+    heading = theta + 0.5 * w * dt
+    return x + v * dt * cos(heading), y + v * dt * sin(heading), theta + w * dt
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Robot body and command limits.
+
+    Defaults are the paper's robot (TurtleBot3 Burger class): max 0.22 m/s,
+    radius 0.3 m (authors' code), turn rate up to 2.84 rad/s (Burger spec).
+    """
+
+    radius: float = 0.3  # [m]
+    v_min: float = 0.0  # [m/s] most negative linear speed (0: no reversing)
+    v_max: float = 0.22  # [m/s]
+    w_max: float = 2.84  # [rad/s] symmetric turn-rate limit
+
+    def __post_init__(self) -> None:
+        if not self.radius > 0:
+            raise ValueError(f"RobotConfig.radius must be > 0 m, got {self.radius}")
+        if not self.v_max > 0:
+            raise ValueError(f"RobotConfig.v_max must be > 0 m/s, got {self.v_max}")
+        if not self.v_min <= 0:
+            raise ValueError(f"RobotConfig.v_min must be <= 0 m/s, got {self.v_min}")
+        if not self.w_max > 0:
+            raise ValueError(f"RobotConfig.w_max must be > 0 rad/s, got {self.w_max}")
+
+    def clip(self, v: float, w: float) -> tuple[float, float, bool]:
+        """Clip a command to the limits; returns ``(v, w, clipped)``."""
+        vc = min(self.v_max, max(self.v_min, v))
+        wc = min(self.w_max, max(-self.w_max, w))
+        return vc, wc, (vc != v) or (wc != w)
+
+
+class Robot:
+    """Robot state: pose ``(x, y, theta)`` [m, m, rad] and the last applied command ``(v, w)``."""
+
+    def __init__(self, config: RobotConfig, pose: tuple[float, float, float]) -> None:
+        self.config = config
+        self.x, self.y, self.theta = (float(c) for c in pose)
+        self.v = 0.0
+        self.w = 0.0
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(x, y, theta)`` [m, m, rad]."""
+        return np.array([self.x, self.y, self.theta])
+
+    @property
+    def position(self) -> np.ndarray:
+        """``(x, y)`` [m]."""
+        return np.array([self.x, self.y])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """World-frame velocity ``(vx, vy)`` [m/s]."""
+        return np.array([self.v * math.cos(self.theta), self.v * math.sin(self.theta)])
+
+    def step(self, v: float, w: float, dt: float) -> bool:
+        """Apply a command for ``dt`` [s] after clipping it; returns whether it was clipped."""
+        if not (math.isfinite(v) and math.isfinite(w)):
+            raise ValueError(f"robot command must be finite, got v={v}, w={w}")
+        v, w, clipped = self.config.clip(v, w)
+        x, y, theta = unicycle_step(self.x, self.y, self.theta, v, w, dt)
+        self.x, self.y, self.theta = x, y, float(wrap_angle(theta))
+        self.v, self.w = v, w
+        return clipped

@@ -1,0 +1,252 @@
+"""The world: a map, a crowd, a robot and its lidar, advanced by :meth:`World.step`.
+
+The world owns one ``numpy.random.Generator`` (for new waypoints and lidar
+noise); with the same initial state and generator seed it replays bit for
+bit. It knows nothing of tasks, rewards or planners: tasks steer their VIP
+through :attr:`Pedestrians.controlled` and the ``extra_acc`` argument of
+:meth:`World.step`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from hybridnav.sim.geometry import segment_closest_point
+from hybridnav.sim.lidar import LidarConfig, cast_rays
+from hybridnav.sim.maps import Map
+from hybridnav.sim.pedestrians import (
+    STANDING_STATES,
+    Pedestrians,
+    SocialForceConfig,
+    SocialState,
+    social_force_step,
+)
+from hybridnav.sim.robot import Robot, RobotConfig
+
+__all__ = ["Collision", "World", "WorldConfig", "robot_clearance"]
+
+_STANDING = np.array(sorted(int(s) for s in STANDING_STATES))
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Everything about the world's physics that is not its initial state."""
+
+    dt: float = 0.1  # [s] step (10 Hz, as the paper and the authors' code)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
+
+    def __post_init__(self) -> None:
+        if not self.dt > 0:
+            raise ValueError(f"WorldConfig.dt must be > 0 s, got {self.dt}")
+
+
+@dataclass(frozen=True)
+class Collision:
+    """What the robot hit: ``kind`` is ``"pedestrian"``, ``"wall"`` or ``"obstacle"`` (a solid circle).
+
+    ``index`` is the pedestrian's row, the wall segment's row or the circle's
+    row in the map; ``gap`` [m] is the (negative) surface distance.
+    """
+
+    kind: str
+    index: int
+    gap: float
+
+
+@njit(cache=True)
+def robot_clearance(x, y, r, ped_pos, ped_r, circles, segments):
+    """Smallest surface distances [m] from a robot disc to pedestrians and to the static map.
+
+    Returns ``(ped_gap, ped_index, static_gap, static_kind, static_index)``
+    with ``static_kind`` 0 for a wall segment, 1 for a solid circle, -1 if
+    the map is empty; gaps are ``inf`` where there is nothing.
+    """
+    ped_gap = np.inf
+    ped_index = -1
+    for i in range(ped_pos.shape[0]):
+        g = math.sqrt((ped_pos[i, 0] - x) ** 2 + (ped_pos[i, 1] - y) ** 2) - ped_r[i] - r
+        if g < ped_gap:
+            ped_gap = g
+            ped_index = i
+    static_gap = np.inf
+    static_kind = -1
+    static_index = -1
+    for m in range(segments.shape[0]):
+        qx, qy = segment_closest_point(x, y, segments[m, 0], segments[m, 1], segments[m, 2], segments[m, 3])
+        g = math.sqrt((qx - x) ** 2 + (qy - y) ** 2) - r
+        if g < static_gap:
+            static_gap, static_kind, static_index = g, 0, m
+    for m in range(circles.shape[0]):
+        g = math.sqrt((circles[m, 0] - x) ** 2 + (circles[m, 1] - y) ** 2) - circles[m, 2] - r
+        if g < static_gap:
+            static_gap, static_kind, static_index = g, 1, m
+    return ped_gap, ped_index, static_gap, static_kind, static_index
+
+
+class World:
+    """State of one episode's world, stepped at ``config.dt``.
+
+    Args:
+        map: the static map.
+        robot_pose: initial ``(x, y, theta)`` [m, m, rad].
+        pedestrians: the initial crowd (taken over, not copied).
+        rng: the world's generator (waypoints, lidar noise).
+        config: physics, robot, lidar settings.
+    """
+
+    def __init__(
+        self,
+        map: Map,
+        robot_pose: tuple[float, float, float],
+        pedestrians: Pedestrians,
+        rng: np.random.Generator,
+        config: WorldConfig | None = None,
+    ) -> None:
+        pedestrians.validate()
+        self.map = map
+        self.config = config or WorldConfig()
+        self.robot = Robot(self.config.robot, robot_pose)
+        self.peds = pedestrians
+        self.rng = rng
+        self.time = 0.0  # [s]
+        self.steps = 0
+        self.last_clipped = False
+        self.collision: Collision | None = None
+        sf = self.config.social_force
+        xmin, ymin, xmax, ymax = map.bounds
+        self._grid_origin = np.array([xmin, ymin])
+        self._grid_shape = np.array(
+            [max(1, math.ceil((xmax - xmin) / sf.cutoff)), max(1, math.ceil((ymax - ymin) / sf.cutoff))]
+        )
+        self._cos_half_fov = math.cos(math.radians(sf.fov_deg / 2.0))
+        self._arrived = np.zeros(len(pedestrians), dtype=np.bool_)
+        self._no_force = np.zeros((len(pedestrians), 2))
+        self._scan: np.ndarray | None = None
+        self._scan_step = -1
+        self._check_collision()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, v: float, w: float, extra_acc: np.ndarray | None = None) -> Collision | None:
+        """Advance by ``dt``: the robot applies ``(v, w)`` (clipped to its limits), the crowd moves.
+
+        ``extra_acc`` ``(N, 2)`` [m/s²] is added to the pedestrians' social
+        force (tasks use it). Returns the robot's collision after the step, or
+        ``None``; :attr:`last_clipped` tells whether the command was clipped.
+        """
+        dt = self.config.dt
+        self.last_clipped = self.robot.step(v, w, dt)
+        self._step_pedestrians(dt, self._no_force if extra_acc is None else extra_acc)
+        self.time = (self.steps + 1) * dt
+        self.steps += 1
+        return self._check_collision()
+
+    def _step_pedestrians(self, dt: float, extra_acc: np.ndarray) -> None:
+        p, sf, r = self.peds, self.config.social_force, self.robot
+        if len(p) == 0:
+            return
+        n_arrived = social_force_step(
+            p.pos,
+            p.vel,
+            p.goal,
+            p.speed,
+            p.radius,
+            p.group,
+            p.n_groups,
+            extra_acc,
+            np.array([r.x, r.y, r.v * math.cos(r.theta), r.v * math.sin(r.theta)]),
+            r.config.radius,
+            self.map.segments,
+            self.map.circles,
+            self._grid_origin,
+            self._grid_shape,
+            dt,
+            sf.tau,
+            sf.ped_strength,
+            sf.ped_range,
+            sf.dt_lookahead,
+            self._cos_half_fov,
+            sf.out_of_view_weight,
+            sf.wall_strength,
+            sf.wall_range,
+            sf.robot_factor,
+            sf.group_strength,
+            sf.group_spacing,
+            sf.arrival_radius,
+            sf.goal_radius,
+            sf.v_max_factor,
+            sf.cutoff,
+            sf.projection_iterations,
+            self._arrived,
+        )
+        if n_arrived:
+            self._new_waypoints(self._arrived & ~p.controlled & ~np.isin(p.state, _STANDING))
+        finite = np.isfinite(p.timer) & ~p.controlled
+        if finite.any():
+            p.timer[finite] -= dt
+            expired = finite & (p.timer <= 0.0)
+            if expired.any():
+                self._end_standing(expired)
+
+    def _new_waypoints(self, mask: np.ndarray) -> None:
+        """Send the masked pedestrians (and their whole groups) to new random free points."""
+        p = self.peds
+        for g in np.unique(p.group[mask & (p.group >= 0)]):
+            members = p.group == g
+            p.goal[members] = self.map.sample_free(self.rng, 1, clearance=float(p.radius[members].max()))[0]
+        loners = np.flatnonzero(mask & (p.group < 0))
+        for i in loners:
+            p.goal[i] = self.map.sample_free(self.rng, 1, clearance=float(p.radius[i]))[0]
+
+    def _end_standing(self, mask: np.ndarray) -> None:
+        """Timed standing states end: the pedestrians (and groups) walk on to new waypoints."""
+        p = self.peds
+        p.timer[mask] = np.inf
+        p.state[mask] = np.where(p.group[mask] >= 0, SocialState.GROUP_WALKING, SocialState.WALKING)
+        self._new_waypoints(mask)
+
+    # ---------------------------------------------------------------- sensing
+    def scan(self) -> np.ndarray:
+        """The robot's lidar ranges [m] at the current step (computed once per step)."""
+        if self._scan_step != self.steps or self._scan is None:
+            lc = self.config.lidar
+            r = self.robot
+            ranges = cast_rays(
+                r.x,
+                r.y,
+                r.theta,
+                math.radians(lc.angle_min_deg),
+                lc.increment,
+                lc.n_beams,
+                lc.range_max,
+                self.peds.pos,
+                self.peds.radius,
+                self.map.circles,
+                self.map.segments,
+            )
+            if lc.noise_std > 0:
+                ranges = np.clip(ranges + self.rng.normal(0.0, lc.noise_std, lc.n_beams), 0.0, lc.range_max)
+            self._scan, self._scan_step = ranges, self.steps
+        return self._scan
+
+    def clearances(self) -> tuple[float, int, float, int, int]:
+        """Robot surface distances: see :func:`robot_clearance`."""
+        r = self.robot
+        return robot_clearance(
+            r.x, r.y, r.config.radius, self.peds.pos, self.peds.radius, self.map.circles, self.map.segments
+        )
+
+    def _check_collision(self) -> Collision | None:
+        ped_gap, ped_i, static_gap, static_kind, static_i = self.clearances()
+        if ped_gap < 0.0 and ped_gap <= static_gap:
+            self.collision = Collision("pedestrian", int(ped_i), float(ped_gap))
+        elif static_gap < 0.0:
+            self.collision = Collision("wall" if static_kind == 0 else "obstacle", int(static_i), float(static_gap))
+        else:
+            self.collision = None
+        return self.collision
