@@ -58,9 +58,7 @@ def ray_circle(ox: float, oy: float, dx: float, dy: float, cx: float, cy: float,
 
 
 @njit(cache=True, inline="always")
-def ray_segment(
-    ox: float, oy: float, dx: float, dy: float, x0: float, y0: float, x1: float, y1: float
-) -> float:
+def ray_segment(ox: float, oy: float, dx: float, dy: float, x0: float, y0: float, x1: float, y1: float) -> float:
     """Distance along the unit ray ``o + t d`` (``t >= 0``) to a segment, ``inf`` if missed.
 
     A ray parallel to the segment never hits it (a zero-thickness wall seen
@@ -81,9 +79,7 @@ def ray_segment(
 
 
 @njit(cache=True, inline="always")
-def segment_closest_point(
-    px: float, py: float, x0: float, y0: float, x1: float, y1: float
-) -> tuple[float, float]:
+def segment_closest_point(px: float, py: float, x0: float, y0: float, x1: float, y1: float) -> tuple[float, float]:
     """The point of segment ``(x0, y0)-(x1, y1)`` closest to ``(px, py)``."""
     ex = x1 - x0
     ey = y1 - y0

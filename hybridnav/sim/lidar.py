@@ -64,8 +64,8 @@ class LidarConfig:
 @njit(cache=True, inline="always")
 def _beam_window(lo: float, hi: float, angle_min: float, inc: float, n_beams: int, shift: float) -> tuple[int, int]:
     """Beam index range ``[first, last]`` whose angles fall in ``[lo, hi] + shift`` (heading frame)."""
-    first = int(math.ceil((lo + shift - angle_min) / inc - 1e-9))
-    last = int(math.floor((hi + shift - angle_min) / inc + 1e-9))
+    first = math.ceil((lo + shift - angle_min) / inc - 1e-9)
+    last = math.floor((hi + shift - angle_min) / inc + 1e-9)
     return max(first, 0), min(last, n_beams - 1)
 
 

@@ -115,7 +115,6 @@ class Map:
             ok &= ~self.grid.contains_solid(p)
         return ok
 
-
     def sample_free(self, rng: np.random.Generator, n: int, clearance: float, max_batches: int = 50) -> np.ndarray:
         """``n`` uniform random points ``(n, 2)`` [m] whose ``clearance`` disc is free.
 

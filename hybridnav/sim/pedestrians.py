@@ -207,6 +207,10 @@ class Pedestrians:
         peds.validate()
         return peds
 
+    def copy(self) -> Pedestrians:
+        """An independent copy of every array."""
+        return Pedestrians(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
+
     def __len__(self) -> int:
         return len(self.pos)
 

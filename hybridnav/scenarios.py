@@ -1,0 +1,358 @@
+"""Scenario generators: the paper's ``random``, ``crowd`` and ``running`` situations.
+
+A :class:`Scenario` is a fully determined initial situation (map, robot
+start, goal, crowd) plus the seed of the world's own generator, so that
+:meth:`Scenario.build_world` gives the same world, bit for bit, every time
+it is called: every planner faces the identical episode.
+
+>>> from hybridnav import scenarios
+>>> sc = scenarios.make("crowd", seed=3, n_pedestrians=20, map="station")
+>>> world = sc.build_world()
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridnav.sim import maps
+from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialState
+from hybridnav.sim.world import World, WorldConfig
+
+__all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "make"]
+
+SCENARIOS = ("random", "crowd", "running")
+"""Scenario names (paper Sec. IV)."""
+
+_MACHINE_TYPES = frozenset({PedType.FORKLIFT, PedType.SERVICEROBOT, PedType.RANDOMROBOT})
+_DEFAULT_MIX = {"adult": 0.5, "child": 0.2, "elder": 0.2, "forklift": 0.05, "servicerobot": 0.05}
+# Per-scenario defaults of (speed [m/s], speed_spread [-]): the paper's 0.3 m/s
+# walkers, and runners "up to 1.0 m/s" (uniform in [0.5, 1.0]).
+_SPEEDS = {"random": (0.3, 0.0), "crowd": (0.3, 0.0), "running": (1.0, 0.5)}
+
+
+@dataclass(frozen=True)
+class ScenarioParams:
+    """Parameters of :func:`make`; every field is validated at construction.
+
+    Attributes:
+        map: built-in map name (``"open"``, ``"station"``), a ROS ``.yaml`` path, or a :class:`~hybridnav.sim.maps.Map`.
+        n_pedestrians: crowd size, >= 0.
+        speed: desired speed [m/s], > 0 (scenario default when ``None``).
+        speed_spread: speeds are uniform in ``[speed * (1 - spread), speed]``, spread in [0, 1).
+        type_mix: relative weights of pedestrian types by name (``adult``, ``child``, ...).
+        fixed: use the map's fixed start and goal (qualitative figures) instead of random ones.
+        start: explicit robot start ``(x, y, theta)`` [m, m, rad]; overrides ``fixed``.
+        goal: explicit goal ``(x, y)`` [m]; overrides ``fixed``.
+        min_goal_distance: random start and goal lie at least this far apart [m].
+        group_size: ``(min, max)`` members of a ``crowd`` group.
+        standing_share: share of ``crowd`` groups that stand and talk, in [0, 1].
+        talk_time: ``(min, max)`` [s] a standing group talks before walking on.
+        world: physics, robot and lidar settings.
+    """
+
+    map: str | Path | maps.Map = "open"
+    n_pedestrians: int = 20
+    speed: float | None = None
+    speed_spread: float | None = None
+    type_mix: Mapping[str, float] = field(default_factory=lambda: dict(_DEFAULT_MIX))
+    fixed: bool = False
+    start: tuple[float, float, float] | None = None
+    goal: tuple[float, float] | None = None
+    min_goal_distance: float = 8.0
+    group_size: tuple[int, int] = (2, 5)
+    standing_share: float = 0.5
+    talk_time: tuple[float, float] = (10.0, 60.0)
+    world: WorldConfig = field(default_factory=WorldConfig)
+
+    def __post_init__(self) -> None:
+        def bad(name: str, value: Any, allowed: str) -> ValueError:
+            return ValueError(f"scenario parameter {name}={value!r} is invalid; allowed: {allowed}")
+
+        if isinstance(self.n_pedestrians, bool) or not isinstance(self.n_pedestrians, (int, np.integer)):
+            raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
+        if self.n_pedestrians < 0:
+            raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
+        if self.speed is not None and not (math.isfinite(self.speed) and self.speed > 0):
+            raise bad("speed", self.speed, "a speed > 0 m/s")
+        if self.speed_spread is not None and not 0 <= self.speed_spread < 1:
+            raise bad("speed_spread", self.speed_spread, "a fraction in [0, 1)")
+        names = {t.name.lower() for t in PedType}
+        unknown = set(self.type_mix) - names
+        if unknown:
+            raise bad("type_mix", dict(self.type_mix), f"weights for the types {sorted(names)}")
+        weights = list(self.type_mix.values())
+        if not weights or any(not (w >= 0) for w in weights) or sum(weights) <= 0:
+            raise bad("type_mix", dict(self.type_mix), "non-negative weights with a positive sum")
+        if not self.min_goal_distance >= 0:
+            raise bad("min_goal_distance", self.min_goal_distance, "a distance >= 0 m")
+        lo, hi = self.group_size
+        if not 1 <= lo <= hi:
+            raise bad("group_size", self.group_size, "(min, max) with 1 <= min <= max")
+        if not 0 <= self.standing_share <= 1:
+            raise bad("standing_share", self.standing_share, "a fraction in [0, 1]")
+        if not 0 < self.talk_time[0] <= self.talk_time[1]:
+            raise bad("talk_time", self.talk_time, "(min, max) seconds with 0 < min <= max")
+        if self.start is not None and len(self.start) != 3:
+            raise bad("start", self.start, "(x, y, theta)")
+        if self.goal is not None and len(self.goal) != 2:
+            raise bad("goal", self.goal, "(x, y)")
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A determined initial situation; :meth:`build_world` makes a fresh world from it.
+
+    Attributes:
+        name: scenario name (one of :data:`SCENARIOS`).
+        seed: the seed it was made from.
+        params: the validated parameters.
+        map: the static map.
+        start: robot start ``(x, y, theta)`` [m, m, rad].
+        goal: the robot's end goal ``(x, y)`` [m].
+        pedestrians: the initial crowd (copied into every world built).
+        world_seed: seed sequence of the world's generator.
+    """
+
+    name: str
+    seed: int
+    params: ScenarioParams
+    map: maps.Map
+    start: np.ndarray
+    goal: np.ndarray
+    pedestrians: Pedestrians
+    world_seed: np.random.SeedSequence
+
+    def build_world(self) -> World:
+        """A new :class:`~hybridnav.sim.world.World` in this scenario's initial state."""
+        rng = np.random.Generator(np.random.PCG64(self.world_seed))
+        return World(self.map, tuple(self.start), self.pedestrians.copy(), rng, self.params.world)
+
+
+def make(name: str, seed: int = 0, **params: Any) -> Scenario:
+    """Make a scenario by name with a seed; see :class:`ScenarioParams` for ``params``.
+
+    Raises ``ValueError`` naming the parameter for an unknown scenario or
+    parameter, a value out of range, or a crowd that does not fit the map.
+    """
+    if name not in SCENARIOS:
+        raise ValueError(f"scenario {name!r} is unknown; allowed: {list(SCENARIOS)}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"scenario parameter seed={seed!r} is invalid; allowed: an integer >= 0")
+    allowed = {f.name for f in dataclasses.fields(ScenarioParams)}
+    unknown = sorted(set(params) - allowed)
+    if unknown:
+        raise ValueError(f"scenario parameter {unknown[0]!r} is unknown; allowed: {sorted(allowed)}")
+    p = ScenarioParams(**params)
+    speed, spread = _SPEEDS[name]
+    speed = p.speed if p.speed is not None else speed
+    spread = p.speed_spread if p.speed_spread is not None else spread
+    the_map = maps.get(p.map)
+    placement_seq, world_seq = np.random.SeedSequence(int(seed)).spawn(2)
+    rng = np.random.Generator(np.random.PCG64(placement_seq))
+
+    robot_r = p.world.robot.radius
+    start, goal = _start_goal(the_map, p, rng, robot_r)
+    keep_out = KeepOut(the_map, start[:2], goal, robot_r)
+    kinds = _sample_kinds(p, rng)
+    pos = _place(keep_out, rng, BODY_RADIUS[kinds])
+    speeds = rng.uniform(speed * (1.0 - spread), speed, size=len(kinds)) if spread > 0 else np.full(len(kinds), speed)
+    peds = _behaviour(name, the_map, keep_out, p, rng, pos, kinds, speeds)
+    return Scenario(name, int(seed), p, the_map, start, goal, peds, world_seq)
+
+
+# ------------------------------------------------------------------ placement
+_FIXED = {
+    "station": ((2.5, 2.0, math.atan2(15.5, 25.0)), (27.5, 17.5)),
+}
+
+
+def _start_goal(
+    the_map: maps.Map, p: ScenarioParams, rng: np.random.Generator, robot_r: float
+) -> tuple[np.ndarray, np.ndarray]:
+    clearance = robot_r + 0.2
+    if p.fixed and (p.start is None or p.goal is None):
+        if the_map.name in _FIXED:
+            start, goal = _FIXED[the_map.name]
+        elif the_map.name.startswith("open "):
+            xmin, ymin, xmax, ymax = the_map.bounds
+            start = (xmin + 2.0, ymin + 2.0, math.atan2(ymax - ymin - 4.0, xmax - xmin - 4.0))
+            goal = (xmax - 2.0, ymax - 2.0)
+        else:
+            raise ValueError(
+                f"scenario parameter fixed=True: map {the_map.name!r} has no fixed start and goal; pass start and goal"
+            )
+        start = p.start if p.start is not None else start
+        goal = p.goal if p.goal is not None else goal
+    else:
+        start, goal = p.start, p.goal
+        for _ in range(200):
+            if start is None:
+                xy = the_map.sample_free(rng, 1, clearance)[0]
+                s = (xy[0], xy[1], rng.uniform(-math.pi, math.pi))
+            else:
+                s = start
+            g = the_map.sample_free(rng, 1, clearance)[0] if goal is None else goal
+            if math.dist(s[:2], g) >= p.min_goal_distance or (start is not None and goal is not None):
+                start, goal = s, g
+                break
+        else:
+            raise ValueError(
+                f"scenario parameter min_goal_distance={p.min_goal_distance} m: no start and goal that far apart "
+                f"found in map {the_map.name!r}; allowed: less than the map's free extent"
+            )
+    start_arr, goal_arr = np.array(start, dtype=float), np.array(goal, dtype=float)
+    for what, xy in (("start", start_arr[:2]), ("goal", goal_arr)):
+        if not the_map.is_free(xy, robot_r)[0]:
+            raise ValueError(
+                f"scenario parameter {what}={tuple(xy)} is not free space for the robot in map {the_map.name!r}"
+            )
+    return start_arr, goal_arr
+
+
+@dataclass(frozen=True)
+class KeepOut:
+    """Where pedestrians may be placed: free map space, ``keep_clear`` [m] away from the robot's start and goal."""
+
+    map: maps.Map
+    start: np.ndarray
+    goal: np.ndarray
+    robot_radius: float
+    keep_clear: float = 1.5
+
+    def allows(self, points: np.ndarray, clearance: float) -> np.ndarray:
+        return (
+            self.map.is_free(points, clearance)
+            & (np.linalg.norm(points - self.start, axis=1) >= self.keep_clear + self.robot_radius)
+            & (np.linalg.norm(points - self.goal, axis=1) >= self.keep_clear)
+        )
+
+
+def _sample_kinds(p: ScenarioParams, rng: np.random.Generator) -> np.ndarray:
+    names = list(p.type_mix)
+    w = np.array([p.type_mix[k] for k in names], dtype=float)
+    idx = rng.choice(len(names), size=p.n_pedestrians, p=w / w.sum())
+    return np.array([PedType[names[i].upper()] for i in idx], dtype=np.int64)
+
+
+def _place(keep_out: KeepOut, rng: np.random.Generator, radii: np.ndarray, gap: float = 0.2) -> np.ndarray:
+    """Collision-free positions for bodies of ``radii``, apart by ``gap`` [m], where ``keep_out`` allows."""
+    the_map = keep_out.map
+    n = len(radii)
+    if n == 0:
+        return np.zeros((0, 2))
+    # A random packing rarely fills more than about half of the plane.
+    need = float(np.sum(np.pi * (radii + gap / 2) ** 2))
+    if need > 0.4 * the_map.area:
+        raise ValueError(
+            f"scenario parameter n_pedestrians={n} does not fit map {the_map.name!r} "
+            f"({the_map.area:.0f} m² in its bounds, the crowd needs {need:.0f} m² at 40 % packing); "
+            f"allowed: at most about {int(n * 0.4 * the_map.area / need)}"
+        )
+    pos = np.empty((n, 2))
+    placed = 0
+    for _ in range(200):
+        clearance = float(radii.max()) + 0.05
+        cand = the_map.sample_free(rng, 4 * (n - placed) + 16, clearance)
+        cand = cand[keep_out.allows(cand, clearance)]
+        for c in cand:
+            r = radii[placed]
+            if placed and np.any(np.linalg.norm(pos[:placed] - c, axis=1) < radii[:placed] + r + gap):
+                continue
+            pos[placed] = c
+            placed += 1
+            if placed == n:
+                return pos
+    raise ValueError(
+        f"scenario parameter n_pedestrians={n}: placed only {placed} collision-free in map {the_map.name!r}; "
+        f"allowed: fewer pedestrians or a larger map"
+    )
+
+
+# ------------------------------------------------------------------ behaviour
+def _behaviour(
+    name: str,
+    the_map: maps.Map,
+    keep_out: KeepOut,
+    p: ScenarioParams,
+    rng: np.random.Generator,
+    pos: np.ndarray,
+    kinds: np.ndarray,
+    speeds: np.ndarray,
+) -> Pedestrians:
+    """States, waypoints, groups and timers for the scenario."""
+    n = len(pos)
+    moving = SocialState.RUNNING if name == "running" else SocialState.WALKING
+    state = np.full(n, moving, dtype=np.int64)
+    group = np.full(n, -1, dtype=np.int64)
+    timer = np.full(n, np.inf)
+    clearance = float(BODY_RADIUS.max())
+    roam = the_map.sample_free(rng, n, clearance) if n else np.zeros((0, 2))
+    goal = roam.copy()
+    if name == "crowd":
+        pos, group, state, timer, goal = _groups(p, rng, pos, kinds, goal, keep_out)
+    # Forklifts and robots drive alone to their own waypoints.
+    machine = np.isin(kinds, list(_MACHINE_TYPES))
+    state[machine], group[machine], timer[machine], goal[machine] = SocialState.DRIVING, -1, np.inf, roam[machine]
+    return Pedestrians.create(pos, speeds, kinds, state, goal=goal, group=_renumber(group), timer=timer)
+
+
+def _groups(
+    p: ScenarioParams,
+    rng: np.random.Generator,
+    pos: np.ndarray,
+    kinds: np.ndarray,
+    goal: np.ndarray,
+    keep_out: KeepOut,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Crowd: gather pedestrians into groups around the first member; some stand and talk."""
+    n = len(pos)
+    pos = pos.copy()
+    group = np.full(n, -1, dtype=np.int64)
+    state = np.full(n, SocialState.WALKING, dtype=np.int64)
+    timer = np.full(n, np.inf)
+    i, g = 0, 0
+    lo, hi = p.group_size
+    while i < n:
+        size = min(int(rng.integers(lo, hi + 1)), n - i)
+        members = np.arange(i, i + size)
+        i += size
+        if size == 1:
+            continue
+        centre = pos[members[0]]
+        # Members on a ring around the centre (a standing circle / a walking cluster),
+        # kept where it is free and clear of the others; otherwise they stay where placed.
+        ring = 0.45 + 0.15 * size
+        angles = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(size) / size
+        spots = centre + ring * np.column_stack([np.cos(angles), np.sin(angles)])
+        others = np.setdiff1d(np.arange(n), members)
+        rr = BODY_RADIUS[kinds]
+        ok = keep_out.allows(spots, float(rr[members].max()) + 0.05)
+        if ok.all() and len(others):
+            d = np.linalg.norm(spots[:, None] - pos[others][None], axis=-1)
+            ok &= np.all(d >= rr[members][:, None] + rr[others][None] + 0.2, axis=1)
+        if ok.all():
+            pos[members] = spots
+        group[members] = g
+        g += 1
+        if rng.random() < p.standing_share:
+            state[members] = SocialState.GROUP_TALKING
+            timer[members] = rng.uniform(*p.talk_time)
+            goal[members] = pos[members]
+        else:
+            state[members] = SocialState.GROUP_WALKING
+            goal[members] = goal[members[0]]
+    return pos, group, state, timer, goal
+
+
+def _renumber(group: np.ndarray) -> np.ndarray:
+    """Group ids 0..G-1 without gaps; groups left with one member dissolve."""
+    ids, counts = np.unique(group[group >= 0], return_counts=True)
+    lookup = {int(old): new for new, old in enumerate(ids[counts >= 2])}
+    return np.array([lookup.get(int(g), -1) for g in group], dtype=np.int64)
