@@ -24,6 +24,7 @@ import numpy as np
 from hybridnav.sim import maps
 from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialState
 from hybridnav.sim.world import World, WorldConfig
+from hybridnav.tasks import TASKS, VIP_REQUEST_STATE, Task, TaskConfig, make_task
 
 __all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "make"]
 
@@ -42,6 +43,7 @@ class ScenarioParams:
     """Parameters of :func:`make`; every field is validated at construction.
 
     Attributes:
+        task: ``navigation``, ``guiding`` or ``following`` (the VIP tasks pick a VIP among the pedestrians).
         map: built-in map name (``"open"``, ``"station"``), a ROS ``.yaml`` path, or a :class:`~hybridnav.sim.maps.Map`.
         n_pedestrians: crowd size, >= 0.
         speed: desired speed [m/s], > 0 (scenario default when ``None``).
@@ -55,8 +57,10 @@ class ScenarioParams:
         standing_share: share of ``crowd`` groups that stand and talk, in [0, 1].
         talk_time: ``(min, max)`` [s] a standing group talks before walking on.
         world: physics, robot and lidar settings.
+        task_config: the tasks' thresholds.
     """
 
+    task: str = "navigation"
     map: str | Path | maps.Map = "open"
     n_pedestrians: int = 20
     speed: float | None = None
@@ -70,15 +74,20 @@ class ScenarioParams:
     standing_share: float = 0.5
     talk_time: tuple[float, float] = (10.0, 60.0)
     world: WorldConfig = field(default_factory=WorldConfig)
+    task_config: TaskConfig = field(default_factory=TaskConfig)
 
     def __post_init__(self) -> None:
         def bad(name: str, value: Any, allowed: str) -> ValueError:
             return ValueError(f"scenario parameter {name}={value!r} is invalid; allowed: {allowed}")
 
+        if self.task not in TASKS:
+            raise bad("task", self.task, f"one of {list(TASKS)}")
         if isinstance(self.n_pedestrians, bool) or not isinstance(self.n_pedestrians, (int, np.integer)):
             raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
         if self.n_pedestrians < 0:
             raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
+        if self.task != "navigation" and self.n_pedestrians < 1:
+            raise bad("n_pedestrians", self.n_pedestrians, f"an integer >= 1 for task {self.task!r} (one is the VIP)")
         if self.speed is not None and not (math.isfinite(self.speed) and self.speed > 0):
             raise bad("speed", self.speed, "a speed > 0 m/s")
         if self.speed_spread is not None and not 0 <= self.speed_spread < 1:
@@ -117,7 +126,9 @@ class Scenario:
         start: robot start ``(x, y, theta)`` [m, m, rad].
         goal: the robot's end goal ``(x, y)`` [m].
         pedestrians: the initial crowd (copied into every world built).
+        vip: row of the VIP among the pedestrians, ``None`` for navigation.
         world_seed: seed sequence of the world's generator.
+        task_seed: seed sequence of the task's generator.
     """
 
     name: str
@@ -127,12 +138,24 @@ class Scenario:
     start: np.ndarray
     goal: np.ndarray
     pedestrians: Pedestrians
+    vip: int | None
     world_seed: np.random.SeedSequence
+    task_seed: np.random.SeedSequence
+
+    @property
+    def task(self) -> str:
+        """The task name."""
+        return self.params.task
 
     def build_world(self) -> World:
         """A new :class:`~hybridnav.sim.world.World` in this scenario's initial state."""
         rng = np.random.Generator(np.random.PCG64(self.world_seed))
         return World(self.map, tuple(self.start), self.pedestrians.copy(), rng, self.params.world)
+
+    def build_task(self) -> Task:
+        """A new :class:`~hybridnav.tasks.Task` in its initial state (pair it with a new world)."""
+        rng = np.random.Generator(np.random.PCG64(self.task_seed))
+        return make_task(self.params.task, self.goal, self.params.task_config, rng, self.vip)
 
 
 def make(name: str, seed: int = 0, **params: Any) -> Scenario:
@@ -154,7 +177,7 @@ def make(name: str, seed: int = 0, **params: Any) -> Scenario:
     speed = p.speed if p.speed is not None else speed
     spread = p.speed_spread if p.speed_spread is not None else spread
     the_map = maps.get(p.map)
-    placement_seq, world_seq = np.random.SeedSequence(int(seed)).spawn(2)
+    placement_seq, world_seq, task_seq = np.random.SeedSequence(int(seed)).spawn(3)
     rng = np.random.Generator(np.random.PCG64(placement_seq))
 
     robot_r = p.world.robot.radius
@@ -164,7 +187,8 @@ def make(name: str, seed: int = 0, **params: Any) -> Scenario:
     pos = _place(keep_out, rng, BODY_RADIUS[kinds])
     speeds = rng.uniform(speed * (1.0 - spread), speed, size=len(kinds)) if spread > 0 else np.full(len(kinds), speed)
     peds = _behaviour(name, the_map, keep_out, p, rng, pos, kinds, speeds)
-    return Scenario(name, int(seed), p, the_map, start, goal, peds, world_seq)
+    vip = _choose_vip(p, rng, peds, start) if p.task != "navigation" else None
+    return Scenario(name, int(seed), p, the_map, start, goal, peds, vip, world_seq, task_seq)
 
 
 # ------------------------------------------------------------------ placement
@@ -349,6 +373,27 @@ def _groups(
             state[members] = SocialState.GROUP_WALKING
             goal[members] = goal[members[0]]
     return pos, group, state, timer, goal
+
+
+def _choose_vip(p: ScenarioParams, rng: np.random.Generator, peds: Pedestrians, start: np.ndarray) -> int:
+    """Pick the VIP: a person (not a machine), preferably alone and beyond reach of the robot's start.
+
+    It becomes an adult that stands requesting its service, steered by the task.
+    """
+    person = ~np.isin(peds.kind, list(_MACHINE_TYPES))
+    far = np.linalg.norm(peds.pos - start[:2], axis=1) > p.task_config.start_distance + 1.0
+    for mask in (person & far & (peds.group < 0), person & far, person, np.ones(len(peds), dtype=bool)):
+        if mask.any():
+            vip = int(rng.choice(np.flatnonzero(mask)))
+            break
+    peds.kind[vip] = PedType.ADULT
+    peds.state[vip] = VIP_REQUEST_STATE[p.task]
+    peds.goal[vip] = peds.pos[vip]
+    peds.timer[vip] = np.inf
+    peds.controlled[vip] = True
+    peds.group[vip] = -1
+    peds.group[:] = _renumber(peds.group)
+    return vip
 
 
 def _renumber(group: np.ndarray) -> np.ndarray:

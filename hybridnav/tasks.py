@@ -1,0 +1,265 @@
+"""The robot's tasks: navigation, guiding a VIP, following a VIP (paper Alg. 1 and 2).
+
+A task watches the world each step: it runs its VIP's state machine (the
+authors' pedsim fork), says which goal the robot should head for now (the
+*subgoal*) and the *task flag*, and decides when the episode is over.
+
+VIP state machine:
+
+* guiding: ``REQUESTING_GUIDE`` (stands) → ``FOLLOWING_GUIDE`` once the robot
+  is within ``start_distance``; then the VIP walks towards the robot with a
+  keep-distance force ``-k (d - d_keep)`` away from the robot (it holds about
+  3.1 m), switching between 1× and 2× its speed; it can get stuck in the crowd.
+* following: ``REQUESTING_FOLLOWER`` (stands) → ``GUIDE_TO_GOAL`` once the
+  robot is within ``start_distance``: the VIP walks at 2× speed to a point
+  3–5 m from the goal at a random angle, then to the goal; there it turns
+  ``CLEARING_GOAL`` and walks on, pushed away from the robot (``1/d`` while
+  ``d < start_distance``). Unlike the authors' VIP, ours waits while the robot
+  is out of reach (``TaskConfig.vip_waits``): at 0.22 m/s the robot cannot
+  keep up with a VIP at 2 × 0.3 m/s, and the task would be impossible. It
+  counts as delivered if the robot is within ``start_distance +
+  deliver_margin`` when it arrives (a stopping VIP drifts about v·tau = 0.3 m).
+
+Flags and the robot's current goal (DESIGN.md §5):
+
+====  ===========================================  ======================
+flag  VIP state                                    robot's current goal
+====  ===========================================  ======================
+0     no VIP (navigation)                          the goal
+1     requesting guide, or following with ρ > 4    the VIP
+2     following guide, ρ ≤ 4                       the goal
+3     requesting follower                          the VIP; wait if ρ ≤ 4
+4     guide to goal                                as flag 3
+5     clearing goal                                the goal
+====  ===========================================  ======================
+
+"Wait" is expressed as the robot's own position as the subgoal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridnav.sim.pedestrians import SocialState
+from hybridnav.sim.world import World
+
+__all__ = ["OUTCOMES", "TASKS", "FollowingTask", "GuidingTask", "NavigationTask", "Task", "TaskConfig", "make_task"]
+
+TASKS = ("navigation", "guiding", "following")
+OUTCOMES = ("success", "collision", "timeout", "vip_lost", "error")
+"""Episode outcomes. ``vip_lost``: the VIP got farther than ``lost_distance``
+after the task began, or (following) reached the goal with the robot out of reach."""
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Task thresholds (authors' code values)."""
+
+    goal_radius: float = 0.5  # [m] the robot has reached a goal inside it
+    start_distance: float = 4.0  # [m] ρ at which a requesting VIP starts its task; also the "close" band
+    keep_distance: float = 3.1  # [m] guiding: distance the following VIP holds
+    keep_gain: float = 10.0  # [1/s²] guiding: keep-distance force per metre of error
+    keep_max: float = 5.0  # [m/s²] cap of the keep-distance force
+    speed_switch_time: float = 5.0  # [s] guiding: mean time between 1× and 2× speed switches
+    subgoal_distance: tuple[float, float] = (3.0, 5.0)  # [m] following: VIP's intermediate point from the goal
+    vip_goal_radius: float = 0.3  # [m] following: the VIP has reached a point inside it
+    pull_away_gain: float = 1.0  # [m²/s²] following: clearing VIP's push, gain / d, for d < start_distance
+    lost_distance: float = 10.0  # [m] the VIP is lost beyond this once its task began
+    vip_waits: bool = True  # following: the VIP stands while ρ > start_distance (the authors' VIP never waits)
+    deliver_margin: float = 0.5  # [m] following: ρ may exceed start_distance by this when the VIP arrives
+
+    def __post_init__(self) -> None:
+        for name in ("goal_radius", "start_distance", "keep_distance", "speed_switch_time", "vip_goal_radius"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"TaskConfig.{name} must be > 0, got {getattr(self, name)}")
+        lo, hi = self.subgoal_distance
+        if not 0 <= lo <= hi:
+            raise ValueError(f"TaskConfig.subgoal_distance must be (min, max) with 0 <= min <= max, got {(lo, hi)}")
+        if not self.lost_distance > self.start_distance:
+            raise ValueError(
+                f"TaskConfig.lost_distance must be > start_distance={self.start_distance}, got {self.lost_distance}"
+            )
+
+
+class Task:
+    """Navigation: head for the goal; success inside ``goal_radius``. Base class of the VIP tasks."""
+
+    name = "navigation"
+
+    def __init__(self, goal: np.ndarray, config: TaskConfig, rng: np.random.Generator, vip: int | None = None):
+        self.goal = np.asarray(goal, dtype=float)
+        self.config = config
+        self.rng = rng
+        self.vip = vip
+        self.started = False  # the VIP's task phase began (robot came within start_distance)
+        self.vip_lost_events = 0
+
+    def vip_distance(self, world: World) -> float:
+        """ρ_vip [m], the robot–VIP centre distance (``nan`` without a VIP)."""
+        if self.vip is None:
+            return math.nan
+        p = world.peds.pos[self.vip]
+        return math.hypot(p[0] - world.robot.x, p[1] - world.robot.y)
+
+    def update(self, world: World) -> np.ndarray | None:
+        """Advance the VIP's state machine before the world steps; returns the VIP's extra acceleration."""
+        return None
+
+    def flag_and_subgoal(self, world: World) -> tuple[int, np.ndarray]:
+        """The task flag and the robot's current goal [m]."""
+        return 0, self.goal
+
+    def outcome(self, world: World) -> tuple[str | None, str]:
+        """``(outcome, reason)`` once the episode is over, ``(None, "")`` while it runs (collisions aside)."""
+        if self._robot_at_goal(world):
+            return "success", "robot reached the goal"
+        return None, ""
+
+    def _robot_at_goal(self, world: World) -> bool:
+        return math.hypot(world.robot.x - self.goal[0], world.robot.y - self.goal[1]) < self.config.goal_radius
+
+    def _extra(self, world: World, force: np.ndarray) -> np.ndarray:
+        acc = np.zeros((len(world.peds), 2))
+        acc[self.vip] = force
+        return acc
+
+    def _lost(self, world: World) -> bool:
+        if self.started and self.vip_distance(world) > self.config.lost_distance:
+            self.vip_lost_events += 1
+            return True
+        return False
+
+
+NavigationTask = Task
+
+
+class GuidingTask(Task):
+    """Guiding (paper Alg. 1): reach the VIP, then lead it to the goal while it follows within 4 m."""
+
+    name = "guiding"
+
+    def __init__(self, goal, config, rng, vip):
+        super().__init__(goal, config, rng, vip)
+        self._base_speed: float | None = None
+        self._switch_at = 0.0
+
+    def update(self, world: World) -> np.ndarray | None:
+        p, c, i = world.peds, self.config, self.vip
+        rho = self.vip_distance(world)
+        if p.state[i] == SocialState.REQUESTING_GUIDE:
+            p.goal[i] = p.pos[i]
+            if rho <= c.start_distance:
+                p.state[i] = SocialState.FOLLOWING_GUIDE
+                self.started = True
+                self._base_speed = float(p.speed[i])
+                self._switch_at = world.time
+        if p.state[i] != SocialState.FOLLOWING_GUIDE:
+            return None
+        if world.time >= self._switch_at:
+            factor = 2.0 if p.speed[i] <= self._base_speed else 1.0
+            p.speed[i] = factor * self._base_speed
+            self._switch_at = world.time + self.rng.exponential(c.speed_switch_time)
+        p.goal[i] = world.robot.position
+        away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
+        magnitude = float(np.clip(-c.keep_gain * (rho - c.keep_distance), -c.keep_max, c.keep_max))
+        return self._extra(world, magnitude * away)
+
+    def flag_and_subgoal(self, world: World) -> tuple[int, np.ndarray]:
+        if world.peds.state[self.vip] == SocialState.FOLLOWING_GUIDE and (
+            self.vip_distance(world) <= self.config.start_distance
+        ):
+            return 2, self.goal
+        return 1, world.peds.pos[self.vip].copy()
+
+    def outcome(self, world: World) -> tuple[str | None, str]:
+        if self._lost(world):
+            return "vip_lost", f"VIP farther than {self.config.lost_distance} m from the robot"
+        flag, _ = self.flag_and_subgoal(world)
+        if flag == 2 and self._robot_at_goal(world):
+            return "success", "robot reached the goal with the VIP following within reach"
+        return None, ""
+
+
+class FollowingTask(Task):
+    """Following (paper Alg. 2): reach the VIP, follow it to the goal, let it clear the goal, arrive."""
+
+    name = "following"
+
+    def __init__(self, goal, config, rng, vip):
+        super().__init__(goal, config, rng, vip)
+        self.route: list[np.ndarray] = []
+        self.delivered = False
+
+    def update(self, world: World) -> np.ndarray | None:
+        p, c, i = world.peds, self.config, self.vip
+        rho = self.vip_distance(world)
+        if p.state[i] == SocialState.REQUESTING_FOLLOWER:
+            p.goal[i] = p.pos[i]
+            if rho <= c.start_distance:
+                p.state[i] = SocialState.GUIDE_TO_GOAL
+                p.speed[i] *= 2.0
+                self.started = True
+                self.route = [self._subgoal_near_goal(world), self.goal.copy()]
+        if p.state[i] == SocialState.GUIDE_TO_GOAL:
+            if np.linalg.norm(p.pos[i] - self.route[0]) < c.vip_goal_radius:
+                self.route.pop(0)
+                if not self.route:
+                    self.delivered = rho <= c.start_distance + c.deliver_margin
+                    p.state[i] = SocialState.CLEARING_GOAL
+                    p.speed[i] /= 2.0
+                    p.goal[i] = world.map.sample_free(self.rng, 1, clearance=float(p.radius[i]))[0]
+            if self.route:
+                # The VIP waits for its follower when the robot falls out of reach
+                # (a 0.22 m/s robot cannot keep up with a VIP at 2 × 0.3 m/s otherwise).
+                waits = c.vip_waits and rho > c.start_distance
+                p.goal[i] = p.pos[i] if waits else self.route[0]
+        if p.state[i] == SocialState.CLEARING_GOAL and rho < c.start_distance:
+            away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
+            return self._extra(world, c.pull_away_gain / max(rho, 0.1) * away)
+        return None
+
+    def _subgoal_near_goal(self, world: World) -> np.ndarray:
+        """A free point 3–5 m from the goal at a random angle (the goal itself if none is found)."""
+        lo, hi = self.config.subgoal_distance
+        r = float(world.peds.radius[self.vip])
+        for _ in range(100):
+            d, a = self.rng.uniform(lo, hi), self.rng.uniform(-math.pi, math.pi)
+            point = self.goal + d * np.array([math.cos(a), math.sin(a)])
+            if world.map.is_free(point, r)[0]:
+                return point
+        return self.goal.copy()
+
+    def flag_and_subgoal(self, world: World) -> tuple[int, np.ndarray]:
+        state = world.peds.state[self.vip]
+        if state == SocialState.CLEARING_GOAL:
+            return 5, self.goal
+        flag = 3 if state == SocialState.REQUESTING_FOLLOWER else 4
+        if self.vip_distance(world) <= self.config.start_distance:
+            return flag, world.robot.position  # wait
+        return flag, world.peds.pos[self.vip].copy()
+
+    def outcome(self, world: World) -> tuple[str | None, str]:
+        if world.peds.state[self.vip] == SocialState.CLEARING_GOAL and not self.delivered:
+            self.vip_lost_events += 1
+            return "vip_lost", "the VIP reached the goal with the robot out of reach"
+        if world.peds.state[self.vip] == SocialState.GUIDE_TO_GOAL and self._lost(world):
+            return "vip_lost", f"VIP farther than {self.config.lost_distance} m from the robot"
+        if self.delivered and self._robot_at_goal(world):
+            return "success", "VIP delivered to the goal, then the robot arrived"
+        return None, ""
+
+
+_TASK_CLASSES = {"navigation": Task, "guiding": GuidingTask, "following": FollowingTask}
+VIP_REQUEST_STATE = {"guiding": SocialState.REQUESTING_GUIDE, "following": SocialState.REQUESTING_FOLLOWER}
+
+
+def make_task(name: str, goal: np.ndarray, config: TaskConfig, rng: np.random.Generator, vip: int | None) -> Task:
+    """The task ``name`` (one of :data:`TASKS`); the VIP tasks need a VIP index."""
+    if name not in _TASK_CLASSES:
+        raise ValueError(f"task {name!r} is unknown; allowed: {list(TASKS)}")
+    if (vip is None) != (name == "navigation"):
+        raise ValueError(f"task {name!r}: a VIP is {'not ' if name == 'navigation' else ''}needed")
+    return _TASK_CLASSES[name](goal, config, rng, vip)
