@@ -39,7 +39,7 @@ class Episode:
         self.task = scenario.build_task()
         self.max_time = max_time
         self.max_steps = math.ceil(max_time / self.world.config.dt - 1e-9)
-        self.perception_range = perception_range or self.world.config.lidar.range_max
+        self.perception_range = self.world.config.lidar.range_max if perception_range is None else perception_range
         self.outcome: str | None = None
         self.reason = ""
         self.flag, self.subgoal = self.task.flag_and_subgoal(self.world)
@@ -104,7 +104,7 @@ class Episode:
             goal=self.task.goal.copy(),
             subgoal=np.array(self.subgoal, dtype=float),
             flag=int(self.flag),
-            lidar_ranges=w.scan(),
+            lidar_ranges=w.scan().copy(),  # the world caches its scan: a planner must not write into it
             lidar_angles=lidar.angles,
             lidar_range_max=lidar.range_max,
             humans=humans,

@@ -235,7 +235,9 @@ def _start_goal(
     for what, xy in (("start", start_arr[:2]), ("goal", goal_arr)):
         if not the_map.is_free(xy, robot_r)[0]:
             raise ValueError(
-                f"scenario parameter {what}={tuple(xy)} is not free space for the robot in map {the_map.name!r}"
+                f"scenario parameter {what}={tuple(xy.tolist())} is not free space for the robot in map "
+                f"{the_map.name!r}; allowed: a point inside the bounds {the_map.bounds} at least {robot_r:g} m "
+                f"from every wall and outside every obstacle"
             )
     return start_arr, goal_arr
 
@@ -335,7 +337,7 @@ def _groups(
     goal: np.ndarray,
     keep_out: KeepOut,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Crowd: gather pedestrians into groups around the first member; some stand and talk."""
+    """Crowd: gather pedestrians into clustered groups; some stand and talk."""
     n = len(pos)
     pos = pos.copy()
     group = np.full(n, -1, dtype=np.int64)
@@ -349,25 +351,38 @@ def _groups(
         i += size
         if size == 1:
             continue
-        centre = pos[members[0]]
-        # Members on a ring around the centre (a standing circle / a walking cluster),
-        # kept where it is free and clear of the others; otherwise they stay where placed.
+        # Members on a ring (a standing circle / a walking cluster) around the first
+        # member for whom it is free and clear of the others and of each other;
+        # where there is no room for it, the members walk alone.
         ring = 0.45 + 0.15 * size
         angles = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(size) / size
-        spots = centre + ring * np.column_stack([np.cos(angles), np.sin(angles)])
+        offsets = ring * np.column_stack([np.cos(angles), np.sin(angles)])
         others = np.setdiff1d(np.arange(n), members)
         rr = BODY_RADIUS[kinds]
-        ok = keep_out.allows(spots, float(rr[members].max()) + 0.05)
-        if ok.all() and len(others):
-            d = np.linalg.norm(spots[:, None] - pos[others][None], axis=-1)
-            ok &= np.all(d >= rr[members][:, None] + rr[others][None] + 0.2, axis=1)
-        if ok.all():
-            pos[members] = spots
+        clustered = False
+        for centre in pos[members]:
+            spots = centre + offsets
+            ok = keep_out.allows(spots, float(rr[members].max()) + 0.05)
+            if ok.all() and len(others):
+                d = np.linalg.norm(spots[:, None] - pos[others][None], axis=-1)
+                ok &= np.all(d >= rr[members][:, None] + rr[others][None] + 0.2, axis=1)
+            if ok.all():
+                # Big bodies (forklifts) or many members can be too wide for the ring's spacing.
+                d = np.linalg.norm(spots[:, None] - spots[None], axis=-1) + np.diag(np.full(size, np.inf))
+                ok &= np.all(d >= rr[members][:, None] + rr[members][None] + 0.2, axis=1)
+            if ok.all():
+                pos[members] = spots
+                clustered = True
+                break
+        standing = rng.random() < p.standing_share
+        talk_time = rng.uniform(*p.talk_time) if standing else np.inf
+        if not clustered:
+            continue
         group[members] = g
         g += 1
-        if rng.random() < p.standing_share:
+        if standing:
             state[members] = SocialState.GROUP_TALKING
-            timer[members] = rng.uniform(*p.talk_time)
+            timer[members] = talk_time
             goal[members] = pos[members]
         else:
             state[members] = SocialState.GROUP_WALKING

@@ -96,6 +96,13 @@ class Task:
         self.vip = vip
         self.started = False  # the VIP's task phase began (robot came within start_distance)
         self.vip_lost_events = 0
+        self._spot: np.ndarray | None = None  # where the VIP stands (requesting, or waiting for its follower)
+
+    def _hold_spot(self, world: World) -> None:
+        """Keep a standing VIP on the spot where it began to stand: pushed off it (crowd, walls), it walks back."""
+        if self._spot is None:
+            self._spot = world.peds.pos[self.vip].copy()
+        world.peds.goal[self.vip] = self._spot
 
     def vip_distance(self, world: World) -> float:
         """ρ_vip [m], the robot–VIP centre distance (``nan`` without a VIP)."""
@@ -150,7 +157,7 @@ class GuidingTask(Task):
         p, c, i = world.peds, self.config, self.vip
         rho = self.vip_distance(world)
         if p.state[i] == SocialState.REQUESTING_GUIDE:
-            p.goal[i] = p.pos[i]
+            self._hold_spot(world)
             if rho <= c.start_distance:
                 p.state[i] = SocialState.FOLLOWING_GUIDE
                 self.started = True
@@ -197,7 +204,7 @@ class FollowingTask(Task):
         p, c, i = world.peds, self.config, self.vip
         rho = self.vip_distance(world)
         if p.state[i] == SocialState.REQUESTING_FOLLOWER:
-            p.goal[i] = p.pos[i]
+            self._hold_spot(world)
             if rho <= c.start_distance:
                 p.state[i] = SocialState.GUIDE_TO_GOAL
                 p.speed[i] *= 2.0
@@ -214,8 +221,11 @@ class FollowingTask(Task):
             if self.route:
                 # The VIP waits for its follower when the robot falls out of reach
                 # (a 0.22 m/s robot cannot keep up with a VIP at 2 × 0.3 m/s otherwise).
-                waits = c.vip_waits and rho > c.start_distance
-                p.goal[i] = p.pos[i] if waits else self.route[0]
+                if c.vip_waits and rho > c.start_distance:
+                    self._hold_spot(world)
+                else:
+                    self._spot = None  # walking on; a later wait holds the spot where it begins
+                    p.goal[i] = self.route[0]
         if p.state[i] == SocialState.CLEARING_GOAL and rho < c.start_distance:
             away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
             return self._extra(world, c.pull_away_gain / max(rho, 0.1) * away)

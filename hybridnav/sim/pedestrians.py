@@ -14,7 +14,9 @@ at ``cutoff`` and found with a uniform cell grid, so a step costs O(N).
 After integration every pedestrian is projected out of walls and solid
 circles; a per-step displacement below the body radius guarantees that no
 centre ever crosses a wall, so the projection always pushes back to the
-side it came from: pedestrians never end a step inside a wall or obstacle.
+side it came from; where the passes do not settle (an acute corner) the
+pedestrian stays where it was: pedestrians never end a step inside a wall or
+obstacle.
 """
 
 from __future__ import annotations
@@ -466,14 +468,16 @@ def social_force_step(
         px = ox + vx * dt
         py = oy + vy * dt
         # --- project out of walls and solid circles
-        for _ in range(projection_iterations):
+        settled = False
+        for _ in range(projection_iterations + 1):
             moved = False
             for m in range(segments.shape[0]):
                 qx, qy = segment_closest_point(px, py, segments[m, 0], segments[m, 1], segments[m, 2], segments[m, 3])
                 dx = px - qx
                 dy = py - qy
                 d = np.sqrt(dx * dx + dy * dy)
-                if d < radius[i]:
+                # 1e-12 m slack: a body just placed at contact distance counts as out.
+                if d < radius[i] - 1e-12:
                     if d < 1e-12:
                         # Exactly on the wall: go back to where we came from.
                         px, py = ox, oy
@@ -486,12 +490,17 @@ def social_force_step(
                 dy = py - circles[m, 1]
                 d = np.sqrt(dx * dx + dy * dy)
                 rr = radius[i] + circles[m, 2]
-                if d < rr and d > 1e-12:
+                if d < rr - 1e-12 and d > 1e-12:
                     px = circles[m, 0] + dx / d * rr
                     py = circles[m, 1] + dy / d * rr
                     moved = True
             if not moved:
+                settled = True
                 break
+        if not settled:
+            # The passes push back and forth (an acute corner, a pillar by a
+            # wall) without clearing every obstacle: stay at the last free spot.
+            px, py = ox, oy
         if px != ox + vx * dt or py != oy + vy * dt:
             vx = (px - ox) / dt
             vy = (py - oy) / dt

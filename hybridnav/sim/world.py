@@ -1,9 +1,10 @@
 """The world: a map, a crowd, a robot and its lidar, advanced by :meth:`World.step`.
 
-The world owns one ``numpy.random.Generator`` (for new waypoints and lidar
-noise); with the same initial state and generator seed it replays bit for
-bit. It knows nothing of tasks, rewards or planners: tasks steer their VIP
-through :attr:`Pedestrians.controlled` and the ``extra_acc`` argument of
+The world owns one ``numpy.random.Generator`` (for new waypoints, and a
+jumped-ahead copy of it for lidar noise); with the same initial state and
+generator seed it replays bit for bit, whether or not it is scanned. It
+knows nothing of tasks, rewards or planners: tasks steer their VIP through
+:attr:`Pedestrians.controlled` and the ``extra_acc`` argument of
 :meth:`World.step`.
 """
 
@@ -114,6 +115,10 @@ class World:
         self.robot = Robot(self.config.robot, robot_pose)
         self.peds = pedestrians
         self.rng = rng
+        # Lidar noise draws from its own stream (the world's, jumped ahead), so that
+        # scanning at some steps and not others never changes the crowd's waypoints.
+        bits = rng.bit_generator
+        self._noise_rng = np.random.Generator(bits.jumped()) if hasattr(bits, "jumped") else rng
         self.time = 0.0  # [s]
         self.steps = 0
         self.last_clipped = False
@@ -230,7 +235,7 @@ class World:
                 self.map.segments,
             )
             if lc.noise_std > 0:
-                ranges = np.clip(ranges + self.rng.normal(0.0, lc.noise_std, lc.n_beams), 0.0, lc.range_max)
+                ranges = np.clip(ranges + self._noise_rng.normal(0.0, lc.noise_std, lc.n_beams), 0.0, lc.range_max)
             self._scan, self._scan_step = ranges, self.steps
         return self._scan
 

@@ -1,0 +1,1 @@
+"""Classical baselines the paper's agents are compared against (planners outside hybridnav)."""

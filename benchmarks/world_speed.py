@@ -1,0 +1,432 @@
+"""World speed: hybridnav steps per second (with and without a 360-beam lidar) against pysocialforce.
+
+Usage::
+
+    python benchmarks/world_speed.py [--seconds S] [--sizes 20,100,1000] [--json out.json]
+                                     [--skip-pysocialforce]
+
+For each crowd size the same scenario is built for both simulators:
+pedestrians (adults, desired speed 0.3 m/s, already walking towards a
+random free waypoint) placed collision-free with ``Map.sample_free`` from
+a fixed seed in an open room: 20 × 20 m up to 100 pedestrians, beyond that
+a square room of 10 m² per pedestrian (1000 pedestrians: 100 × 100 m).
+hybridnav's robot starts at the room centre and drives a circle
+(v = 0.2 m/s, w = 0.1 rad/s); robot collisions do not stop the run.
+
+Measured, each for ``S`` seconds after a warm-up (numba JIT): hybridnav
+``world.step(v, w)`` followed by ``world.scan()``; ``world.step`` alone;
+the lidar kernel alone (each the median rate of five equal time slices,
+from the same initial crowd); and pysocialforce 1.1.2 ``step_once`` (step
+width 0.1 s, the room's four walls, no lidar), for ``S`` seconds but at
+least three steps. Everything runs on one core: the kernels are serial.
+
+Every measurement runs in its own ``spawn`` subprocess, so that one
+run's memory (pysocialforce keeps a copy of its state every step) does not
+show in another's peak. The peak resident set is the process's ``VmHWM``:
+``ru_maxrss`` is no good here, as Linux carries the parent's peak over
+into a child across ``fork`` + ``exec``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import multiprocessing
+import os
+import platform
+import resource
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+from hybridnav.sim import maps
+from hybridnav.sim.lidar import cast_rays
+from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialState
+from hybridnav.sim.world import World, WorldConfig
+
+SEED = 2026
+DT = 0.1  # [s] step width of both simulators
+SPEED = 0.3  # [m/s] desired speed of every pedestrian
+ROBOT_CMD = (0.2, 0.1)  # (v [m/s], w [rad/s]): a circle of 2 m radius
+RADIUS = float(BODY_RADIUS[PedType.ADULT])  # [m]
+MIN_CENTRE_DISTANCE = 1.0  # [m] between pedestrians at the start (bodies 0.36 m apart)
+ROBOT_KEEP_OUT = 1.0  # [m] no pedestrian centre this close to the robot's start
+SMALL_ROOM = 20.0  # [m] side of the room up to SMALL_ROOM_MAX pedestrians
+SMALL_ROOM_MAX = 100
+AREA_PER_PED = 10.0  # [m²] beyond SMALL_ROOM_MAX pedestrians
+WARMUP_STEPS = 20
+PSF_MIN_STEPS = 3
+CHUNKS = 5  # hybridnav timings: median of 5 slices
+
+TARGET_SMALL = (20, 10_000.0)  # 20 pedestrians with lidar: steps/s on one core
+TARGET_LARGE = (1000, 500.0, 500.0)  # 1000 pedestrians: steps/s, peak RSS [MB]
+
+
+# ---------------------------------------------------------------- scenario
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A crowd in a room, the same for both simulators."""
+
+    map: maps.Map
+    pos: np.ndarray  # (N, 2) [m]
+    vel: np.ndarray  # (N, 2) [m/s]
+    goal: np.ndarray  # (N, 2) [m]
+    robot_pose: tuple[float, float, float]
+
+
+def room_side(n: int) -> float:
+    """Side [m] of the square room for ``n`` pedestrians."""
+    return SMALL_ROOM if n <= SMALL_ROOM_MAX else math.sqrt(AREA_PER_PED * n)
+
+
+def place_apart(room: maps.Map, rng: np.random.Generator, n: int, keep_out: np.ndarray) -> np.ndarray:
+    """``n`` free points ``(n, 2)``, pairwise at least ``MIN_CENTRE_DISTANCE`` apart, away from ``keep_out``."""
+    placed = np.empty((n, 2))
+    have = 0
+    for _ in range(1000):
+        for c in room.sample_free(rng, max(64, n - have), clearance=RADIUS):
+            if np.hypot(*(c - keep_out)) < ROBOT_KEEP_OUT:
+                continue
+            if have and np.min(np.hypot(*(placed[:have] - c).T)) < MIN_CENTRE_DISTANCE:
+                continue
+            placed[have] = c
+            have += 1
+            if have == n:
+                return placed
+    raise ValueError(f"could not place {n} pedestrians {MIN_CENTRE_DISTANCE} m apart in {room.name}")
+
+
+def make_scenario(n: int) -> Scenario:
+    """The benchmark's scenario for ``n`` pedestrians (deterministic)."""
+    side = room_side(n)
+    room = maps.open_room(side, side)
+    rng = np.random.default_rng(SEED)
+    robot_xy = np.array([side / 2.0, side / 2.0])
+    pos = place_apart(room, rng, n, robot_xy)
+    goal = room.sample_free(rng, n, clearance=RADIUS)
+    heading = goal - pos
+    vel = SPEED * heading / np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-9)
+    return Scenario(room, pos, vel, goal, (float(robot_xy[0]), float(robot_xy[1]), 0.0))
+
+
+# ---------------------------------------------------------------- measuring
+def time_loop(step: Callable[[], object], seconds: float, min_iterations: int = 1, chunks: int = 1) -> dict[str, Any]:
+    """Call ``step`` for ``seconds`` (wall clock) in ``chunks`` equal slices of at least ``min_iterations`` calls.
+
+    Returns, for each clock (``wall``: elapsed time, ``cpu``: this process's
+    CPU time), the median of the slices' rates [1/s] (``wall_per_s``,
+    ``cpu_per_s``) and the slices' rates themselves.
+    """
+    wall_rates, cpu_rates = [], []
+    iterations = 0
+    for _ in range(chunks):
+        n = 0
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        while True:
+            step()
+            n += 1
+            wall = time.perf_counter() - wall0
+            if wall >= seconds / chunks and n >= min_iterations:
+                break
+        cpu = time.process_time() - cpu0
+        wall_rates.append(n / wall)
+        cpu_rates.append(n / cpu if cpu > 0 else math.inf)
+        iterations += n
+    return {
+        "iterations": iterations,
+        "wall_per_s": float(np.median(wall_rates)),
+        "cpu_per_s": float(np.median(cpu_rates)),
+        "chunk_wall_rates": wall_rates,
+        "chunk_cpu_rates": cpu_rates,
+    }
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set of this process [MB] (``VmHWM``; ``ru_maxrss`` where /proc is missing)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    scale = 1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0  # bytes on macOS, KiB on Linux
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / scale
+
+
+def run_isolated(fn: Callable[..., dict[str, Any]], *args: Any) -> dict[str, Any]:
+    """``fn(*args)`` in a fresh ``spawn`` subprocess (its own memory peak)."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(fn, args)
+
+
+# ---------------------------------------------------------------- hybridnav
+def make_world(s: Scenario) -> World:
+    """A hybridnav world of the scenario (a fresh copy of its arrays)."""
+    n = len(s.pos)
+    peds = Pedestrians.create(
+        s.pos, np.full(n, SPEED), np.full(n, PedType.ADULT), np.full(n, SocialState.WALKING), goal=s.goal
+    )
+    peds.vel[:] = s.vel
+    return World(s.map, s.robot_pose, peds, np.random.default_rng(SEED + 1), WorldConfig(dt=DT))
+
+
+def scan_uncached(world: World) -> np.ndarray:
+    """The lidar kernel on the world's current state (``World.scan`` caches one scan per step)."""
+    lc, r = world.config.lidar, world.robot
+    return cast_rays(
+        r.x,
+        r.y,
+        r.theta,
+        math.radians(lc.angle_min_deg),
+        lc.increment,
+        lc.n_beams,
+        lc.range_max,
+        world.peds.pos,
+        world.peds.radius,
+        world.map.circles,
+        world.map.segments,
+    )
+
+
+def world_health(world: World, robot_collisions: int) -> dict[str, Any]:
+    """Sanity checks after a run: pedestrians inside the room, finite, not overlapping."""
+    pos, radius = world.peds.pos, world.peds.radius
+    finite = np.all(np.isfinite(pos), axis=1)
+    xmin, ymin, xmax, ymax = world.map.bounds
+    inside = (pos[:, 0] >= xmin) & (pos[:, 0] <= xmax) & (pos[:, 1] >= ymin) & (pos[:, 1] <= ymax)
+    wall_gap = np.min(
+        np.minimum(np.minimum(pos[:, 0] - xmin, xmax - pos[:, 0]), np.minimum(pos[:, 1] - ymin, ymax - pos[:, 1]))
+        - radius
+    )
+    d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1) - radius[:, None] - radius[None, :]
+    np.fill_diagonal(d, np.inf)
+    return {
+        "steps": world.steps,
+        "escaped": int(np.sum(~inside | ~finite)),
+        "non_finite": int(np.sum(~finite)),
+        "min_wall_gap_m": float(wall_gap),
+        "min_ped_gap_m": float(d.min()) if len(pos) > 1 else math.inf,
+        "robot_collision_steps": robot_collisions,
+    }
+
+
+def bench_hybridnav(n: int, seconds: float) -> dict[str, Any]:
+    """hybridnav rates for ``n`` pedestrians: step + scan, step alone, scan alone; peak RSS."""
+    scenario = make_scenario(n)
+    v, w = ROBOT_CMD
+    world = make_world(scenario)
+    for _ in range(WARMUP_STEPS):  # numba: load or compile the kernels
+        world.step(v, w)
+        world.scan()
+        scan_uncached(world)
+
+    world = make_world(scenario)
+    collisions = 0
+
+    def step_and_scan() -> None:
+        nonlocal collisions
+        if world.step(v, w) is not None:
+            collisions += 1
+        world.scan()
+
+    with_lidar = time_loop(step_and_scan, seconds, chunks=CHUNKS)
+    lidar_world = world
+    world = make_world(scenario)
+    no_lidar = time_loop(lambda: world.step(v, w), seconds, chunks=CHUNKS)
+    scans = time_loop(lambda: scan_uncached(world), seconds, chunks=CHUNKS)
+    peak = peak_rss_mb()  # before the O(N²) health check below
+    return {
+        "room": lidar_world.map.name,
+        "peak_rss_mb": peak,
+        "timings": {"lidar": with_lidar, "no_lidar": no_lidar, "scan": scans},
+        "health_after_lidar_run": world_health(lidar_world, collisions),
+    }
+
+
+# ---------------------------------------------------------------- pysocialforce
+def import_pysocialforce() -> Any:
+    """Import pysocialforce without its side effects (root logger at DEBUG, ./file.log)."""
+    root = logging.getLogger()
+    level, handlers, cwd = root.level, list(root.handlers), os.getcwd()
+    disabled = logging.root.manager.disable
+    with tempfile.TemporaryDirectory() as tmp:
+        os.chdir(tmp)  # its FileHandler creates file.log here
+        logging.disable(logging.INFO)  # it imports matplotlib, which logs at DEBUG
+        try:
+            import pysocialforce
+        finally:
+            logging.disable(disabled)
+            os.chdir(cwd)
+            for h in root.handlers[:]:
+                if h not in handlers:
+                    root.removeHandler(h)
+                    h.close()
+            root.setLevel(level)
+    return pysocialforce
+
+
+def bench_pysocialforce(n: int, seconds: float) -> dict[str, Any]:
+    """pysocialforce steps per second for the scenario of ``n`` pedestrians (no lidar); peak RSS."""
+    psf = import_pysocialforce()
+    s = make_scenario(n)
+    state = np.hstack([s.pos, s.vel, s.goal])  # (x, y, vx, vy, gx, gy)
+    walls = [(x0, x1, y0, y1) for x0, y0, x1, y1 in s.map.segments]
+    with tempfile.TemporaryDirectory() as tmp:
+        # Only top-level values are read (the [scene] table is ignored); top-level keys
+        # merge into the defaults, a table would replace the default table.
+        config = Path(tmp) / "pysocialforce.toml"
+        config.write_text(f"step_width = {DT}\nagent_radius = {RADIUS}\ntau = 0.5\nmax_speed_multiplier = 1.3\n")
+        sim = psf.Simulator(state, groups=None, obstacles=walls, config_file=str(config))
+    if sim.peds.step_width != DT:
+        raise RuntimeError(f"pysocialforce ignored step_width = {DT}: it uses {sim.peds.step_width}")
+    sim.step_once()  # warm-up
+    timing = time_loop(sim.step_once, seconds, PSF_MIN_STEPS)
+    pos = sim.peds.pos()
+    xmin, ymin, xmax, ymax = s.map.bounds
+    inside = (pos[:, 0] >= xmin) & (pos[:, 0] <= xmax) & (pos[:, 1] >= ymin) & (pos[:, 1] <= ymax)
+    return {
+        "peak_rss_mb": peak_rss_mb(),
+        "timings": {"step": timing},
+        "escaped": int(np.sum(~inside)),
+    }
+
+
+# ---------------------------------------------------------------- report
+def rates(result: dict[str, Any], clock: str) -> dict[str, float | None]:
+    """One crowd size's rates [1/s] by the ``clock`` (``"cpu"`` or ``"wall"``)."""
+    hn, psf = result["hybridnav"]["timings"], result.get("pysocialforce")
+    key = f"{clock}_per_s"
+    out: dict[str, float | None] = {name: hn[name][key] for name in ("lidar", "no_lidar", "scan")}
+    out["pysocialforce"] = psf["timings"]["step"][key] if psf else None
+    return out
+
+
+def fmt(x: float | None, digits: int = 0) -> str:
+    return "—" if x is None else f"{x:,.{digits}f}"
+
+
+def table(results: list[dict[str, Any]], clock: str) -> str:
+    """A Markdown table of the results, rates by ``clock``."""
+    head = (
+        "| pedestrians | room | hybridnav steps/s (lidar) | hybridnav steps/s (no lidar) | lidar scans/s "
+        "| pysocialforce steps/s | ratio (lidar / pysocialforce) | hybridnav peak RSS [MB] |"
+    )
+    rows = [head, "|" + "---|" * 8]
+    for r in results:
+        x = rates(r, clock)
+        ratio = f"{x['lidar'] / x['pysocialforce']:,.0f}×" if x["pysocialforce"] else "—"
+        rows.append(
+            f"| {r['pedestrians']} | {r['hybridnav']['room']} | {fmt(x['lidar'])} | {fmt(x['no_lidar'])} "
+            f"| {fmt(x['scan'])} | {fmt(x['pysocialforce'], 1)} | {ratio} | {fmt(r['hybridnav']['peak_rss_mb'])} |"
+        )
+    return "\n".join(rows)
+
+
+def targets(results: list[dict[str, Any]], clock: str) -> list[str]:
+    """The project's speed targets, for the sizes that were measured."""
+    by_n = {r["pedestrians"]: r for r in results}
+    lines = []
+    n, rate = TARGET_SMALL
+    if n in by_n:
+        got = rates(by_n[n], clock)["lidar"]
+        verdict = "met" if got >= rate else "NOT met"
+        lines.append(f"{n} pedestrians + lidar >= {rate:,.0f} steps/s: {got:,.0f} -> {verdict}")
+    n, rate, rss = TARGET_LARGE
+    if n in by_n:
+        x = rates(by_n[n], clock)
+        for label, got in (("with lidar", x["lidar"]), ("without lidar", x["no_lidar"])):
+            verdict = "met" if got >= rate else "NOT met"
+            lines.append(f"{n} pedestrians >= {rate:,.0f} steps/s ({label}): {got:,.0f} -> {verdict}")
+        peak = by_n[n]["hybridnav"]["peak_rss_mb"]
+        lines.append(
+            f"{n} pedestrians peak RSS < {rss:,.0f} MB: {peak:,.0f} MB -> {'met' if peak < rss else 'NOT met'}"
+        )
+    return lines
+
+
+def health_warnings(results: list[dict[str, Any]]) -> list[str]:
+    """Anything odd the runs left behind (escaped or overlapping pedestrians)."""
+    lines = []
+    for r in results:
+        h = r["hybridnav"]["health_after_lidar_run"]
+        if h["escaped"] or h["non_finite"]:
+            lines.append(f"{r['pedestrians']} pedestrians: {h['escaped']} hybridnav pedestrians outside the room")
+        if h["min_ped_gap_m"] < 0.0:
+            lines.append(f"{r['pedestrians']} pedestrians: hybridnav bodies overlap by {-h['min_ped_gap_m']:.3f} m")
+        if h["min_wall_gap_m"] < -1e-9:
+            lines.append(f"{r['pedestrians']} pedestrians: a hybridnav body {-h['min_wall_gap_m']:.3f} m into a wall")
+        psf = r.get("pysocialforce")
+        if psf and psf["escaped"]:
+            lines.append(f"{r['pedestrians']} pedestrians: {psf['escaped']} pysocialforce pedestrians outside the room")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    parser.add_argument("--seconds", type=float, default=5.0, help="time per measurement [s] (default 5)")
+    parser.add_argument("--sizes", default="20,100,1000", help="comma-separated crowd sizes (default 20,100,1000)")
+    parser.add_argument("--json", type=Path, help="write the numbers to this file")
+    parser.add_argument("--skip-pysocialforce", action="store_true", help="measure hybridnav only")
+    parser.add_argument(
+        "--clock",
+        choices=("cpu", "wall"),
+        default="cpu",
+        help="rates in the table per CPU second of the process (default; robust against other load) or per "
+        "wall-clock second; the JSON holds both",
+    )
+    args = parser.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+    if not sizes or min(sizes) < 1 or not args.seconds > 0:
+        parser.error("--sizes must be positive integers and --seconds > 0")
+
+    results = []
+    for n in sizes:
+        print(f"{n} pedestrians: hybridnav ...", file=sys.stderr, flush=True)
+        result: dict[str, Any] = {"pedestrians": n, "hybridnav": run_isolated(bench_hybridnav, n, args.seconds)}
+        if not args.skip_pysocialforce:
+            print(f"{n} pedestrians: pysocialforce ...", file=sys.stderr, flush=True)
+            result["pysocialforce"] = run_isolated(bench_pysocialforce, n, args.seconds)
+        results.append(result)
+
+    print(table(results, args.clock))
+    print(
+        f"\nRates per {args.clock} second, one core (serial kernels), hybridnav: median of {CHUNKS} slices; "
+        "each measurement in its own process; RSS = peak resident set (VmHWM)."
+    )
+    for line in targets(results, args.clock) + health_warnings(results):
+        print(line)
+    if args.json:
+        report = {
+            "date": date.today().isoformat(),
+            "seconds": args.seconds,
+            "machine": {
+                "platform": platform.platform(),
+                "processor": platform.processor(),
+                "cpus": os.cpu_count(),
+                "python": platform.python_version(),
+                "numpy": np.__version__,
+                "numba": numba.__version__,
+            },
+            "scenario": {"seed": SEED, "dt_s": DT, "speed_m_s": SPEED, "robot_cmd": ROBOT_CMD, "radius_m": RADIUS},
+            "results": results,
+            "clock": args.clock,
+            "targets": targets(results, args.clock),
+            "warnings": health_warnings(results),
+        }
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

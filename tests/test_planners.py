@@ -1,0 +1,168 @@
+"""The planner interface: the Protocol, the registry, loading by "module:Class", "x+y" composition."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hybridnav import planners, scenarios
+from hybridnav.episode import Episode
+from hybridnav.planners import (
+    Command,
+    Planner,
+    ReferencePlanner,
+    available_planners,
+    make_planner,
+    register_planner,
+)
+
+
+@pytest.fixture(autouse=True)
+def clean_registry():
+    """Leave the planner registry as the test found it."""
+    saved = dict(planners._REGISTRY)
+    yield
+    planners._REGISTRY.clear()
+    planners._REGISTRY.update(saved)
+
+
+class Plain:
+    """A planner that inherits nothing: it only has reset and act."""
+
+    def __init__(self, speed: float = 0.1):
+        self.speed = speed
+        self.info = None
+
+    def reset(self, info) -> None:
+        self.info = info
+
+    def act(self, obs) -> Command:
+        return Command(self.speed, 0.0)
+
+
+class NoAct:
+    def reset(self, info) -> None:
+        pass
+
+
+class Wrapper:
+    """A dummy global planner: hands everything to its local planner."""
+
+    def __init__(self, local, gain: float = 1.0):
+        self.local = local
+        self.gain = gain
+
+    def reset(self, info) -> None:
+        self.local.reset(info)
+
+    def act(self, obs) -> Command:
+        return self.local.act(obs)
+
+
+def test_reference_planner_by_name():
+    p = make_planner("reference")
+    assert isinstance(p, ReferencePlanner)
+    assert isinstance(p, Planner)
+    assert "reference" in available_planners()
+    assert make_planner("reference", turn_gain=2.0).turn_gain == 2.0
+
+
+def test_unknown_name_lists_allowed_names():
+    with pytest.raises(ValueError, match="nope") as err:
+        make_planner("nope")
+    message = str(err.value)
+    assert "allowed" in message
+    for name in available_planners():
+        assert repr(name) in message
+    assert "package.module:ClassName" in message
+
+
+def test_load_by_module_and_class():
+    assert isinstance(make_planner("hybridnav.planners:ReferencePlanner"), ReferencePlanner)
+    p = make_planner(f"{__name__}:Plain", speed=0.2)
+    assert isinstance(p, Plain) and p.speed == 0.2
+
+
+@pytest.mark.parametrize("name", ["hybridnav.no_such_module:X", "hybridnav.planners:NoSuchClass"])
+def test_bad_module_or_class_is_a_value_error(name):
+    with pytest.raises(ValueError, match="cannot load"):
+        make_planner(name)
+
+
+def test_register_and_overwrite_protection():
+    register_planner("plain-test", Plain)
+    assert "plain-test" in available_planners()
+    assert isinstance(make_planner("plain-test"), Plain)
+    assert make_planner("plain-test", speed=0.05).speed == 0.05
+    with pytest.raises(ValueError, match="already registered"):
+        register_planner("plain-test", ReferencePlanner)
+    with pytest.raises(ValueError, match="already registered"):
+        register_planner("reference", Plain)
+    assert isinstance(make_planner("plain-test"), Plain)  # unchanged
+    register_planner("plain-test", ReferencePlanner, overwrite=True)
+    assert isinstance(make_planner("plain-test"), ReferencePlanner)
+
+
+def test_registry_is_restored_between_tests():
+    # clean_registry removed what the previous test registered
+    assert "plain-test" not in available_planners()
+
+
+def test_class_without_act_is_rejected():
+    register_planner("no-act", NoAct)
+    with pytest.raises(ValueError, match=r"reset.*act"):
+        make_planner("no-act")
+    with pytest.raises(ValueError, match=r"reset.*act"):
+        make_planner(f"{__name__}:NoAct")
+
+
+def test_protocol_needs_no_inheritance():
+    assert isinstance(Plain(), Planner)
+    assert not isinstance(NoAct(), Planner)
+    assert not issubclass(Plain, ReferencePlanner)
+
+
+def test_composition_calls_the_plus_factory_with_local():
+    calls = []
+
+    def wrap_factory(local, **kwargs):
+        calls.append((local, kwargs))
+        return Wrapper(local, **kwargs)
+
+    register_planner("wrap+", wrap_factory)
+    p = make_planner("wrap+reference", gain=3.0)
+    assert isinstance(p, Wrapper) and p.gain == 3.0
+    assert len(calls) == 1
+    local, kwargs = calls[0]
+    assert isinstance(local, ReferencePlanner) and p.local is local
+    assert kwargs == {"gain": 3.0}
+    # nested and module-path locals
+    register_planner("plain-test", Plain)
+    assert isinstance(make_planner("wrap+plain-test").local, Plain)
+    inner = make_planner("wrap+wrap+reference")
+    assert isinstance(inner.local, Wrapper) and isinstance(inner.local.local, ReferencePlanner)
+
+
+def test_composition_with_unknown_parts():
+    with pytest.raises(ValueError, match="nope\\+"):
+        make_planner("nope+reference")
+    register_planner("wrap+", lambda local: Wrapper(local))
+    with pytest.raises(ValueError, match="nope"):
+        make_planner("wrap+nope")
+
+
+def test_reference_planner_heads_for_the_subgoal():
+    sc = scenarios.make("random", seed=4, n_pedestrians=0)
+    ep = Episode(sc)
+    p = make_planner("reference")
+    p.reset(ep.info)
+    cmd = p.act(ep.observe())
+    assert isinstance(cmd, Command)
+    assert math.isfinite(cmd.v) and math.isfinite(cmd.w)
+    x, y, theta = ep.world.robot.pose
+    error = math.atan2(sc.goal[1] - y, sc.goal[0] - x) - theta
+    error = (error + math.pi) % (2 * math.pi) - math.pi
+    assert np.sign(cmd.w) == np.sign(error)  # turns towards the goal
+    assert 0.0 <= cmd.v <= ep.info.robot.v_max
