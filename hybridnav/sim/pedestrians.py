@@ -122,10 +122,12 @@ class SocialForceConfig:
     wall_range: float = 0.2  # [m] decay length of wall repulsion
     robot_factor: float = 16.0 / 7.0  # [-] robot repulsion relative to a pedestrian's
     group_strength: float = 1.0  # [m/s²] pull towards the group centroid
-    group_spacing: float = 0.5  # [m] per member beyond the first, slack before the pull acts
+    group_spacing: float = 0.5  # [m] per member beyond the first, slack before the pull acts (walking groups)
     arrival_radius: float = 0.5  # [m] inside it the desired speed falls linearly to zero
-    goal_radius: float = 0.3  # [m] a waypoint counts as reached inside it
+    goal_radius: float = 0.3  # [m] a waypoint counts as reached inside it (groups: plus group_spacing × size)
     v_max_factor: float = 1.3  # [-] speed cap relative to the desired speed
+    min_speed_cap: float = 0.1  # [m/s] desired speed below which the cap no longer shrinks (pushed bystanders)
+    stuck_time: float = 5.0  # [s] a walker slower than 20 % of its speed this long gets a new waypoint
     cutoff: float = 3.0  # [m] centre distance beyond which interactions are ignored
     projection_iterations: int = 3  # [-] wall/obstacle push-out passes per step
 
@@ -311,15 +313,17 @@ def social_force_step(
     group_strength,
     group_spacing,
     arrival_radius,
-    goal_radius,
+    reach,
     v_max_factor,
+    min_speed_cap,
     cutoff,
     projection_iterations,
     arrived,
 ):
     """Advance the crowd by ``dt`` in place; sets ``arrived[i]`` for waypoints reached.
 
-    ``robot`` is ``(x, y, vx, vy)``; ``extra_acc`` ``(N, 2)`` is added to each
+    ``robot`` is ``(x, y, vx, vy)``; ``reach`` ``(N,)`` [m] is the radius within
+    which each waypoint counts as reached; ``extra_acc`` ``(N, 2)`` is added to each
     pedestrian's acceleration (tasks use it for their VIP forces). Returns the
     number of pedestrians that reached their waypoint.
     """
@@ -459,7 +463,7 @@ def social_force_step(
         sp = np.sqrt(vx * vx + vy * vy)
         # Speed cap: v_max_factor × desired speed, and a displacement below
         # 0.9 body radius per step (which keeps centres from crossing walls).
-        cap = min(v_max_factor * max(speed[i], 0.5), 0.9 * radius[i] / dt)
+        cap = min(v_max_factor * max(speed[i], min_speed_cap), 0.9 * radius[i] / dt)
         if sp > cap:
             vx *= cap / sp
             vy *= cap / sp
@@ -510,7 +514,7 @@ def social_force_step(
         vel[i, 1] = vy
         gx = goal[i, 0] - px
         gy = goal[i, 1] - py
-        arrived[i] = gx * gx + gy * gy < goal_radius * goal_radius
+        arrived[i] = gx * gx + gy * gy < reach[i] * reach[i]
         if arrived[i]:
             n_arrived += 1
     return n_arrived

@@ -131,6 +131,13 @@ class World:
         )
         self._cos_half_fov = math.cos(math.radians(sf.fov_deg / 2.0))
         self._arrived = np.zeros(len(pedestrians), dtype=np.bool_)
+        self._stuck = np.zeros(len(pedestrians))  # [s] how long each walker has been (nearly) still
+        # Body radii are fixed for a world's life (kinds do not change); groups too.
+        self._radius = pedestrians.radius
+        grouped = pedestrians.group >= 0
+        sizes = np.bincount(pedestrians.group[grouped], minlength=pedestrians.n_groups)
+        self._reach = np.full(len(pedestrians), sf.goal_radius)
+        self._reach[grouped] += sf.group_spacing * sizes[pedestrians.group[grouped]]
         self._no_force = np.zeros((len(pedestrians), 2))
         self._scan: np.ndarray | None = None
         self._scan_step = -1
@@ -155,13 +162,14 @@ class World:
         p, sf, r = self.peds, self.config.social_force, self.robot
         if len(p) == 0:
             return
+        walking = ~p.controlled & ~np.isin(p.state, _STANDING)
         n_arrived = social_force_step(
             p.pos,
             p.vel,
             p.goal,
             p.speed,
-            p.radius,
-            p.group,
+            self._radius,
+            np.where(walking, p.group, -1),  # cohesion is for walking together; talkers hold their spots
             p.n_groups,
             extra_acc,
             np.array([r.x, r.y, r.v * math.cos(r.theta), r.v * math.sin(r.theta)]),
@@ -183,14 +191,21 @@ class World:
             sf.group_strength,
             sf.group_spacing,
             sf.arrival_radius,
-            sf.goal_radius,
+            self._reach,
             sf.v_max_factor,
+            sf.min_speed_cap,
             sf.cutoff,
             sf.projection_iterations,
             self._arrived,
         )
-        if n_arrived:
-            self._new_waypoints(self._arrived & ~p.controlled & ~np.isin(p.state, _STANDING))
+        # Walkers that stay nearly still (blocked by a wall between them and their
+        # waypoint, or deadlocked with another walker) give up and pick a new waypoint.
+        slow = np.einsum("ij,ij->i", p.vel, p.vel) < (0.2 * p.speed) ** 2
+        self._stuck = np.where(slow & walking, self._stuck + dt, 0.0)
+        stuck = self._stuck > sf.stuck_time
+        if n_arrived or stuck.any():
+            self._new_waypoints(walking & (self._arrived | stuck))
+            self._stuck[stuck] = 0.0
         finite = np.isfinite(p.timer) & ~p.controlled
         if finite.any():
             p.timer[finite] -= dt

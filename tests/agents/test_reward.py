@@ -1,0 +1,313 @@
+"""Tests for hybridnav.agents.reward: each term in isolation, the task conditions, and terms summing to the total."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hybridnav import scenarios
+from hybridnav.agents.reward import TERMS, Reward, RewardConfig
+from hybridnav.episode import Episode
+from hybridnav.sim.pedestrians import PedType, SocialState
+
+STEP = 0.22 * 0.1  # [m] one forward step at full speed
+FIRST = 0.018 * math.exp(1 - 1 / 1800)  # positive progress at step 1 of 1800
+
+
+def navigation(start=(5.0, 5.0, 0.0), goal=(15.0, 5.0), n: int = 0, task: str = "navigation") -> Episode:
+    return Episode(scenarios.make("random", seed=0, n_pedestrians=n, task=task, start=start, goal=goal))
+
+
+def started(episode: Episode, config: RewardConfig | None = None) -> Reward:
+    reward = Reward(config)
+    reward.reset(episode)
+    return reward
+
+
+def check_sum(total: float, terms: dict[str, float]) -> None:
+    assert tuple(terms) == TERMS
+    assert total == sum(terms.values())
+
+
+def only(terms: dict[str, float], **nonzero: float) -> None:
+    """The named terms have these values, the others are zero."""
+    for name in TERMS:
+        assert terms[name] == pytest.approx(nonzero.get(name, 0.0), abs=1e-12), name
+
+
+def away_from_the_robot(episode: Episode) -> None:
+    """Park every pedestrian far from the robot, at rest."""
+    p = episode.world.peds
+    p.pos[:] = (18.0, 18.0) + np.arange(len(p))[:, None] * np.array([-1.2, 0.0])
+    p.vel[:] = 0.0
+    p.goal[:] = p.pos
+
+
+def place(episode: Episode, robot_xy, flag: int, subgoal, vip_xy=None) -> None:
+    """Put the robot (and the VIP) somewhere and set the task's flag and subgoal, without stepping."""
+    world = episode.world
+    world.robot.x, world.robot.y = robot_xy
+    if vip_xy is not None:
+        world.peds.pos[episode.task.vip] = vip_xy
+    episode.flag, episode.subgoal = flag, np.array(subgoal, dtype=float)
+
+
+# ------------------------------------------------------------------ progress
+def test_approaching_the_goal():
+    episode = navigation()
+    reward = started(episode)
+    assert reward.initial_distance == pytest.approx(10.0)
+    episode.step(0.22, 0.0)
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    only(terms, progress=FIRST)
+
+
+def test_standing_still_and_turning_on_the_spot_are_unchanged():
+    episode = navigation()
+    reward = started(episode)
+    for v, w in ((0.0, 0.0), (0.0, 1.0)):
+        episode.step(v, w)
+        total, terms = reward(episode)
+        check_sum(total, terms)
+        only(terms, progress=-0.03)
+
+
+def test_moving_away():
+    episode = navigation(start=(5.0, 5.0, math.pi))
+    reward = started(episode)
+    episode.step(0.22, 0.0)
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    only(terms, progress=-0.014)
+    code = started(episode, RewardConfig(progress_away=-0.05 * math.e))
+    episode.step(0.22, 0.0)
+    assert code(episode)[1]["progress"] == pytest.approx(-0.05 * math.e)
+
+
+def test_progress_decays_with_time():
+    episode = navigation()
+    reward = started(episode)
+    episode.world.steps = 899  # the next step is step 900 of 1800: t = 0.5
+    episode.step(0.22, 0.0)
+    assert reward(episode)[1]["progress"] == pytest.approx(0.018 * math.exp(0.5))
+
+
+def test_a_subgoal_switch_causes_no_spike():
+    episode = navigation(n=1, task="guiding")
+    away_from_the_robot(episode)
+    reward = started(episode)
+    # The subgoal jumps from the VIP (far) to the goal while the robot stands still: unchanged.
+    place(episode, (5.0, 5.0), 2, (5.0, 15.0), vip_xy=(6.0, 5.0))
+    assert reward(episode)[1]["progress"] == pytest.approx(-0.03)
+    # A subgoal that walks towards a standing robot is no progress of the robot either.
+    place(episode, (5.0, 5.0), 1, (8.0, 5.0), vip_xy=(8.0, 5.0))
+    reward(episode)
+    place(episode, (5.0, 5.0), 1, (7.5, 5.0), vip_xy=(7.5, 5.0))
+    assert reward(episode)[1]["progress"] == pytest.approx(-0.03)
+
+
+# ------------------------------------------------------------------ task conditions
+GUIDING_CASES = [
+    # flag, VIP position (robot moves from (5, 5) to (5 + STEP, 5) towards the subgoal), positive?
+    (1, (10.0, 5.0), True),  # approaching the VIP, ρ = 5 ≥ 3
+    (1, (7.5, 5.0), False),  # ρ = 2.5 < 3: too close for a reward
+    (2, (2.0, 5.0), True),  # leading, the VIP 3 m behind: ρ ≤ 4
+    (2, (0.8, 5.0), False),  # the VIP 4.2 m behind: ρ > 4
+]
+
+
+@pytest.mark.parametrize(("flag", "vip_xy", "positive"), GUIDING_CASES)
+def test_guiding_conditions(flag, vip_xy, positive):
+    episode = navigation(n=1, task="guiding")
+    away_from_the_robot(episode)
+    subgoal = vip_xy if flag == 1 else (15.0, 5.0)
+    place(episode, (5.0, 5.0), flag, subgoal, vip_xy)
+    reward = started(episode)
+    place(episode, (5.0 + STEP, 5.0), flag, subgoal, vip_xy)
+    episode.world.steps = 1
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    assert terms["progress"] == pytest.approx(FIRST if positive else -0.014)
+
+
+FOLLOWING_CASES = [
+    (3, (10.0, 5.0), (10.0, 5.0), True),  # approaching the requesting VIP, ρ ≥ 4
+    (4, (10.0, 5.0), (10.0, 5.0), True),  # following it, ρ ≥ 4
+    (5, (15.0, 5.0), (12.0, 5.0), True),  # it clears the goal, robot stays 4 m or more behind it
+    (5, (15.0, 5.0), (8.0, 5.0), False),  # ... but not closer: ρ = 3 < 4
+]
+
+
+@pytest.mark.parametrize(("flag", "subgoal", "vip_xy", "positive"), FOLLOWING_CASES)
+def test_following_conditions(flag, subgoal, vip_xy, positive):
+    episode = navigation(n=1, task="following")
+    away_from_the_robot(episode)
+    place(episode, (5.0, 5.0), flag, subgoal, vip_xy)
+    reward = started(episode)
+    place(episode, (5.0 + STEP, 5.0), flag, subgoal, vip_xy)
+    episode.world.steps = 1
+    assert reward(episode)[1]["progress"] == pytest.approx(FIRST if positive else -0.014)
+
+
+@pytest.mark.parametrize("flag", [3, 4])
+def test_waiting_for_the_vip_is_neither_rewarded_nor_punished(flag):
+    episode = navigation(n=1, task="following")
+    away_from_the_robot(episode)
+    place(episode, (5.0, 5.0), flag, (5.0, 5.0), vip_xy=(8.0, 5.0))
+    reward = started(episode)
+    place(episode, (5.0 + STEP, 5.0), flag, (5.0 + STEP, 5.0), vip_xy=(8.0, 5.0))
+    assert reward(episode)[1]["progress"] == 0.0
+    assert started(episode, RewardConfig(wait_progress=-0.01))(episode)[1]["progress"] == -0.01
+
+
+def test_the_task_conditions_in_a_real_guiding_episode():
+    """Driving at the requesting VIP: positive progress while ρ ≥ 3 (flag 1)."""
+    episode = navigation(start=(5.0, 5.0, 0.0), goal=(5.0, 15.0), n=1, task="guiding")
+    away_from_the_robot(episode)
+    vip = episode.task.vip
+    episode.world.peds.pos[vip] = episode.world.peds.goal[vip] = (12.0, 5.0)
+    episode.flag, episode.subgoal = episode.task.flag_and_subgoal(episode.world)
+    assert episode.flag == 1
+    reward = started(episode)
+    episode.step(0.22, 0.0)
+    assert episode.flag == 1
+    assert reward(episode)[1]["progress"] == pytest.approx(FIRST)
+
+
+# ------------------------------------------------------------------ safety zones
+SAFETY_CASES = [
+    # kind, state, centre distance, intrudes?
+    (PedType.ADULT, SocialState.WALKING, 0.8, True),  # 1.0 × 1.1
+    (PedType.ADULT, SocialState.TALKING, 0.8, False),  # 1.0 × 0.6
+    (PedType.CHILD, SocialState.RUNNING, 1.5, True),  # 1.2 × 1.4
+    (PedType.ELDER, SocialState.REQUESTING_GUIDE, 0.7, True),  # 1.5 × 0.5
+    (PedType.ELDER, SocialState.REQUESTING_GUIDE, 0.8, False),
+    (PedType.ADULT, SocialState.FOLLOWING_GUIDE, 1.9, True),  # 1.0 × 2.0
+    (PedType.FORKLIFT, SocialState.DRIVING, 2.4, True),  # 1.8 × 1.4
+    (PedType.SERVICEROBOT, SocialState.DRIVING, 2.4, False),  # 1.6 × 1.4
+]
+
+
+def one_agent(kind, state, distance) -> Episode:
+    episode = navigation(n=1)
+    p = episode.world.peds
+    p.kind[0], p.state[0] = kind, state
+    p.pos[0] = (5.0, 5.0 + distance)
+    p.vel[0] = 0.0
+    return episode
+
+
+@pytest.mark.parametrize(("kind", "state", "distance", "intrudes"), SAFETY_CASES)
+def test_safety_zone_by_type_and_state(kind, state, distance, intrudes):
+    episode = one_agent(kind, state, distance)
+    d_safe = episode.world.peds.safety_distance[0]
+    reward = started(episode)
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    expected = -0.08 * math.exp(1 - distance / d_safe) if intrudes else 0.0
+    assert terms["safety"] == pytest.approx(expected)
+    assert terms["progress"] == pytest.approx(-0.03) and terms["goal"] == terms["collision"] == 0.0
+
+
+def test_robots_can_be_left_out_of_the_safety_term():
+    episode = one_agent(PedType.FORKLIFT, SocialState.DRIVING, 2.0)
+    assert started(episode)(episode)[1]["safety"] < 0
+    assert started(episode, RewardConfig(safety_includes_robots=False))(episode)[1]["safety"] == 0.0
+
+
+def test_the_authors_code_form_of_the_safety_term():
+    episode = one_agent(PedType.CHILD, SocialState.WALKING, 1.0)
+    episode.world.robot.v = 0.2
+    config = RewardConfig(safety_weight=0.0, safety_weight_per_metre=0.07, safety_speed_weight=0.2)
+    d_safe = 1.2 * 1.1
+    expected = -(0.07 * d_safe * math.exp(1 - 1.0 / d_safe) + 0.2 * 0.2)
+    assert started(episode, config)(episode)[1]["safety"] == pytest.approx(expected)
+
+
+def test_every_intruded_agent_counts():
+    episode = navigation(n=3)
+    p = episode.world.peds
+    p.kind[:], p.state[:] = PedType.ADULT, SocialState.WALKING
+    p.pos[:] = [(5.0, 5.8), (5.0, 4.0), (4.0, 5.0)]
+    p.vel[:] = 0.0
+    expected = -0.08 * sum(math.exp(1 - d / 1.1) for d in (0.8, 1.0, 1.0))
+    assert started(episode)(episode)[1]["safety"] == pytest.approx(expected)
+
+
+# ------------------------------------------------------------------ episode ends and near obstacles
+def test_too_close_to_a_wall():
+    episode = navigation(start=(0.4, 5.0, math.pi / 2), goal=(10.0, 15.0))
+    reward = started(episode)
+    episode.step(0.0, 0.0)
+    assert episode.world.scan().min() == pytest.approx(0.4)
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    only(terms, too_close=-0.15, progress=-0.03)
+
+
+def test_collision():
+    episode = navigation(n=1)
+    p = episode.world.peds
+    p.kind[0], p.state[0] = PedType.ADULT, SocialState.WALKING
+    p.pos[0] = p.goal[0] = (5.3, 5.0)  # overlapping the robot
+    p.vel[0] = 0.0
+    reward = started(episode)
+    episode.step(0.22, 0.0)
+    assert episode.outcome == "collision"
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    assert terms["collision"] == -4.0 and terms["goal"] == 0.0
+    assert terms["too_close"] == -0.15 and terms["safety"] < 0
+
+
+def test_goal():
+    episode = navigation(goal=(5.52, 5.0))
+    reward = started(episode)
+    episode.step(0.22, 0.0)
+    assert episode.outcome == "success"
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    only(terms, goal=2.0, progress=FIRST)
+
+
+def test_no_goal_reward_without_success():
+    episode = navigation(goal=(5.52, 5.0))
+    reward = started(episode, RewardConfig(goal=5.0))
+    episode.step(0.0, 0.0)
+    assert episode.outcome is None and reward(episode)[1]["goal"] == 0.0
+
+
+# ------------------------------------------------------------------ whole episodes, config
+@pytest.mark.parametrize("task", ["navigation", "guiding", "following"])
+def test_terms_sum_to_the_total_over_an_episode(task):
+    episode = Episode(scenarios.make("crowd", seed=2, n_pedestrians=20, task=task), max_time=30.0)
+    reward = started(episode)
+    rng = np.random.default_rng(0)
+    while not episode.done:
+        episode.step(rng.choice([0.0, 0.22]), rng.choice([-1.0, 0.0, 1.0]))
+        total, terms = reward(episode)
+        check_sum(total, terms)
+        assert math.isfinite(total)
+        assert terms["goal"] in (0.0, 2.0) and terms["collision"] in (0.0, -4.0)
+
+
+def test_reward_before_reset_is_an_error():
+    with pytest.raises(RuntimeError, match="reset"):
+        Reward()(navigation())
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("goal", -1.0), ("collision", 4.0), ("too_close_factor", 0.0), ("safety_weight", -0.08), ("progress", math.nan)],
+)
+def test_config_is_validated_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=f"RewardConfig.{field}"):
+        RewardConfig(**{field: value})
+
+
+def test_config_is_frozen():
+    with pytest.raises(AttributeError):
+        RewardConfig().goal = 3.0  # type: ignore[misc]
