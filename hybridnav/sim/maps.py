@@ -10,6 +10,7 @@ Built-in maps are made by name with :func:`get`; any ROS ``map_server`` map
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -186,12 +187,15 @@ MAPS: dict[str, Callable[[], Map]] = {"open": open_room, "station": station}
 
 
 def get(name: str | Path | Map) -> Map:
-    """A built-in map by name (``"open"``, ``"station"``), a ROS map by ``.yaml`` path, or a :class:`Map`."""
+    """A built-in map by name (``"open"``, ``"open WxH"``, ``"station"``), a ROS ``.yaml`` path, or a :class:`Map`."""
     if isinstance(name, Map):
         return name
     text = str(name)
     if text in MAPS:
         return MAPS[text]()
+    sized = re.fullmatch(r"open ([0-9.]+)x([0-9.]+)", text)
+    if sized:  # the name an open_room(width, height) carries
+        return open_room(float(sized[1]), float(sized[2]))
     if text.endswith((".yaml", ".yml")):
         from hybridnav.sim.rosmap import load_ros_map
 

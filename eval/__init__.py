@@ -1,0 +1,1 @@
+"""The benchmark protocol: matrix runner, results store, metrics, statistics, plots and report."""

@@ -1,0 +1,314 @@
+"""Benchmark figures from the results store (paper Fig. 3 and Fig. 4); nothing here runs the world.
+
+:func:`make_figures` takes the stored episode rows, a ``trajectory(key)``
+callable and the run's metadata and writes PNGs:
+
+* ``traj_<cell>.png`` (Fig. 3, upper row): per fixed (qualitative) cell, the
+  trajectories of all planners in one axes over the map, dots every 1 s, a
+  cross where a robot collided; the pedestrians' paths (with their start and
+  end times [s]) are those of the first planner's episode (they react to
+  the robot, so each planner's differ).
+* ``outcomes.png`` (Fig. 3a): stacked outcome rates per planner and cell.
+* ``efficiency.png`` (Fig. 3b, c): distance travelled and time to goal of the
+  successful episodes, means with bootstrap 95 % intervals.
+* ``vip_<cell>.png`` (Fig. 4): per guiding/following cell, one example
+  episode per planner (the lowest episode index all planners ran, so the
+  same scenario): robot and VIP paths, their distance over time (4 m reach;
+  guiding's 3.1 m keep distance, following's 4.5 m band) and their speeds
+  over time (|Δposition| / Δt), the task start marked.
+
+Figures are ``matplotlib.figure.Figure`` objects with an Agg canvas: no
+global backend is selected.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+from eval.metrics import VIP_BAND, task_phase
+from eval.stats import group_rows, summarize
+from hybridnav.sim import maps
+from hybridnav.sim.render import draw_map
+from hybridnav.tasks import TaskConfig
+
+__all__ = ["OUTCOME_COLORS", "make_figures", "planner_colors"]
+
+log = logging.getLogger(__name__)
+
+Row = Mapping[str, Any]
+TrajectoryFn = Callable[[str], Mapping[str, np.ndarray]]
+
+OUTCOME_COLORS = {
+    "success": "tab:green",
+    "collision": "tab:red",
+    "timeout": "tab:orange",
+    "vip_lost": "tab:purple",
+    "error": "0.4",
+}
+_PLOTTED_OUTCOMES = ("success", "collision", "timeout", "vip_lost")
+_MARK_EVERY = 1.0  # [s] time marks along the robot's path (the paper: every 100 ms)
+_DPI = 110
+_CONFIG = TaskConfig()
+
+
+def planner_colors(planners: Sequence[str]) -> dict[str, str]:
+    """A fixed colour per planner (tab10, in the given order)."""
+    return {p: f"C{i % 10}" for i, p in enumerate(planners)}
+
+
+def make_figures(
+    rows: Sequence[Row], trajectory: TrajectoryFn, meta: Mapping[str, Any], out_dir: str | Path
+) -> list[Path]:
+    """Write every figure the rows allow into ``out_dir``; returns the PNG paths written.
+
+    A figure whose data is absent (no fixed cell, no VIP cell, no successful
+    episode, a trajectory that cannot be read) is skipped, not an error.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = list(rows)
+    colors = planner_colors(list(dict.fromkeys(r["planner"] for r in rows)))
+    title = str(meta.get("protocol", {}).get("name", "")) if isinstance(meta.get("protocol"), Mapping) else ""
+    paths: list[Path] = []
+    fixed = [r for r in rows if r.get("fixed")]
+    for cell, group in group_rows(fixed, ("cell",)).items():
+        paths += _save(_trajectories_figure(cell[0], group, trajectory, colors), out / f"traj_{_slug(cell[0])}.png")
+    quantitative = [r for r in rows if not r.get("fixed")] or rows
+    paths += _save(_outcomes_figure(quantitative, title), out / "outcomes.png")
+    paths += _save(_efficiency_figure(quantitative, colors, title), out / "efficiency.png")
+    vip_rows = [r for r in rows if r.get("task") in ("guiding", "following")]
+    for cell, group in group_rows(vip_rows, ("cell",)).items():
+        paths += _save(_vip_figure(cell[0], group, trajectory, colors), out / f"vip_{_slug(cell[0])}.png")
+    return paths
+
+
+# ------------------------------------------------------------------ helpers
+def _slug(text: Any) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", str(text)).strip("_") or "cell"
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure | None, path: Path) -> list[Path]:
+    if fig is None:
+        return []
+    fig.savefig(path)
+    return [path]
+
+
+def _load(trajectory: TrajectoryFn, key: str) -> Mapping[str, np.ndarray] | None:
+    """The stored trajectory of ``key``, ``None`` (logged) when it cannot be read."""
+    try:
+        traj = trajectory(key)
+    except Exception as err:  # a missing trajectory skips one curve, not the report
+        log.warning("no trajectory for %s: %s: %s", key, type(err).__name__, err)
+        return None
+    return traj if traj is not None and len(traj.get("t", ())) else None
+
+
+def _examples(group: Sequence[Row]) -> dict[str, Row]:
+    """One row per planner: the lowest episode index every planner ran (same scenario), else each one's first."""
+    by_planner = group_rows(group, ("planner",))
+    episodes = [{r.get("episode") for r in g} for g in by_planner.values()]
+    shared = sorted(set.intersection(*episodes), key=_episode_order) if episodes else []
+    out = {}
+    for (planner,), g in by_planner.items():
+        pick = [r for r in g if shared and r.get("episode") == shared[0]]
+        out[planner] = (pick or sorted(g, key=lambda r: _episode_order(r.get("episode"))))[0]
+    return out
+
+
+def _episode_order(episode: Any) -> tuple[int, float, str]:
+    """Episodes sort numerically, anything else after them by its text."""
+    try:
+        return 0, float(episode), ""
+    except (TypeError, ValueError):
+        return 1, 0.0, str(episode)
+
+
+def _map(name: Any) -> maps.Map:
+    """``maps.get(name)``, also for an open room's own name ``"open WxH"`` (which ``maps.get`` does not take)."""
+    room = re.fullmatch(r"open ([0-9.]+)x([0-9.]+)", str(name))
+    return maps.open_room(float(room[1]), float(room[2])) if room else maps.get(name)
+
+
+def _draw_map(ax: Axes, name: Any) -> None:
+    try:
+        draw_map(ax, _map(name), show_grid=True)
+    except Exception as err:  # a map that cannot be loaded leaves the paths on a blank axes
+        log.warning("map %r not drawn: %s", name, err)
+        ax.set_aspect("equal")
+
+
+def _speed(xy: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Speed [m/s] at each row from the positions (0 at row 0)."""
+    dt = np.diff(t)
+    v = np.hypot(*np.diff(xy, axis=0).T) / np.where(dt > 0, dt, np.nan)
+    return np.concatenate([[0.0], v])
+
+
+def _grouped_positions(cells: Sequence[Any], planners: Sequence[str]) -> tuple[dict[tuple, float], float]:
+    width = 0.8 / max(len(planners), 1)
+    pos = {
+        (c, p): i + (j - (len(planners) - 1) / 2) * width for i, c in enumerate(cells) for j, p in enumerate(planners)
+    }
+    return pos, width
+
+
+def _cell_axis(ax: Axes, cells: Sequence[Any], pos: dict[tuple, float]) -> None:
+    """Planners under their bars, cells under their groups."""
+    ticks = sorted(pos.items(), key=lambda item: item[1])
+    ax.set_xticks([x for _, x in ticks], [p for (_, p), _ in ticks], rotation=90, fontsize=6)
+    cell_axis = ax.secondary_xaxis(location=0)
+    cell_axis.set_xticks(range(len(cells)), [str(c) for c in cells], fontsize=7)
+    cell_axis.tick_params(axis="x", length=0, pad=14 + 4.5 * max((len(p) for (_, p) in pos), default=0))
+    ax.tick_params(axis="y", labelsize=7)
+
+
+# ------------------------------------------------------------------ Fig. 3
+def _trajectories_figure(cell: Any, group: Sequence[Row], trajectory: TrajectoryFn, colors: dict) -> Figure | None:
+    """All planners' trajectories of one fixed cell over its map; pedestrians from the first planner's episode."""
+    examples = {p: (r, _load(trajectory, r["key"])) for p, r in _examples(group).items()}
+    examples = {p: (r, t) for p, (r, t) in examples.items() if t is not None}
+    if not examples:
+        return None
+    fig = _figure(7.0, 6.2)
+    ax = fig.add_subplot()
+    first_row = next(iter(examples.values()))[0]
+    _draw_map(ax, first_row.get("map"))
+    peds_traj = next(iter(examples.values()))[1]
+    peds, t0 = np.asarray(peds_traj["peds"]), np.asarray(peds_traj["t"])
+    for i in range(peds.shape[1]):
+        path = peds[:, i]
+        ax.plot(*path.T, color="0.45", lw=0.6, zorder=3)
+        ax.annotate(f"{t0[0]:.0f}", path[0], fontsize=5, color="0.3", zorder=4)
+        ax.annotate(f"{t0[-1]:.0f}", path[-1], fontsize=5, color="0.3", zorder=4)
+        ax.plot(*path[-1], "o", ms=2, color="0.45", zorder=3)
+    for planner, (row, traj) in examples.items():
+        xy, t = np.asarray(traj["robot"])[:, :2], np.asarray(traj["t"])
+        c = colors[planner]
+        ax.plot(*xy.T, color=c, lw=1.4, zorder=5, label=f"{planner} ({row.get('outcome')}, {t[-1] - t[0]:.1f} s)")
+        marks = np.flatnonzero(np.diff(np.floor((t - t[0]) / _MARK_EVERY + 1e-9), prepend=-1) > 0)
+        ax.plot(*xy[marks].T, "o", ms=2.2, color=c, zorder=6)
+        if row.get("outcome") == "collision":
+            ax.plot(*xy[-1], "x", ms=8, mew=2, color=c, zorder=7)
+    start = np.asarray(peds_traj.get("start", np.asarray(peds_traj["robot"])[0]))[:2]
+    goal = np.asarray(peds_traj["goal"])[:2]
+    ax.plot(*start, "s", ms=8, color="k", mfc="w", zorder=8, label="start")
+    ax.plot(*goal, "*", ms=13, color="gold", mec="k", zorder=8, label="goal")
+    ax.set_title(f"{cell}: trajectories (dots every {_MARK_EVERY:g} s; pedestrians: start/end time [s])", fontsize=9)
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    return fig
+
+
+def _outcomes_figure(rows: Sequence[Row], title: str) -> Figure | None:
+    """Stacked outcome rates per planner (bars) and cell (groups)."""
+    if not rows:
+        return None
+    summary = summarize(rows, by=("planner", "cell"), metrics=())
+    cells = list(dict.fromkeys(s["cell"] for s in summary))
+    planners = list(dict.fromkeys(s["planner"] for s in summary))
+    pos, width = _grouped_positions(cells, planners)
+    fig = _figure(max(6.0, 1.2 * len(cells) * max(len(planners), 1) ** 0.5 + 2), 4.2)
+    ax = fig.add_subplot()
+    for s in summary:
+        x, bottom = pos[(s["cell"], s["planner"])], 0.0
+        for o in _PLOTTED_OUTCOMES:
+            rate = s[f"{o}_rate"]
+            ax.bar(x, rate, width, bottom=bottom, color=OUTCOME_COLORS[o])
+            bottom += rate
+    _cell_axis(ax, cells, pos)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("share of episodes", fontsize=8)
+    handles = [Patch(color=OUTCOME_COLORS[o], label=o) for o in _PLOTTED_OUTCOMES]
+    ax.legend(handles=handles, fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    ax.set_title(f"{title} outcomes per planner and cell".strip(), fontsize=9)
+    return fig
+
+
+def _efficiency_figure(rows: Sequence[Row], colors: dict, title: str) -> Figure | None:
+    """Distance travelled and time to goal of the successful episodes, bootstrap 95 % intervals."""
+    successes = [r for r in rows if r.get("outcome") == "success"]
+    if not successes:
+        return None
+    summary = summarize(successes, by=("planner", "cell"), metrics=("path_length", "time_to_goal"))
+    cells = list(dict.fromkeys(r["cell"] for r in rows))
+    planners = list(dict.fromkeys(r["planner"] for r in rows))
+    pos, width = _grouped_positions(cells, planners)
+    fig = _figure(max(8.0, 1.6 * len(cells) + 3), 3.8)
+    axes = fig.subplots(1, 2)
+    for ax, metric, label in zip(
+        axes, ("path_length", "time_to_goal"), ("distance travelled [m]", "time to goal [s]"), strict=True
+    ):
+        for s in summary:
+            mean = s[metric]
+            err = np.array([[mean - s[f"{metric}_lo"]], [s[f"{metric}_hi"] - mean]])
+            ax.bar(pos[(s["cell"], s["planner"])], mean, width, color=colors[s["planner"]], yerr=err, capsize=2)
+        _cell_axis(ax, cells, pos)
+        ax.set_ylabel(label, fontsize=8)
+    fig.suptitle(f"{title} successful episodes: means, bootstrap 95 % intervals".strip(), fontsize=9)
+    return fig
+
+
+# ------------------------------------------------------------------ Fig. 4
+def _vip_figure(cell: Any, group: Sequence[Row], trajectory: TrajectoryFn, colors: dict) -> Figure | None:
+    """One example episode per planner: robot and VIP paths, distance and speeds over time, task start marked."""
+    examples = {p: (r, _load(trajectory, r["key"])) for p, r in _examples(group).items()}
+    examples = {p: (r, t) for p, (r, t) in examples.items() if t is not None and "vip" in t}
+    if not examples:
+        return None
+    fig = _figure(13.0, 4.2)
+    ax_path, ax_dist, ax_speed = fig.subplots(1, 3, width_ratios=(1.1, 1, 1))
+    _draw_map(ax_path, next(iter(examples.values()))[0].get("map"))
+    for planner, (row, traj) in examples.items():
+        c = colors[planner]
+        t = np.asarray(traj["t"])
+        xy, vip = np.asarray(traj["robot"])[:, :2], np.asarray(traj["vip"])
+        phase = task_phase(traj)
+        ax_path.plot(*xy.T, color=c, lw=1.3, label=f"{planner} ({row.get('outcome')})")
+        ax_path.plot(*vip.T, color=c, lw=1.0, ls="--")
+        ax_path.plot(*vip[0], "o", color=c, mec="k", ms=5)
+        ax_path.plot(*np.asarray(traj["goal"])[:2], "*", ms=12, color="gold", mec="k")
+        ax_dist.plot(t, np.hypot(*(vip - xy).T), color=c, lw=1.1, label=planner)
+        ax_speed.plot(t, _speed(xy, t), color=c, lw=1.0, label=f"{planner} robot")
+        ax_speed.plot(t, _speed(vip, t), color=c, lw=0.8, ls="--", label=f"{planner} VIP")
+        if phase is not None:
+            for ax in (ax_dist, ax_speed):
+                ax.axvline(t[phase.start], color=c, lw=0.8, ls=":")
+            ax_path.plot(*xy[phase.start], "D", color=c, mec="k", ms=5)
+    task = next(iter(examples.values()))[0].get("task")
+    if task == "guiding":
+        ax_dist.axhline(_CONFIG.keep_distance, color="0.3", lw=0.8, ls="-.", label=f"{_CONFIG.keep_distance:g} m keep")
+    ax_dist.axhline(_CONFIG.start_distance, color="k", lw=0.8, ls="--", label=f"{_CONFIG.start_distance:g} m reach")
+    hi = VIP_BAND.get(task, (0.0, _CONFIG.start_distance))[1]
+    if hi != _CONFIG.start_distance:
+        ax_dist.axhline(hi, color="0.3", lw=0.8, ls=":", label=f"{hi:g} m band")
+    ax_path.set_title(f"{cell}: robot (solid), VIP (dashed, ● start), ◆ task start", fontsize=8)
+    ax_dist.set(xlabel="t [s]", ylabel="robot–VIP distance [m]")
+    ax_speed.set(xlabel="t [s]", ylabel="speed [m/s]")
+    ax_dist.set_title("distance over time (dotted: task start)", fontsize=8)
+    ax_speed.set_title("speeds over time (solid robot, dashed VIP)", fontsize=8)
+    for ax in (ax_dist, ax_speed):
+        ax.xaxis.label.set_fontsize(8)
+        ax.yaxis.label.set_fontsize(8)
+        ax.tick_params(labelsize=7)
+        ax.set_ylim(bottom=0)
+    ax_path.legend(fontsize=6, loc="best")
+    ax_dist.legend(fontsize=6, loc="best")
+    ax_speed.legend(fontsize=5, loc="best", ncols=max(1, math.ceil(len(examples) / 4)))
+    return fig

@@ -1,0 +1,172 @@
+"""Aggregates over stored episode rows: rates with Wilson intervals, means with bootstrap intervals, Fisher tests.
+
+Every function works on plain data (counts, arrays, ``list[dict]`` rows from
+the results store); nothing here runs an episode.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from scipy import stats as sps
+
+from hybridnav.tasks import OUTCOMES
+
+__all__ = [
+    "DEFAULT_METRICS",
+    "bootstrap_mean",
+    "fisher_success",
+    "group_rows",
+    "holm",
+    "pairwise_success",
+    "summarize",
+    "wilson",
+]
+
+DEFAULT_METRICS = (
+    "time_to_goal",
+    "path_length",
+    "spl",
+    "min_distance",
+    "intrusion_ratio",
+    "jerk_v",
+    "jerk_w",
+    "frozen_time",
+)
+"""Metric columns :func:`summarize` averages unless told otherwise."""
+
+_Z95 = 1.959963984540054  # standard normal 97.5 % quantile
+
+
+def wilson(successes: int, n: int, z: float = _Z95) -> tuple[float, float]:
+    """Wilson score interval ``(lo, hi)`` for a rate ``successes / n`` (95 % for the default ``z``); nan for n = 0."""
+    if n <= 0:
+        return math.nan, math.nan
+    if not 0 <= successes <= n:
+        raise ValueError(f"wilson: successes must be in [0, n={n}], got {successes}")
+    p = successes / n
+    denominator = 1 + z**2 / n
+    centre = (p + z**2 / (2 * n)) / denominator
+    half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def bootstrap_mean(
+    values: Iterable[float], *, level: float = 0.95, n_boot: int = 2000, seed: int = 0
+) -> tuple[float, float, float]:
+    """``(mean, lo, hi)``: the mean of the finite values and its percentile bootstrap interval.
+
+    NaNs (undefined metrics) are dropped first; ``(nan, nan, nan)`` when none is
+    left, and ``(x, x, x)`` for a single value. The resampling uses its own
+    ``numpy.random.Generator`` seeded with ``seed``, so the interval is
+    reproducible.
+    """
+    x = np.asarray(list(values), dtype=float)
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return math.nan, math.nan, math.nan
+    mean = float(x.mean())
+    if len(x) == 1:
+        return mean, mean, mean
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), size=(n_boot, len(x)))].mean(axis=1)
+    alpha = (1 - level) / 2
+    lo, hi = np.quantile(means, [alpha, 1 - alpha])
+    return mean, float(lo), float(hi)
+
+
+def fisher_success(successes_a: int, n_a: int, successes_b: int, n_b: int) -> tuple[float, float]:
+    """Two-sided Fisher exact test of equal success rates: ``(odds_ratio, p_value)``."""
+    table = [[successes_a, n_a - successes_a], [successes_b, n_b - successes_b]]
+    result = sps.fisher_exact(table, alternative="two-sided")
+    return float(result.statistic), float(result.pvalue)
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Holm–Bonferroni adjusted p-values (monotone, capped at 1), in the input order."""
+    p = np.asarray(p_values, dtype=float)
+    m = len(p)
+    if not m:
+        return []
+    order = np.argsort(p, kind="stable")
+    adjusted = np.minimum(1.0, np.maximum.accumulate(p[order] * (m - np.arange(m))))
+    out = np.empty(m)
+    out[order] = adjusted
+    return out.tolist()
+
+
+def group_rows(rows: Iterable[Mapping[str, Any]], by: Sequence[str]) -> dict[tuple, list[Mapping[str, Any]]]:
+    """Rows grouped by the values of the ``by`` columns, groups in first-seen order."""
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault(tuple(row.get(k) for k in by), []).append(row)
+    return groups
+
+
+def summarize(
+    rows: Iterable[Mapping[str, Any]],
+    by: Sequence[str] = ("planner", "cell"),
+    metrics: Sequence[str] = DEFAULT_METRICS,
+    *,
+    seed: int = 0,
+    n_boot: int = 2000,
+) -> list[dict[str, Any]]:
+    """One dict per group of ``by``: the group's keys, ``n``, outcome rates and metric means.
+
+    For each outcome ``o`` of :data:`hybridnav.tasks.OUTCOMES`: ``o`` (count),
+    ``o_rate``, ``o_lo``, ``o_hi`` (Wilson 95 %). For each metric ``m``:
+    ``m`` (mean of the finite values), ``m_lo``, ``m_hi`` (bootstrap 95 %),
+    ``m_n`` (finite values). A metric missing from a row counts as nan.
+    """
+    out = []
+    for key, group in group_rows(rows, by).items():
+        n = len(group)
+        summary: dict[str, Any] = dict(zip(by, key, strict=True)) | {"n": n}
+        outcomes = [row.get("outcome") for row in group]
+        for o in OUTCOMES:
+            k = outcomes.count(o)
+            lo, hi = wilson(k, n)
+            summary |= {o: k, f"{o}_rate": k / n, f"{o}_lo": lo, f"{o}_hi": hi}
+        for m in metrics:
+            values = np.array([_float(row.get(m)) for row in group])
+            mean, lo, hi = bootstrap_mean(values, seed=seed, n_boot=n_boot)
+            summary |= {m: mean, f"{m}_lo": lo, f"{m}_hi": hi, f"{m}_n": int(np.isfinite(values).sum())}
+        out.append(summary)
+    return out
+
+
+def pairwise_success(rows: Iterable[Mapping[str, Any]], cell: str) -> list[dict[str, Any]]:
+    """Fisher exact tests of success between every pair of planners in ``cell``, with Holm-adjusted p-values.
+
+    Each dict: ``cell``, ``a``, ``b`` (planners, first-seen order),
+    ``success_a``, ``n_a``, ``success_b``, ``n_b``, ``odds_ratio``, ``p``,
+    ``p_holm`` (adjusted over the pairs of this cell).
+    """
+    counts: dict[str, list[int]] = {}
+    for row in rows:
+        if row.get("cell") == cell:
+            c = counts.setdefault(row["planner"], [0, 0])
+            c[0] += row.get("outcome") == "success"
+            c[1] += 1
+    out = []
+    for a, b in itertools.combinations(counts, 2):
+        (sa, na), (sb, nb) = counts[a], counts[b]
+        odds, p = fisher_success(sa, na, sb, nb)
+        out.append(
+            {"cell": cell, "a": a, "b": b, "success_a": sa, "n_a": na, "success_b": sb, "n_b": nb}
+            | {"odds_ratio": odds, "p": p}
+        )
+    for test, adjusted in zip(out, holm([t["p"] for t in out]), strict=True):
+        test["p_holm"] = adjusted
+    return out
+
+
+def _float(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
