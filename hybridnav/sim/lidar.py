@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -55,10 +56,12 @@ class LidarConfig:
             return span / self.n_beams
         return span / (self.n_beams - 1)
 
-    @property
+    @cached_property
     def angles(self) -> np.ndarray:
-        """Beam angles relative to the robot heading [rad], shape ``(n_beams,)``."""
-        return math.radians(self.angle_min_deg) + self.increment * np.arange(self.n_beams)
+        """Beam angles relative to the robot heading [rad], shape ``(n_beams,)`` (read-only)."""
+        angles = math.radians(self.angle_min_deg) + self.increment * np.arange(self.n_beams)
+        angles.flags.writeable = False
+        return angles
 
 
 @njit(cache=True, inline="always")

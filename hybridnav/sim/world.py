@@ -30,7 +30,7 @@ from hybridnav.sim.robot import Robot, RobotConfig
 
 __all__ = ["Collision", "World", "WorldConfig", "robot_clearance"]
 
-_STANDING = np.array(sorted(int(s) for s in STANDING_STATES))
+_IS_STANDING = np.isin(np.arange(len(SocialState)), [int(s) for s in STANDING_STATES])  # lookup by state
 
 
 @dataclass(frozen=True)
@@ -162,7 +162,7 @@ class World:
         p, sf, r = self.peds, self.config.social_force, self.robot
         if len(p) == 0:
             return
-        walking = ~p.controlled & ~np.isin(p.state, _STANDING)
+        walking = ~p.controlled & ~_IS_STANDING[p.state]
         n_arrived = social_force_step(
             p.pos,
             p.vel,

@@ -1,0 +1,426 @@
+"""The gymnasium environment of the semantic DRL agents: :class:`CrowdEnv`.
+
+A thin layer (STYLE.md, habit 3): an :class:`~hybridnav.episode.Episode`
+(world + task, the one definition of a simulation step), the observation
+encoder and the reward. Registered as ``hybridnav/Crowd-v0`` by
+``import hybridnav``:
+
+>>> import gymnasium, hybridnav
+>>> env = gymnasium.make("hybridnav/Crowd-v0", scenario="random", task="following", observation="complete")
+>>> obs, info = env.reset(seed=0)
+
+For many environments stepped together in one process see
+:class:`hybridnav.agents.vec_env.CrowdVecEnv`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import traceback
+from collections.abc import Mapping, Sequence
+from multiprocessing.connection import Connection
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from hybridnav import scenarios
+from hybridnav.agents.observation import VARIANTS, ObservationEncoder
+from hybridnav.agents.reward import Reward, RewardConfig
+from hybridnav.episode import MAX_TIME, Episode
+from hybridnav.tasks import TASKS
+
+__all__ = ["ACTIONS", "ACTION_NAMES", "DISCRETE_ACTIONS", "CrowdEnv", "EnvBatch", "serve_batch"]
+
+ACTION_NAMES = ("forward", "stop", "left", "right", "strong_left", "strong_right")
+"""Names of the discrete actions, in action-index order (paper: six discrete actions)."""
+
+DISCRETE_ACTIONS = np.array(
+    [
+        [0.22, 0.0],  # forward       [m/s, rad/s]
+        [0.0, 0.0],  # stop
+        [0.15, 0.5],  # left
+        [0.15, -0.5],  # right
+        [0.0, 1.0],  # strong left: turn on the spot
+        [0.0, -1.0],  # strong right
+    ]
+)
+"""``(v [m/s], w [rad/s])`` of each discrete action; row ``i`` is action ``i`` (see :data:`ACTION_NAMES`)."""
+DISCRETE_ACTIONS.flags.writeable = False
+_COMMANDS = tuple((float(v), float(w)) for v, w in DISCRETE_ACTIONS)  # the same, for a fast lookup per step
+
+ACTIONS = ("discrete", "continuous")
+"""Action space kinds of :class:`CrowdEnv`."""
+
+MIXED = "mixed"
+"""``scenario`` / ``task`` value that samples among all of them per episode."""
+
+_MAX_SEED = 2**31 - 1  # scenario seeds are drawn in [0, _MAX_SEED)
+_START_TRIES = 20  # draws of a scenario until one does not start in collision
+
+
+def _names(value: str | Sequence[str], allowed: Sequence[str], what: str) -> tuple[str, ...]:
+    """Validate a name or a tuple of names (``"mixed"``: all of ``allowed``)."""
+    names = tuple(allowed) if value == MIXED else (value,) if isinstance(value, str) else tuple(value)
+    bad = [n for n in names if n not in allowed]
+    if not names or bad:
+        raise ValueError(
+            f"CrowdEnv {what}={value!r} is invalid; allowed: one of {list(allowed)}, a non-empty tuple of them, "
+            f"or {MIXED!r}"
+        )
+    return names
+
+
+class CrowdEnv(gym.Env):
+    """A robot navigating a crowd: point-to-point navigation, guiding a VIP or following a VIP.
+
+    ## Description
+
+    The world of :mod:`hybridnav.sim` (social-force pedestrians with types
+    and social states, walls, a differential-drive robot with a 360-beam
+    lidar) stepped at 10 Hz together with one of the tasks of
+    :mod:`hybridnav.tasks`. Each episode is a new scenario of
+    :func:`hybridnav.scenarios.make` (``random``, ``crowd`` or ``running``),
+    its name, task and seed drawn from the environment's generator, so that
+    ``reset(seed=s)`` always gives the same episode.
+
+    ## Action Space
+
+    ``actions="discrete"`` (default): ``Discrete(6)``, the paper's actions
+    (:data:`DISCRETE_ACTIONS`), ``(v [m/s], w [rad/s])``:
+
+    ===  ============  ======  ======
+    0    forward       0.22     0.0
+    1    stop          0.0      0.0
+    2    left          0.15     0.5
+    3    right         0.15    -0.5
+    4    strong left   0.0      1.0
+    5    strong right  0.0     -1.0
+    ===  ============  ======  ======
+
+    ``actions="continuous"``: ``Box([v_min, -w_max], [v_max, w_max])`` from
+    the robot's :class:`~hybridnav.sim.robot.RobotConfig` (defaults
+    ``[0, 0.22] × [-2.84, 2.84]``; pass ``scenario_params={"world":
+    WorldConfig(robot=RobotConfig(v_max=0.7, w_max=0.524))}`` for the
+    authors' code limits). The world clips commands to these limits.
+
+    ## Observation Space
+
+    ``Box(enc.low, enc.high, (enc.size,), float32)`` of
+    :class:`~hybridnav.agents.observation.ObservationEncoder`: the 504-value
+    vector of DESIGN.md §6 per frame (``history`` frames), in the
+    ``observation`` variant (``raw``, ``nosafe``, ``safe``, ``complete``).
+
+    ## Rewards
+
+    The paper's dense reward (:class:`~hybridnav.agents.reward.Reward`,
+    configured by ``reward_config``): goal, collision, too-close and
+    safety-zone terms and the task-conditioned progress term. Its terms are
+    in ``info["reward_terms"]`` and sum to the reward.
+
+    ## Starting State
+
+    The scenario's: random robot start and goal at least
+    ``min_goal_distance`` apart, a crowd placed collision-free, the VIP (for
+    guiding and following) standing and requesting its service. A draw that
+    starts in collision is replaced by the next draw.
+
+    ## Episode End
+
+    ``terminated`` when the episode ends for another reason than its time
+    limit: success, collision, VIP lost (``info["outcome"]`` and
+    ``info["reason"]`` say which). ``truncated`` at ``max_time`` (180 s =
+    1800 steps by default, the same step as the ``TimeLimit`` of the
+    registration; pass ``max_episode_steps=ceil(max_time / 0.1)`` to
+    ``gymnasium.make`` with another ``max_time``).
+
+    ## Arguments
+
+    * ``scenario``: ``"random"``, ``"crowd"``, ``"running"``, a tuple of them or
+      ``"mixed"`` (all); sampled uniformly per episode.
+    * ``task``: ``"navigation"``, ``"guiding"``, ``"following"``, a tuple of them
+      or ``"mixed"`` (all three, as in training); sampled uniformly per episode.
+    * ``observation``: the observation variant.
+    * ``history``: frames stacked in the observation (>= 1).
+    * ``actions``: ``"discrete"`` or ``"continuous"``.
+    * ``max_time``: episode time limit [s].
+    * ``reward_config``: a :class:`~hybridnav.agents.reward.RewardConfig`, a dict
+      of its fields, or ``None`` for the defaults.
+    * ``scenario_params``: keyword arguments of :func:`hybridnav.scenarios.make`
+      (``n_pedestrians``, ``map``, ``world``, ...), except ``task`` and ``seed``.
+    * ``render_mode``: ``None`` or ``"rgb_array"`` (a matplotlib drawing of the
+      world, see :mod:`hybridnav.sim.render`).
+
+    ``reset(options=...)`` takes ``"scenario"``, ``"task"`` and
+    ``"scenario_seed"`` to run one particular episode (evaluation).
+
+    ``info``: ``reward_terms``, ``outcome`` (``None`` while running),
+    ``reason``, ``flag`` (the task flag), ``is_success``; ``reset`` also gives
+    ``scenario``, ``task`` and ``scenario_seed``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: str | Sequence[str] = "random",
+        task: str | Sequence[str] = "navigation",
+        observation: str = "complete",
+        history: int = 1,
+        actions: str = "discrete",
+        max_time: float = MAX_TIME,
+        reward_config: RewardConfig | Mapping[str, Any] | None = None,
+        scenario_params: Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self.scenarios = _names(scenario, scenarios.SCENARIOS, "scenario")
+        self.tasks = _names(task, TASKS, "task")
+        if observation not in VARIANTS:
+            raise ValueError(f"CrowdEnv observation={observation!r} is invalid; allowed: one of {list(VARIANTS)}")
+        if actions not in ACTIONS:
+            raise ValueError(f"CrowdEnv actions={actions!r} is invalid; allowed: one of {list(ACTIONS)}")
+        if isinstance(max_time, bool) or not (
+            isinstance(max_time, numbers.Real) and math.isfinite(max_time) and max_time > 0
+        ):
+            raise ValueError(f"CrowdEnv max_time={max_time!r} is invalid; allowed: a time > 0 s")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"CrowdEnv render_mode={render_mode!r} is invalid; allowed: None or {self.metadata['render_modes']}"
+            )
+        params = dict(scenario_params or {})
+        for key in ("task", "seed"):
+            if key in params:
+                raise ValueError(
+                    f"CrowdEnv scenario_params must not contain {key!r}; allowed: the other arguments of "
+                    f"scenarios.make ({key} is the env's {'task argument' if key == 'task' else 'reset seed'})"
+                )
+        allowed = {f.name for f in dataclasses.fields(scenarios.ScenarioParams)} - {"task"}
+        unknown = sorted(set(params) - allowed)
+        if unknown:
+            raise ValueError(f"CrowdEnv scenario_params {unknown[0]!r} is unknown; allowed: {sorted(allowed)}")
+        # Validate the parameters now rather than at the first reset.
+        world = scenarios.ScenarioParams(task="navigation", **params).world
+        if isinstance(reward_config, Mapping):
+            reward_config = RewardConfig(**reward_config)
+
+        self.observation_variant = observation
+        self.history = history
+        self.action_kind = actions
+        self.max_time = float(max_time)
+        self.scenario_params = params
+        self.render_mode = render_mode
+        self.robot_config = world.robot
+        #: The observation encoder and the reward (reset with every episode).
+        self.encoder = ObservationEncoder(variant=observation, history=history, lidar_range=world.lidar.range_max)
+        self.reward_function = Reward(reward_config if reward_config is not None else RewardConfig())
+        self.observation_space = spaces.Box(
+            low=np.asarray(self.encoder.low, dtype=np.float32),
+            high=np.asarray(self.encoder.high, dtype=np.float32),
+            shape=(self.encoder.size,),
+            dtype=np.float32,
+        )
+        if actions == "discrete":
+            self.action_space: spaces.Space = spaces.Discrete(len(DISCRETE_ACTIONS))
+        else:
+            rc = self.robot_config
+            self.action_space = spaces.Box(
+                low=np.array([rc.v_min, -rc.w_max], dtype=np.float32),
+                high=np.array([rc.v_max, rc.w_max], dtype=np.float32),
+                dtype=np.float32,
+            )
+        self.episode: Episode | None = None
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"scenario", "task", "scenario_seed"})
+        if unknown:
+            raise ValueError(
+                f"CrowdEnv.reset option {unknown[0]!r} is unknown; allowed: 'scenario', 'task', 'scenario_seed'"
+            )
+        rng = self.np_random
+        for _ in range(_START_TRIES):
+            # Always the same draws in the same order, whatever the options, so
+            # that the generator's stream does not depend on them.
+            name = (
+                self.scenarios[int(rng.integers(len(self.scenarios)))] if len(self.scenarios) > 1 else self.scenarios[0]
+            )
+            task = self.tasks[int(rng.integers(len(self.tasks)))] if len(self.tasks) > 1 else self.tasks[0]
+            sc_seed = int(rng.integers(_MAX_SEED))
+            name = options.get("scenario", name)
+            task = options.get("task", task)
+            sc_seed = int(options.get("scenario_seed", sc_seed))
+            sc = scenarios.make(name, sc_seed, task=task, **self.scenario_params)
+            episode = Episode(sc, self.max_time)
+            if not episode.done or "scenario_seed" in options:
+                break
+        if episode.done:
+            raise RuntimeError(
+                f"CrowdEnv.reset: scenario {name!r} (task {task!r}, seed {sc_seed}) starts in collision: "
+                f"{episode.reason}"
+            )
+        self.episode = episode
+        self.encoder.reset(episode.info)
+        self.reward_function.reset(episode)
+        obs = self.encoder.encode(episode.observe())
+        return obs, {"scenario": name, "task": task, "scenario_seed": sc_seed, "flag": int(episode.flag)}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        episode = self.episode
+        if episode is None:
+            raise RuntimeError("CrowdEnv.step called before reset")
+        if episode.done:
+            raise RuntimeError(f"CrowdEnv.step called after the episode ended ({episode.outcome}); call reset")
+        v, w = self.command(action)
+        episode.step(v, w)
+        obs = self.encoder.encode(episode.observe())
+        reward, terms = self.reward_function(episode)
+        outcome = episode.outcome
+        info = {
+            "reward_terms": dict(terms),
+            "outcome": outcome,
+            "reason": episode.reason,
+            "flag": int(episode.flag),
+            "is_success": outcome == "success",
+        }
+        truncated = outcome == "timeout"
+        terminated = outcome is not None and not truncated
+        return obs, float(reward), terminated, truncated, info
+
+    def command(self, action: Any) -> tuple[float, float]:
+        """The ``(v [m/s], w [rad/s])`` of an action (before the world clips it to the robot's limits)."""
+        if self.action_kind == "discrete":
+            a = int(action)
+            if not 0 <= a < len(_COMMANDS):
+                raise ValueError(f"CrowdEnv action {action!r} is invalid; allowed: 0..{len(_COMMANDS) - 1}")
+            return _COMMANDS[a]
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"CrowdEnv action {action!r} is invalid; allowed: (v, w), shape (2,)")
+        return float(a[0]), float(a[1])
+
+    def render(self) -> np.ndarray | None:
+        """An RGB image ``(H, W, 3)`` uint8 of the world now (``render_mode="rgb_array"``), else ``None``."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self.episode is None:
+            raise RuntimeError("CrowdEnv.render called before reset")
+        # Imported here: only rendering needs matplotlib.
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        from hybridnav.sim import render as drawing
+
+        e = self.episode
+        frame = drawing.Frame.from_world(e.world, goal=e.task.goal, subgoal=e.subgoal, vip=e.task.vip)
+        w, h = e.world.map.size
+        fig = Figure(figsize=(6.0, min(max(6.0 * h / w, 2.0), 8.0)), dpi=80)
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_axes((0.1, 0.1, 0.85, 0.82))
+        drawing.draw_frame(ax, e.world.map, frame, legend=False)
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+class EnvBatch:
+    """``n`` :class:`CrowdEnv` stepped in a loop with SB3's auto-reset, their observations written into ``obs``.
+
+    The core of :class:`hybridnav.agents.vec_env.CrowdVecEnv`; it lives here
+    so that the vec env's worker processes (:func:`serve_batch`) need not
+    import stable-baselines3 (and torch).
+    """
+
+    def __init__(self, n: int, obs: np.ndarray, env_kwargs: dict[str, Any]) -> None:
+        self.envs = [CrowdEnv(**env_kwargs) for _ in range(n)]
+        self.obs = obs
+        self.rewards = np.zeros(n, dtype=np.float32)
+        self.dones = np.zeros(n, dtype=bool)
+
+    def reset(self, seeds: Sequence[int | None], options: Sequence[dict]) -> list[dict]:
+        infos = []
+        for i, env in enumerate(self.envs):
+            self.obs[i], info = env.reset(seed=seeds[i], options=options[i] or None)
+            infos.append(info)
+        return infos
+
+    def step(self, actions: np.ndarray) -> tuple[list[dict], dict[int, dict]]:
+        """Step every env with its action, resetting those that end; returns ``(infos, reset_infos)``."""
+        infos = []
+        reset_infos = {}
+        obs, rewards, dones = self.obs, self.rewards, self.dones
+        for i, env in enumerate(self.envs):
+            o, rewards[i], terminated, truncated, info = env.step(actions[i])
+            done = terminated or truncated
+            dones[i] = done
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if done:
+                info["terminal_observation"] = o
+                o, reset_infos[i] = env.reset()
+            obs[i] = o
+            infos.append(info)
+        return infos, reset_infos
+
+    def call(self, what: str, name: str, indices: Sequence[int], args: tuple, kwargs: dict) -> list[Any]:
+        envs = [self.envs[i] for i in indices]
+        if what == "get_attr":
+            return [getattr(env, name) for env in envs]
+        if what == "set_attr":
+            for env in envs:
+                setattr(env, name, args[0])
+            return [None] * len(envs)
+        if what == "env_method":
+            return [getattr(env, name)(*args, **kwargs) for env in envs]
+        if what == "env_is_wrapped":
+            from stable_baselines3.common.env_util import is_wrapped
+
+            return [is_wrapped(env, args[0]) for env in envs]
+        raise ValueError(f"unknown call {what!r}")
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def serve_batch(conn: Connection, shared: Any, rows: tuple[int, int], size: int, env_kwargs: dict[str, Any]) -> None:
+    """A worker process of ``CrowdVecEnv``: an :class:`EnvBatch` of rows ``[lo, hi)`` of a shared observation batch.
+
+    Commands come through ``conn`` as ``(command, payload)``: ``step``,
+    ``reset``, ``call`` and ``close``; every answer is ``("ok", result)`` or
+    ``("error", message)``.
+    """
+    lo, hi = rows
+    obs = np.frombuffer(shared, dtype=np.float32).reshape(-1, size)[lo:hi]
+    batch = None
+    try:
+        batch = EnvBatch(hi - lo, obs, env_kwargs)
+        conn.send(("ok", None))
+        while True:
+            cmd, payload = conn.recv()
+            try:
+                if cmd == "step":
+                    infos, reset_infos = batch.step(payload)
+                    result: Any = (batch.rewards, batch.dones, infos, reset_infos)
+                elif cmd == "reset":
+                    result = batch.reset(*payload)
+                elif cmd == "call":
+                    result = batch.call(*payload)
+                elif cmd == "close":
+                    batch.close()
+                    conn.send(("ok", None))
+                    return
+                else:
+                    raise ValueError(f"unknown command {cmd!r}")
+            except Exception as err:
+                conn.send(("error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}"))
+            else:
+                conn.send(("ok", result))
+    except (EOFError, KeyboardInterrupt):
+        pass
+    except Exception as err:  # construction failed: tell the parent
+        conn.send(("error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}"))
+    finally:
+        conn.close()

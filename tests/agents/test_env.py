@@ -1,0 +1,234 @@
+"""Tests for hybridnav.agents.env: the gymnasium environment CrowdEnv and its registration."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import subprocess
+import sys
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import hybridnav
+from hybridnav.agents.env import ACTION_NAMES, ACTIONS, DISCRETE_ACTIONS, CrowdEnv
+from hybridnav.agents.observation import OBS_SIZE, VARIANTS
+from hybridnav.scenarios import SCENARIOS
+from hybridnav.sim.robot import RobotConfig
+from hybridnav.sim.world import WorldConfig
+from hybridnav.tasks import TASKS
+
+ENV_ID = "hybridnav/Crowd-v0"
+CONFIGS = list(itertools.product(SCENARIOS, TASKS, VARIANTS, ACTIONS))
+
+
+def rollout(env: CrowdEnv, seed: int, steps: int, action_seed: int = 0) -> list[tuple]:
+    """``steps`` random actions from ``reset(seed=seed)``, resetting (unseeded) when an episode ends."""
+    env.action_space.seed(action_seed)
+    obs, info = env.reset(seed=seed)
+    out = [(obs, info)]
+    for _ in range(steps):
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        out.append((obs, reward, terminated, truncated, info))
+        if terminated or truncated:
+            out.append(env.reset())
+    return out
+
+
+def assert_same(a: list[tuple], b: list[tuple]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert len(x) == len(y)
+        for u, v in zip(x, y, strict=True):
+            if isinstance(u, np.ndarray):
+                assert u.dtype == v.dtype and np.array_equal(u, v)
+            else:
+                assert u == v
+
+
+# ------------------------------------------------------------------ checkers
+# Both checkers recommend a [-1, 1] action Box; ours is the robot's physical limits (documented). The
+# observation Box is unbounded where a value has no natural bound (positions, velocities: the encoder's choice).
+NORMALISED_BOX = "ignore:.*symmetric and normalized:UserWarning"
+INFINITE_BOX = "ignore:.*observation space m..imum value is -?infinity:UserWarning"
+
+
+@pytest.mark.filterwarnings(NORMALISED_BOX)
+@pytest.mark.filterwarnings(INFINITE_BOX)
+@pytest.mark.parametrize(("scenario", "task", "observation", "actions"), CONFIGS)
+def test_every_configuration_passes_the_env_checkers(scenario, task, observation, actions):
+    kwargs = dict(scenario=scenario, task=task, observation=observation, actions=actions, max_time=2.0)
+    gym_check_env(CrowdEnv(**kwargs), skip_render_check=True)
+    sb3_check_env(CrowdEnv(**kwargs), warn=True)
+
+
+@pytest.mark.filterwarnings(NORMALISED_BOX)
+@pytest.mark.filterwarnings(INFINITE_BOX)
+@pytest.mark.parametrize("actions", ACTIONS)
+def test_mixed_scenarios_and_tasks_with_history_pass_the_checkers(actions):
+    env = CrowdEnv(scenario="mixed", task="mixed", history=2, actions=actions, max_time=2.0)
+    gym_check_env(env, skip_render_check=True)
+    assert env.observation_space.shape == (2 * OBS_SIZE,)
+
+
+# ------------------------------------------------------------------ spaces and actions
+def test_discrete_actions_are_the_documented_table():
+    env = CrowdEnv()
+    assert env.action_space == gymnasium.spaces.Discrete(6)
+    assert ACTION_NAMES == ("forward", "stop", "left", "right", "strong_left", "strong_right")
+    expected = [(0.22, 0.0), (0.0, 0.0), (0.15, 0.5), (0.15, -0.5), (0.0, 1.0), (0.0, -1.0)]
+    assert [env.command(a) for a in range(6)] == expected
+    assert DISCRETE_ACTIONS.tolist() == [list(c) for c in expected]
+    assert env.command(np.int64(2)) == (0.15, 0.5)
+    with pytest.raises(ValueError, match=r"0\.\.5"):
+        env.command(6)
+
+
+def test_continuous_actions_span_the_robot_limits():
+    robot = RobotConfig(v_max=0.7, w_max=0.524)
+    env = CrowdEnv(actions="continuous", scenario_params={"world": WorldConfig(robot=robot)})
+    np.testing.assert_array_equal(env.action_space.low, np.float32([0.0, -0.524]))
+    np.testing.assert_array_equal(env.action_space.high, np.float32([0.7, 0.524]))
+    env.reset(seed=0)
+    env.step(np.array([0.5, 0.3], dtype=np.float32))
+    robot_state = env.episode.world.robot
+    assert robot_state.v == pytest.approx(0.5) and robot_state.w == pytest.approx(0.3)
+    default = CrowdEnv(actions="continuous")
+    rc = RobotConfig()
+    np.testing.assert_array_equal(default.action_space.low, np.float32([rc.v_min, -rc.w_max]))
+    np.testing.assert_array_equal(default.action_space.high, np.float32([rc.v_max, rc.w_max]))
+
+
+def test_observation_is_the_encoders_float32_vector():
+    env = CrowdEnv(observation="safe")
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float32
+    assert env.observation_space.contains(obs)
+    assert info["task"] == "navigation" and info["scenario"] == "random"
+
+
+# ------------------------------------------------------------------ determinism
+@pytest.mark.parametrize("actions", ACTIONS)
+def test_seeded_reset_and_steps_are_deterministic(actions):
+    kwargs = dict(scenario="mixed", task="mixed", actions=actions, max_time=3.0)
+    a = rollout(CrowdEnv(**kwargs), seed=7, steps=120)
+    b = rollout(CrowdEnv(**kwargs), seed=7, steps=120)
+    assert sum(len(x) == 2 for x in a) >= 3  # crossed at least two resets
+    assert_same(a, b)
+    c = rollout(CrowdEnv(**kwargs), seed=8, steps=5)
+    assert not np.array_equal(a[0][0], c[0][0])
+
+
+def test_same_env_reseeded_replays_its_episode():
+    env = CrowdEnv(task="guiding")
+    first = rollout(env, seed=3, steps=40)
+    env.reset(seed=99)
+    env.step(0)
+    assert_same(rollout(env, seed=3, steps=40), first)
+
+
+def test_reset_options_replay_a_drawn_episode():
+    env = CrowdEnv(scenario="mixed", task="mixed")
+    obs, info = env.reset(seed=11)
+    other = CrowdEnv(scenario="crowd", task="navigation")
+    options = {k: info[k] for k in ("scenario", "task", "scenario_seed")}
+    obs2, info2 = other.reset(seed=0, options=options)
+    np.testing.assert_array_equal(obs, obs2)
+    assert info2["scenario_seed"] == info["scenario_seed"]
+    with pytest.raises(ValueError, match="'speed'"):
+        env.reset(options={"speed": 1.0})
+
+
+# ------------------------------------------------------------------ rewards, infos, episode end
+@pytest.mark.parametrize("task", TASKS)
+def test_reward_terms_sum_to_the_reward(task):
+    env = CrowdEnv(task=task, max_time=5.0)
+    env.reset(seed=2)
+    env.action_space.seed(2)
+    for _ in range(120):
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        terms = info["reward_terms"]
+        assert terms and all(isinstance(k, str) for k in terms)
+        assert math.isclose(sum(terms.values()), reward, rel_tol=1e-9, abs_tol=1e-12)
+        assert set(info) >= {"reward_terms", "outcome", "reason", "flag", "is_success"}
+        assert info["is_success"] == (info["outcome"] == "success")
+        if terminated or truncated:
+            env.reset()
+
+
+def test_timeout_truncates_and_other_ends_terminate():
+    env = CrowdEnv(max_time=1.0, scenario_params={"n_pedestrians": 0})
+    env.reset(seed=0)
+    for step in range(1, 11):
+        _, _, terminated, truncated, info = env.step(1)  # stop: nothing can happen
+        assert not terminated
+        assert truncated == (step == 10)
+    assert info["outcome"] == "timeout" and not info["is_success"]
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(1)
+    # Drive into the wall of the open room: a collision terminates.
+    env = CrowdEnv(max_time=180.0, scenario_params={"n_pedestrians": 0})
+    env.reset(seed=0)
+    outcome = None
+    for _ in range(1800):
+        _, _, terminated, truncated, info = env.step(0)
+        if terminated or truncated:
+            outcome = info["outcome"]
+            break
+    assert outcome in {"collision", "success"} and terminated and not truncated
+
+
+def test_invalid_arguments_name_the_argument():
+    for kwargs, field in [
+        ({"scenario": "park"}, "scenario"),
+        ({"task": ("navigation", "dancing")}, "task"),
+        ({"observation": "full"}, "observation"),
+        ({"actions": "hybrid"}, "actions"),
+        ({"max_time": 0.0}, "max_time"),
+        ({"render_mode": "human"}, "render_mode"),
+        ({"scenario_params": {"task": "guiding"}}, "task"),
+        ({"scenario_params": {"n_peds": 3}}, "n_peds"),
+        ({"scenario_params": {"n_pedestrians": -1}}, "n_pedestrians"),
+    ]:
+        with pytest.raises(ValueError, match=field):
+            CrowdEnv(**kwargs)
+
+
+def test_render_rgb_array():
+    env = CrowdEnv(task="following", render_mode="rgb_array")
+    env.reset(seed=0)
+    image = env.render()
+    assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8
+    assert image.std() > 0
+    assert CrowdEnv().render() is None
+
+
+# ------------------------------------------------------------------ registration
+def test_gymnasium_make_after_import_hybridnav():
+    assert hybridnav is not None
+    env = gymnasium.make(ENV_ID, scenario="random", task="following", observation="complete")
+    assert env.spec.max_episode_steps == 1800
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (OBS_SIZE,) and info["task"] == "following"
+    # The TimeLimit wrapper and the env's own time limit end episodes at the same step.
+    assert env.unwrapped.episode.max_steps == env.spec.max_episode_steps
+    info = env.step(1)[4]
+    assert "reward_terms" in info
+    env.close()
+
+
+def test_time_limit_and_env_agree_on_the_truncation_step():
+    env = gymnasium.make(ENV_ID, max_time=0.5, max_episode_steps=5, scenario_params={"n_pedestrians": 0})
+    env.reset(seed=0)
+    flags = [env.step(1)[2:4] for _ in range(5)]
+    assert flags == [(False, False)] * 4 + [(False, True)]
+    assert env.unwrapped.episode.outcome == "timeout"
+
+
+def test_import_hybridnav_without_gymnasium():
+    code = "import sys; sys.modules['gymnasium'] = None; import hybridnav; print(hybridnav.__version__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr

@@ -1,0 +1,131 @@
+"""Tests for hybridnav.agents.vec_env: CrowdVecEnv equals N single CrowdEnv, bit for bit."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import VecEnv
+
+from hybridnav.agents.env import CrowdEnv
+from hybridnav.agents.observation import OBS_SIZE
+from hybridnav.agents.vec_env import CrowdVecEnv
+
+KWARGS = dict(scenario="mixed", task="mixed", max_time=3.0)  # short episodes: auto-resets happen
+
+
+def actions_for(env: CrowdEnv, n: int, steps: int, seed: int = 0) -> np.ndarray:
+    space = env.action_space
+    space.seed(seed)
+    return np.array([[space.sample() for _ in range(n)] for _ in range(steps)])
+
+
+def compare_with_singles(venv: CrowdVecEnv, seeds: list[int], actions: np.ndarray, obs: np.ndarray) -> int:
+    """Step ``venv`` and single envs reset with ``seeds`` side by side; returns the episodes ended."""
+    singles = [CrowdEnv(**venv.env_kwargs) for _ in seeds]
+    first = np.stack([env.reset(seed=s)[0] for env, s in zip(singles, seeds, strict=True)])
+    np.testing.assert_array_equal(obs, first)
+    ended = 0
+    for step_actions in actions:
+        obs, rewards, dones, infos = venv.step(step_actions)
+        assert obs.dtype == np.float32 and rewards.dtype == np.float32 and dones.dtype == bool
+        for i, env in enumerate(singles):
+            o, r, terminated, truncated, info = env.step(step_actions[i])
+            assert dones[i] == (terminated or truncated)
+            assert rewards[i] == np.float32(r)
+            assert infos[i]["reward_terms"] == info["reward_terms"]
+            assert infos[i]["outcome"] == info["outcome"]
+            assert infos[i]["TimeLimit.truncated"] == (truncated and not terminated)
+            if dones[i]:
+                ended += 1
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], o)
+                o, reset_info = env.reset()
+                assert venv.reset_infos[i] == reset_info
+            else:
+                assert "terminal_observation" not in infos[i]
+            np.testing.assert_array_equal(obs[i], o)
+    return ended
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("actions", ["discrete", "continuous"])
+def test_batch_equals_single_envs_across_auto_resets(workers, actions):
+    venv = CrowdVecEnv(5, seed=3, workers=workers, actions=actions, **KWARGS)
+    try:
+        assert isinstance(venv, VecEnv) and venv.num_envs == 5
+        obs = venv.reset()
+        assert obs.shape == (5, OBS_SIZE)
+        acts = actions_for(CrowdEnv(actions=actions), 5, 80)
+        ended = compare_with_singles(venv, [3 + i for i in range(5)], acts, obs)
+        assert ended >= 10  # every env crossed at least two resets
+    finally:
+        venv.close()
+
+
+def test_seed_sets_the_next_resets_seeds():
+    venv = CrowdVecEnv(3, seed=0, **KWARGS)
+    venv.reset()
+    venv.step(np.zeros(3, dtype=int))
+    assert venv.seed(40) == [40, 41, 42]
+    obs = venv.reset()
+    compare_with_singles(venv, [40, 41, 42], actions_for(CrowdEnv(), 3, 35, seed=1), obs)
+    # Seeds are used once: the next reset continues each env's generator.
+    again = venv.reset()
+    assert not np.array_equal(again, obs)
+
+
+def test_returned_arrays_are_not_reused():
+    venv = CrowdVecEnv(2, seed=0, **KWARGS)
+    obs0 = venv.reset()
+    keep = obs0.copy()
+    obs1 = venv.step(np.array([0, 0]))[0]
+    venv.step(np.array([2, 3]))
+    np.testing.assert_array_equal(obs0, keep)
+    assert obs1 is not obs0
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_attribute_and_method_access(workers):
+    venv = CrowdVecEnv(4, seed=0, workers=workers, **KWARGS)
+    try:
+        venv.reset()
+        assert venv.get_attr("max_time") == [3.0] * 4
+        venv.set_attr("max_time", 2.0, indices=[1, 3])
+        assert venv.get_attr("max_time") == [3.0, 2.0, 3.0, 2.0]
+        assert venv.get_attr("max_time", indices=[3, 0]) == [2.0, 3.0]
+        assert venv.env_method("command", 2, indices=2) == [(0.15, 0.5)]
+        assert venv.env_is_wrapped(gymnasium.Wrapper) == [False] * 4
+        assert venv.render_mode is None and venv.get_images() == [None] * 4
+    finally:
+        venv.close()
+
+
+def test_invalid_arguments():
+    for kwargs, field in [
+        ({"n_envs": 0}, "n_envs"),
+        ({"n_envs": 2, "workers": 3}, "workers"),
+        ({"n_envs": 2, "seed": -1}, "seed"),
+    ]:
+        with pytest.raises(ValueError, match=field):
+            CrowdVecEnv(**kwargs)
+    with pytest.raises(ValueError, match="observation"):
+        CrowdVecEnv(2, observation="full")
+
+
+def test_a_worker_error_is_reported():
+    venv = CrowdVecEnv(2, seed=0, workers=2, **KWARGS)
+    try:
+        venv.reset()
+        with pytest.raises(RuntimeError, match=r"0\.\.5"):
+            venv.step(np.array([0, 9]))
+    finally:
+        venv.close()
+
+
+def test_ppo_learns_a_few_steps_on_it():
+    from stable_baselines3 import PPO
+
+    venv = CrowdVecEnv(4, seed=0, **KWARGS)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=64)
+    assert model.num_timesteps == 64
