@@ -1,7 +1,7 @@
 """The ``hybridnav`` command line: one subcommand per task.
 
-``hybridnav render`` runs a scenario with a simple built-in controller and
-writes a GIF, MP4 or PNG of it::
+``hybridnav render`` runs one episode with a planner (default: the built-in
+reference planner) and writes a GIF, MP4 or PNG of it::
 
     hybridnav render --scenario crowd --seed 0 --steps 300 --out crowd.gif
     hybridnav render --scenario running --map station --png --out running.png
@@ -22,19 +22,17 @@ from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from hybridnav import scenarios
+from hybridnav.episode import Episode
+from hybridnav.planners import available_planners, make_planner
 from hybridnav.sim import maps
-from hybridnav.sim.robot import wrap_angle
-from hybridnav.sim.world import World
+from hybridnav.tasks import TASKS
 
 __all__ = ["build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
-
-GOAL_TOLERANCE = 0.3  # [m] the robot has arrived within this distance of the goal
 
 
 # ------------------------------------------------------------------ argument types
@@ -70,31 +68,6 @@ def _map_name(text: str) -> str:
 
 
 # ------------------------------------------------------------------ render
-def _go_to_goal(world: World, goal: np.ndarray) -> tuple[float, float]:
-    """A reactive placeholder controller: turn towards the goal and drive, turn away from what is close ahead.
-
-    Drives at full speed when facing the goal within 20°, slower the more it
-    must turn; when the lidar's closest return within ±30° of the heading
-    is nearer than 0.8 m it slows down (stops at 0.45 m) and turns towards
-    the freer side. Returns ``(v, w)`` [m/s, rad/s].
-    """
-    r, cfg = world.robot, world.config.robot
-    heading_error = float(wrap_angle(math.atan2(goal[1] - r.y, goal[0] - r.x) - r.theta))
-    w = float(np.clip(2.0 * heading_error, -cfg.w_max, cfg.w_max))
-    v = cfg.v_max if abs(heading_error) < math.radians(20) else cfg.v_max * max(0.0, math.cos(heading_error)) * 0.5
-    ranges = world.scan()
-    angles = wrap_angle(world.config.lidar.angles)
-    front = np.abs(angles) <= math.radians(30)
-    nearest = float(ranges[front].min()) if front.any() else math.inf
-    if nearest < 0.8:
-        v *= min(1.0, max(0.0, (nearest - 0.45) / (0.8 - 0.45)))
-        left = ranges[(angles > math.radians(30)) & (angles <= math.radians(100))]
-        right = ranges[(angles < -math.radians(30)) & (angles >= -math.radians(100))]
-        freer_left = (left.mean() if len(left) else 0.0) >= (right.mean() if len(right) else 0.0)
-        w = 0.6 * cfg.w_max * (1.0 if freer_left else -1.0)
-    return v, w
-
-
 def _blame(message: str, args: argparse.Namespace) -> str:
     """Prefix an error of :func:`scenarios.make` with the option that caused it, where that is clear."""
     if "n_pedestrians" in message:
@@ -115,7 +88,7 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         fmt = render.check_output(out)
     except (ValueError, RuntimeError) as e:
         parser.error(f"argument --out: {e}")
-    params: dict[str, object] = {}
+    params: dict[str, object] = {"task": args.task}
     if args.map is not None:
         params["map"] = args.map
     if args.pedestrians is not None:
@@ -125,20 +98,26 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     except (ValueError, FileNotFoundError) as e:
         parser.error(_blame(str(e), args))
 
+    try:
+        planner = make_planner(args.planner)
+    except (ValueError, FileNotFoundError, ImportError) as e:
+        parser.error(f"argument --planner: {e}")
     t0 = time.perf_counter()
-    world = scenario.build_world()
-    goal = scenario.goal
-    frames = [render.Frame.from_world(world, goal=goal)]
-    outcome = "timeout"
-    for _ in tqdm(range(args.steps), desc="simulate", unit="step", leave=False):
-        collision = world.step(*_go_to_goal(world, goal))
-        frames.append(render.Frame.from_world(world, goal=goal))
-        if collision is not None:
-            outcome = f"collision with {collision.kind} {collision.index}"
-            break
-        if math.dist(world.robot.position, goal) < GOAL_TOLERANCE:
-            outcome = "goal reached"
-            break
+    episode = Episode(scenario, max_time=args.steps * scenario.params.world.dt)
+    planner.reset(episode.info)
+
+    def frame() -> render.Frame:
+        return render.Frame.from_world(episode.world, goal=scenario.goal, subgoal=episode.subgoal, vip=scenario.vip)
+
+    frames = [frame()]
+    with tqdm(total=args.steps, desc="simulate", unit="step", leave=False) as bar:
+        while not episode.done:
+            cmd = planner.act(episode.observe())
+            episode.step(cmd.v, cmd.w)
+            frames.append(frame())
+            bar.update()
+    world = episode.world
+    outcome = f"{episode.outcome} ({episode.reason})"
     if fmt == "png":
         render.save_png(scenario.map, frames[-1], out, trails=frames[-args.trail - 1 :] if args.trail else None)
     else:
@@ -155,11 +134,13 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 def _add_render(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "render",
-        help="run a scenario with a simple controller and write a GIF/MP4/PNG",
-        description="Run a scenario with a built-in go-to-goal controller and draw it. "
-        "Stops at the step limit, on a collision, or within 0.3 m of the goal.",
+        help="run one episode with a planner and write a GIF/MP4/PNG",
+        description="Run one episode with a planner and draw it. "
+        "Stops at the step limit or when the episode ends (success, collision, VIP lost).",
     )
     p.add_argument("--scenario", choices=scenarios.SCENARIOS, default="crowd", help="scenario (default: crowd)")
+    p.add_argument("--task", choices=TASKS, default="navigation", help="task (default: navigation)")
+    p.add_argument("--planner", default="reference", help="planner name, see `hybridnav planners` (default: reference)")
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="scenario seed, >= 0 (default: 0)")
     p.add_argument("--steps", type=_int_at_least(1), default=300, help="most steps of 0.1 s (default: 300)")
     p.add_argument(
@@ -181,8 +162,154 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=partial(_render, parser=p))
 
 
+# ------------------------------------------------------------------ train
+def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``hybridnav train``: PPO with the curriculum; resumes a run in the same folder."""
+    from hybridnav.agents.train import TrainConfig, train
+
+    try:
+        config = TrainConfig(
+            agent=args.agent,
+            steps=args.steps,
+            seed=args.seed,
+            n_envs=args.envs,
+            workers=args.workers,
+            network=args.network,
+        )
+    except ValueError as e:
+        parser.error(str(e))
+    out = Path(args.out) if args.out else Path("runs") / "train" / f"{args.agent}__seed{args.seed}"
+    train(config, out, resume=not args.fresh)
+    print(f"trained {args.agent} for {args.steps} steps; weights and logs in {out}")
+    return 0
+
+
+def _add_train(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("train", help="train a semantic DRL agent (PPO + curriculum)")
+    p.add_argument("--agent", choices=("complete", "safe", "nosafe", "raw"), default="complete")
+    p.add_argument("--steps", type=_int_at_least(1), default=1_500_000, help="environment steps (default: 1.5M)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0)
+    p.add_argument("--envs", type=_int_at_least(1), default=16, help="sub-environments (default: 16)")
+    p.add_argument("--workers", type=_int_at_least(1), default=1, help="env processes (default: 1)")
+    p.add_argument("--network", choices=("sarl", "mlp"), default="sarl")
+    p.add_argument("--out", default=None, help="run folder (default: runs/train/<agent>__seed<seed>)")
+    p.add_argument("--fresh", action="store_true", help="start over instead of resuming a run in --out")
+    p.set_defaults(handler=partial(_train, parser=p))
+
+
+# ------------------------------------------------------------------ planners
+def _planners(args: argparse.Namespace) -> int:
+    for name in available_planners():
+        print(name + ("<local>" if name.endswith("+") else ""))
+    return 0
+
+
+def _add_planners(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("planners", help="list the planners make_planner knows")
+    p.set_defaults(handler=_planners)
+
+
+# ------------------------------------------------------------------ benchmark
+def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``hybridnav benchmark``: run a protocol into a store, then export, plot and report from the store alone."""
+    from eval import protocol as protocols
+    from eval.runner import default_workers, run_protocol
+    from eval.store import Store, StoreError
+
+    try:
+        protocol = protocols.load(args.protocol)
+    except ValueError as e:
+        parser.error(f"argument --protocol: {e}")
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()] if args.planners is not None else None
+    if planners is not None and not planners:
+        parser.error("argument --planners: empty; allowed: comma-separated planner names (see `hybridnav planners`)")
+    if args.address is not None and args.backend != "ray":
+        parser.error("argument --address: needs --backend ray")
+    out = Path(args.out) if args.out else Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}_{protocol.name}"
+    try:
+        summary = run_protocol(
+            protocol,
+            out,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            episodes=args.episodes,
+            planners=planners,
+            episode_wall_limit=args.episode_wall_limit,
+            force=args.force,
+            progress=not args.no_progress,
+        )
+    except ValueError as e:
+        parser.error(f"argument --planners: {e}" if str(e).startswith("planner") else str(e))
+    except StoreError as e:
+        parser.error(f"argument --out: {e}")
+    except KeyboardInterrupt:
+        print(f"interrupted; the finished episodes are in {out}; rerun the same command to resume", file=sys.stderr)
+        return 130
+    where = "Ray" if args.backend == "ray" else f"{args.workers or default_workers()} local workers"
+    print(
+        f"benchmark {protocol.name}: {summary.total} episodes of {len(summary.planners)} planners "
+        f"({summary.done_before} stored before, {summary.ran} run now, {summary.errors} errors) "
+        f"in {summary.wall_s:.1f} s on {where}"
+    )
+    with Store.open(out) as store:
+        rows, meta = store.rows(), store.meta()
+        print(f"  store:    {store.path}")
+        print(f"  episodes: {store.export_csv(out / 'episodes.csv')}")
+        try:
+            print(f"  parquet:  {store.export_parquet(out / 'episodes.parquet')}")
+        except ImportError:
+            print("  parquet:  skipped (needs pyarrow: pip install 'hybridnav[eval]')")
+        try:
+            from eval.plots import make_figures
+            from eval.report import write_report
+        except ImportError as e:
+            print(f"  figures and report: skipped ({e})")
+            return 0
+        figures = make_figures(rows, store.trajectory, meta, out / "figures")
+        print(f"  figures:  {out / 'figures'} ({len(figures)} PNG)")
+        print(f"  report:   {write_report(rows, meta, figures, out)}")
+    return 0
+
+
+def _add_benchmark(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "benchmark",
+        help="run a benchmark protocol (planners × scenarios × tasks × seeds) and write its report",
+        description="Run a benchmark protocol into a results store (a rerun into the same --out resumes it), "
+        "then export episodes.csv/.parquet and write figures and report.md from the store.",
+    )
+    p.add_argument("--protocol", default="quick", help="quick, paper or a protocol .toml file (default: quick)")
+    p.add_argument(
+        "--planners",
+        default=None,
+        help="comma-separated planners to run (default: every planner of the protocol that can be made here)",
+    )
+    p.add_argument(
+        "--episodes", type=_int_at_least(1), default=None, help="at most N episodes per cell (default: the protocol's)"
+    )
+    p.add_argument("--workers", type=_int_at_least(1), default=None, help="worker processes (default: CPU count)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
+    p.add_argument("--out", default=None, help="run folder (default: runs/<timestamp>_<protocol>)")
+    p.add_argument(
+        "--episode-wall-limit",
+        type=_positive_float,
+        default=None,
+        help="wall-clock seconds after which an episode is stopped and recorded as error (default: 10 × timeout)",
+    )
+    p.add_argument("--force", action="store_true", help="discard a store of another protocol or code version in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=partial(_benchmark, parser=p))
+
+
 # ------------------------------------------------------------------ entry point
-_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_render,)
+_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_render,
+    _add_train,
+    _add_planners,
+    _add_benchmark,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

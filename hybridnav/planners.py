@@ -161,7 +161,22 @@ class ReferencePlanner:
         return Command(v, w)
 
 
-_REGISTRY: dict[str, Callable[..., Planner]] = {"reference": ReferencePlanner}
+def _shipped_agent(name: str) -> Callable[..., Planner]:
+    """A factory for a shipped semantic agent (imports torch only when called)."""
+
+    def factory(**kwargs: Any) -> Planner:
+        from hybridnav.agents.policy import SDRLPlanner
+
+        return SDRLPlanner(agent=name, **kwargs)
+
+    factory.__doc__ = f"The shipped agent {name!r} (hybridnav.agents.policy.SDRLPlanner)."
+    return factory
+
+
+_REGISTRY: dict[str, Callable[..., Planner]] = {
+    "reference": ReferencePlanner,
+    **{name: _shipped_agent(name) for name in ("sdrl-complete", "sdrl-safe", "sdrl-nosafe")},
+}
 ENTRY_POINT_GROUP = "hybridnav.planners"
 
 

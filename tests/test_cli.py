@@ -5,14 +5,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
 from PIL import Image
 
 from hybridnav import cli, scenarios
-from hybridnav.sim import maps
-from hybridnav.sim.pedestrians import Pedestrians
-from hybridnav.sim.world import World
 
 
 def run_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
@@ -76,25 +72,9 @@ def test_a_subcommand_is_required(capsys: pytest.CaptureFixture[str]):
     assert "render" in err
 
 
-def test_go_to_goal_drives_at_full_speed_towards_a_free_goal():
-    world = World(maps.open_room(20, 20), (5.0, 5.0, 0.0), Pedestrians.empty(), np.random.default_rng(0))
-    v, w = cli._go_to_goal(world, np.array([10.0, 5.0]))
-    assert v == pytest.approx(world.config.robot.v_max) and w == pytest.approx(0.0)
-    v, w = cli._go_to_goal(world, np.array([5.0, 10.0]))  # goal to the left: turn left, slowly
-    assert w > 0 and v < world.config.robot.v_max
-
-
-def test_go_to_goal_slows_and_turns_before_an_obstacle_ahead():
-    # A wall 0.6 m ahead of the robot's centre (inside the 0.8 m margin), free space to the left.
-    world = World(maps.open_room(20, 20), (19.4, 3.0, 0.0), Pedestrians.empty(), np.random.default_rng(0))
-    v, w = cli._go_to_goal(world, np.array([25.0, 3.0]))
-    assert v < world.config.robot.v_max
-    assert w > 0  # the free side (y up to 20 m) is on the left
-
-
 def test_render_reaches_an_easy_goal(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     sc = scenarios.make("random", seed=3, n_pedestrians=0)
     steps = math.ceil(math.dist(sc.start[:2], sc.goal) / 0.22 / 0.1) + 200
     argv = ["render", "--scenario", "random", "--seed", "3", "--pedestrians", "0", "--steps", str(steps)]
     assert cli.main([*argv, "--out", str(tmp_path / "e.png")]) == 0
-    assert "goal reached" in capsys.readouterr().out
+    assert "success" in capsys.readouterr().out

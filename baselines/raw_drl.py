@@ -1,0 +1,20 @@
+"""SDRL_raw: the paper's DRL baseline without semantic inputs.
+
+The same network, budget, seeds and curriculum as the semantic agents
+(``hybridnav train --agent raw``), seeing only time, task flag, lidar and
+the goal: the human and robot-obstacle blocks and the VIP block are masked
+(:mod:`hybridnav.agents.observation`, variant ``raw``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hybridnav.agents.policy import SDRLPlanner
+
+__all__ = ["RawDRLPlanner"]
+
+
+def RawDRLPlanner(**kwargs: Any) -> SDRLPlanner:
+    """The shipped ``sdrl-raw`` agent as a planner (``make_planner("sdrl-raw")``)."""
+    return SDRLPlanner(agent="sdrl-raw", **kwargs)

@@ -1,0 +1,120 @@
+"""Trained agents as files, and as planners.
+
+An agent is two files side by side: ``<name>.pt``, the policy's state dict
+(tensors only; loaded with ``torch.load(weights_only=True)``, which never
+unpickles code), and ``<name>.json``, its metadata (observation variant,
+network settings, training run, evaluation numbers). :class:`SDRLPlanner`
+runs such an agent behind the :class:`~hybridnav.planners.Planner` interface.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.network import SARLExtractor
+from hybridnav.agents.observation import ObservationEncoder
+from hybridnav.planners import Command, EpisodeInfo, Observation
+
+__all__ = ["WEIGHTS_DIR", "SDRLPlanner", "load_policy", "make_policy", "save_policy"]
+
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+"""Where the shipped agents live."""
+
+NETWORKS = ("sarl", "mlp")
+
+
+def policy_kwargs(network: str) -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of a network kind: ``sarl`` (the paper's) or ``mlp`` (the authors' plain MLP)."""
+    if network == "sarl":
+        return {"features_extractor_class": SARLExtractor, "net_arch": {"pi": [128, 64], "vf": [128, 64]}}
+    if network == "mlp":
+        return {"net_arch": {"pi": [256, 128, 64], "vf": [256, 128, 64]}}
+    raise ValueError(f"network {network!r} is unknown; allowed: {list(NETWORKS)}")
+
+
+def make_policy(obs_size: int, network: str) -> ActorCriticPolicy:
+    """A fresh policy for ``obs_size`` inputs and the six discrete actions."""
+    obs_space = spaces.Box(-np.inf, np.inf, shape=(obs_size,), dtype=np.float32)
+    return ActorCriticPolicy(obs_space, spaces.Discrete(len(DISCRETE_ACTIONS)), lambda _: 0.0, **policy_kwargs(network))
+
+
+def save_policy(policy: ActorCriticPolicy, path: Path, metadata: dict[str, Any]) -> None:
+    """Write ``path.pt`` (state dict) and ``path.json`` (metadata, which must name variant, history, network)."""
+    for key in ("variant", "history", "network"):
+        if key not in metadata:
+            raise ValueError(f"save_policy: metadata must contain {key!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({k: v.detach().cpu() for k, v in policy.state_dict().items()}, path.with_suffix(".pt"))
+    path.with_suffix(".json").write_text(json.dumps(metadata, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
+    """Read an agent written by :func:`save_policy`; returns the policy (eval mode) and its metadata."""
+    path = Path(path)
+    meta_file, weights_file = path.with_suffix(".json"), path.with_suffix(".pt")
+    for f in (meta_file, weights_file):
+        if not f.exists():
+            raise FileNotFoundError(f"agent {path}: missing {f.name} (train one with `hybridnav train`)")
+    meta = json.loads(meta_file.read_text())
+    size = ObservationEncoder(meta["variant"], meta["history"]).size
+    policy = make_policy(size, meta["network"])
+    policy.load_state_dict(torch.load(weights_file, weights_only=True))
+    policy.set_training_mode(False)
+    return policy, meta
+
+
+@dataclass
+class SDRLPlanner:
+    """A trained semantic DRL agent as a planner.
+
+    Args:
+        agent: a shipped agent's name (``sdrl-complete``, ``sdrl-safe``,
+            ``sdrl-nosafe``, ``sdrl-raw``) or the path of a ``.pt``/``.json`` pair.
+        deterministic: take the most likely action (else sample).
+        policy, variant, history: a live policy instead of a file (training's evaluation).
+    """
+
+    agent: str | Path = "sdrl-complete"
+    deterministic: bool = True
+    policy: ActorCriticPolicy | None = field(default=None, repr=False)
+    variant: str | None = None
+    history: int = 1
+
+    def __post_init__(self) -> None:
+        if self.policy is None:
+            path = Path(self.agent)
+            if not path.suffix and not path.parent.parts:
+                path = WEIGHTS_DIR / path
+            self.policy, self.metadata = load_policy(path)
+            self.variant, self.history = self.metadata["variant"], self.metadata["history"]
+        elif self.variant is None:
+            raise ValueError("SDRLPlanner: a live policy needs its observation variant")
+        self.encoder = ObservationEncoder(self.variant, self.history)
+
+    def reset(self, info: EpisodeInfo) -> None:
+        self.encoder.reset(info)
+
+    def act(self, obs: Observation) -> Command:
+        x = torch.as_tensor(self.encoder.encode(obs)).unsqueeze(0)
+        # The policy's modules called directly: SB3's predict() costs ~2 ms of
+        # bookkeeping per single observation, this path ~0.3 ms.
+        p = self.policy
+        with torch.inference_mode():
+            latent = p.mlp_extractor.forward_actor(p.extract_features(x, p.pi_features_extractor))
+            logits = p.action_net(latent)[0]
+        if self.deterministic:
+            action = int(torch.argmax(logits))
+        else:
+            action = int(torch.distributions.Categorical(logits=logits).sample())
+        v, w = DISCRETE_ACTIONS[action]
+        return Command(float(v), float(w))

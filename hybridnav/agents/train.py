@@ -1,0 +1,311 @@
+"""Training the semantic agents: PPO on the batched env with a pedestrian curriculum.
+
+Reads top to bottom: :class:`TrainConfig` → :func:`make_env` → :func:`train`
+(PPO + :class:`CurriculumCallback`, which also evaluates on held-out seeds
+and keeps the best weights). One agent serves all three tasks: every
+episode draws navigation, guiding or following, and the task flag tells
+them apart. The four agents differ only in ``variant``.
+
+Run: ``hybridnav train --agent complete --steps 2000000``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import platform
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import stable_baselines3
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecMonitor
+
+from hybridnav import scenarios
+from hybridnav.agents.observation import VARIANTS
+from hybridnav.agents.policy import SDRLPlanner, policy_kwargs, save_policy
+from hybridnav.agents.vec_env import CrowdVecEnv
+from hybridnav.episode import run_episode
+from hybridnav.tasks import TASKS
+
+__all__ = ["STAGES", "CurriculumCallback", "Stage", "TrainConfig", "evaluate", "train"]
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A curriculum stage: which scenarios and how many pedestrians."""
+
+    scenarios: tuple[str, ...]
+    n_pedestrians: int
+
+
+STAGES = (
+    Stage(("random",), 4),
+    Stage(("random",), 10),
+    Stage(("random", "crowd"), 15),
+    Stage(("random", "crowd", "running"), 20),
+)
+"""The default curriculum: more and more varied pedestrians, ending at the paper's test conditions."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. Defaults are the authors' PPO settings where they gave them."""
+
+    agent: str = "complete"
+    """Observation variant: complete, safe, nosafe or raw."""
+    steps: int = 2_000_000
+    """Environment steps in total."""
+    seed: int = 0
+    """Seed of the environments and of the network initialisation."""
+    n_envs: int = 16
+    """Sub-environments of the batched env."""
+    workers: int = 1
+    """Processes the batched env is split over (1: in this process)."""
+    n_steps: int = 128
+    """Rollout length per sub-environment."""
+    batch_size: int = 512
+    learning_rate: float = 3e-4
+    gamma: float = 0.98
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.005
+    """Entropy bonus (the authors' 1e-4 collapsed to one action in our short runs)."""
+    vf_coef: float = 0.2
+    n_epochs: int = 3
+    network: str = "sarl"
+    """sarl (the paper's) or mlp (the authors' plain MLP)."""
+    max_time: float = 180.0
+    """Episode time limit [s] (the paper's; shorter limits make guiding and following infeasible)."""
+    reward: dict = field(default_factory=lambda: {"progress_away": -0.05 * np.e})
+    """RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still."""
+    advance: float = 0.8
+    """Rolling success rate to advance a stage (authors: 0.9 for navigation alone; over mixed tasks,
+    where even the reference planner fails a third of the following episodes, 0.9 is out of reach)."""
+    fall_back: float = 0.3
+    """Rolling success rate to go back a stage (authors: 0.3)."""
+    window: int = 200
+    """Episodes in the rolling success rate."""
+    eval_every: int = 100_000
+    """Evaluate on held-out seeds every this many steps."""
+    eval_episodes: int = 30
+    """Held-out episodes per evaluation (split over the three tasks)."""
+
+    def __post_init__(self) -> None:
+        if self.agent not in VARIANTS:
+            raise ValueError(f"TrainConfig.agent={self.agent!r} is invalid; allowed: {list(VARIANTS)}")
+        for name in ("steps", "n_envs", "n_steps", "batch_size", "n_epochs", "window", "eval_every", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainConfig.{name}={getattr(self, name)} is invalid; allowed: an integer >= 1")
+        policy_kwargs(self.network)  # validates the name
+
+
+EVAL_SEED_OFFSET = 1_000_000
+"""Evaluation seeds start here; training draws its own from the env generators."""
+
+
+def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
+    env = CrowdVecEnv(
+        config.n_envs,
+        seed=config.seed,
+        workers=config.workers,
+        scenario=stage.scenarios,
+        task=TASKS,
+        observation=config.agent,
+        max_time=config.max_time,
+        reward_config=config.reward,
+        scenario_params={"n_pedestrians": stage.n_pedestrians},
+    )
+    return VecMonitor(env)
+
+
+def evaluate(planner, episodes: int, seed0: int = EVAL_SEED_OFFSET, scenario: str = "random") -> dict[str, float]:
+    """Success rate per task of ``planner`` on held-out seeds (20 pedestrians, 180 s)."""
+    per_task = {t: [] for t in TASKS}
+    for k in range(episodes):
+        task = TASKS[k % len(TASKS)]
+        res = run_episode(scenarios.make(scenario, seed=seed0 + k, task=task), planner)
+        per_task[task].append(res.outcome == "success")
+    out = {f"success_{t}": float(np.mean(v)) for t, v in per_task.items() if v}
+    out["success"] = float(np.mean([x for v in per_task.values() for x in v]))
+    return out
+
+
+class CurriculumCallback(BaseCallback):
+    """Moves through :data:`STAGES` by rolling success; evaluates and saves the best weights."""
+
+    def __init__(self, config: TrainConfig, out: Path, stages: tuple[Stage, ...] = STAGES) -> None:
+        super().__init__()
+        self.config, self.out, self.stages = config, out, stages
+        self.stage = 0
+        self.outcomes: deque[bool] = deque(maxlen=config.window)
+        self.next_eval = config.eval_every
+        self.best = -1.0
+        self.history: list[dict] = []
+        self.started = time.time()
+
+    def _set_stage(self, stage: int) -> None:
+        self.stage = stage
+        s = self.stages[stage]
+        self.training_env.set_attr("scenarios", s.scenarios)
+        self.training_env.set_attr("scenario_params", {"n_pedestrians": s.n_pedestrians})
+        self.outcomes.clear()
+
+    def _on_step(self) -> bool:
+        for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+            if done:
+                self.outcomes.append(bool(info.get("is_success", False)))
+        if len(self.outcomes) == self.outcomes.maxlen:
+            rate = float(np.mean(self.outcomes))
+            if rate >= self.config.advance and self.stage + 1 < len(self.stages):
+                self._set_stage(self.stage + 1)
+            elif rate <= self.config.fall_back and self.stage > 0:
+                self._set_stage(self.stage - 1)
+        self.logger.record("curriculum/stage", self.stage)
+        if self.outcomes:
+            self.logger.record("curriculum/success", float(np.mean(self.outcomes)))
+        if self.num_timesteps >= self.next_eval:
+            self.next_eval += self.config.eval_every
+            self._evaluate()
+        return True
+
+    def _evaluate(self) -> None:
+        planner = SDRLPlanner(policy=self.model.policy, variant=self.config.agent)
+        self.model.policy.set_training_mode(False)
+        scores = evaluate(planner, self.config.eval_episodes)
+        row = {
+            "steps": self.num_timesteps,
+            "wall_s": round(time.time() - self.started, 1),
+            "stage": self.stage,
+            **scores,
+        }
+        self.history.append(row)
+        for k, v in scores.items():
+            self.logger.record(f"eval/{k}", v)
+        with open(self.out / "eval.csv", "a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(row))
+            if f.tell() == 0:
+                writer.writeheader()
+            writer.writerow(row)
+        if scores["success"] > self.best:
+            self.best = scores["success"]
+            save_policy(self.model.policy, self.out / "best", self.metadata(scores))
+
+    def metadata(self, scores: dict[str, float]) -> dict:
+        return {
+            "variant": self.config.agent,
+            "history": 1,
+            "network": self.config.network,
+            "steps": self.num_timesteps,
+            "wall_time_s": round(time.time() - self.started, 1),
+            "stage": self.stage,
+            "config": asdict(self.config),
+            "eval": scores,
+            "versions": {
+                "python": platform.python_version(),
+                "torch": torch.__version__,
+                "stable_baselines3": stable_baselines3.__version__,
+                "numpy": np.__version__,
+            },
+        }
+
+
+def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: bool = True) -> Path:
+    """Train one agent into ``out`` (``best.pt/.json``, ``final.pt/.json``, logs, learning curve).
+
+    A run continues from ``out/checkpoint.zip`` if it exists and ``resume`` is set.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    # One thread: on 2 cores, intra-op threads fight the env stepping and make
+    # single-observation evaluation ~10x slower; the networks are small.
+    torch.set_num_threads(1)
+    (out / "config.json").write_text(json.dumps(asdict(config), indent=2, default=str) + "\n")
+    callback = CurriculumCallback(config, out)
+    env = make_env(config, STAGES[0])
+    checkpoint = out / "checkpoint.zip"
+    if resume and checkpoint.exists():
+        model = PPO.load(checkpoint, env=env, device="cpu")
+        state = json.loads((out / "curriculum.json").read_text())
+        callback.stage, callback.best, callback.next_eval = state["stage"], state["best"], state["next_eval"]
+    else:
+        model = PPO(
+            "MlpPolicy",
+            env,
+            learning_rate=config.learning_rate,
+            n_steps=config.n_steps,
+            batch_size=config.batch_size,
+            n_epochs=config.n_epochs,
+            gamma=config.gamma,
+            gae_lambda=config.gae_lambda,
+            clip_range=config.clip_range,
+            ent_coef=config.ent_coef,
+            vf_coef=config.vf_coef,
+            policy_kwargs=policy_kwargs(config.network),
+            seed=config.seed,
+            device="cpu",
+        )
+    formats = ["csv"] + (["tensorboard"] if _has_tensorboard() else [])
+    model.set_logger(configure(str(out / "logs"), formats))
+    if callback.stage:
+        callback.init_callback(model)
+        callback._set_stage(callback.stage)
+    remaining = max(0, config.steps - model.num_timesteps)
+    chunk = max(config.eval_every, config.n_envs * config.n_steps)
+    while remaining > 0:
+        model.learn(min(chunk, remaining), callback=callback, reset_num_timesteps=False, progress_bar=progress)
+        remaining = max(0, config.steps - model.num_timesteps)
+        model.save(checkpoint)
+        state = {"stage": callback.stage, "best": callback.best, "next_eval": callback.next_eval}
+        (out / "curriculum.json").write_text(json.dumps(state) + "\n")
+    save_policy(model.policy, out / "final", callback.metadata(callback.history[-1] if callback.history else {}))
+    env.close()
+    plot_learning_curve(out)
+    return out
+
+
+def _has_tensorboard() -> bool:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def plot_learning_curve(out: Path) -> Path | None:
+    """``learning_curve.png`` from the run's logs: episode reward, rolling success, evaluations, stage."""
+    progress = out / "logs" / "progress.csv"
+    if not progress.exists():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(progress.open()))
+
+    def col(name: str) -> tuple[np.ndarray, np.ndarray]:
+        pts = [(float(r["time/total_timesteps"]), float(r[name])) for r in rows if r.get(name)]
+        return (np.array([p[0] for p in pts]), np.array([p[1] for p in pts])) if pts else (np.zeros(0), np.zeros(0))
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for name in ("rollout/ep_rew_mean",):
+        ax[0].plot(*col(name), label=name)
+    ax[0].set_xlabel("env steps")
+    ax[0].legend()
+    ax[1].plot(*col("curriculum/success"), label="rolling training success")
+    ax[1].plot(*col("eval/success"), "o-", label="held-out success (20 peds, 180 s)")
+    ax[1].plot(*col("curriculum/stage"), "--", label="curriculum stage", alpha=0.6)
+    ax[1].set_xlabel("env steps")
+    ax[1].legend()
+    fig.tight_layout()
+    path = out / "learning_curve.png"
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path

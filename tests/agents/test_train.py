@@ -1,0 +1,103 @@
+"""Training end to end on a tiny budget, saving and reloading; the shipped agents."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hybridnav import run_episode, scenarios
+from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner, load_policy
+from hybridnav.agents.train import TrainConfig, train
+from hybridnav.episode import Episode
+from hybridnav.planners import Command, make_planner
+from hybridnav.tasks import OUTCOMES, TASKS
+
+SHIPPED = ("sdrl-complete", "sdrl-safe", "sdrl-nosafe", "sdrl-raw")
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    config = TrainConfig(steps=512, n_envs=2, n_steps=128, batch_size=128, eval_every=256, eval_episodes=3)
+    train(config, out, resume=False, progress=False)
+    torch.set_num_threads(1)
+    return out
+
+
+def test_tiny_run_writes_weights_logs_and_curve(tiny_run: Path):
+    for name in ("best.pt", "best.json", "final.pt", "final.json", "checkpoint.zip", "eval.csv", "learning_curve.png"):
+        assert (tiny_run / name).exists(), name
+    meta = json.loads((tiny_run / "final.json").read_text())
+    assert meta["variant"] == "complete" and meta["steps"] >= 512
+    assert set(meta["eval"]) >= {"success", *(f"success_{t}" for t in TASKS)}
+
+
+def test_reload_gives_the_same_actions(tiny_run: Path):
+    planner = SDRLPlanner(tiny_run / "final")
+    live, _ = load_policy(tiny_run / "final")
+    episode = Episode(scenarios.make("crowd", seed=5, task="guiding"))
+    planner.reset(episode.info)
+    twin = SDRLPlanner(policy=live, variant="complete")
+    twin.reset(episode.info)
+    for _ in range(30):
+        obs = episode.observe()
+        a, b = planner.act(obs), twin.act(obs)
+        assert a == b
+        # The planner's fast path picks SB3's own deterministic prediction.
+        sb3, _ = live.predict(planner.encoder.encode(obs), deterministic=True)
+        assert DISCRETE_ACTIONS[int(sb3)].tolist() == [a.v, a.w]
+        episode.step(a.v, a.w)
+        if episode.done:
+            break
+
+
+def test_resume_continues_the_step_count(tiny_run: Path):
+    config = TrainConfig(steps=768, n_envs=2, n_steps=128, batch_size=128, eval_every=256, eval_episodes=3)
+    train(config, tiny_run, resume=True, progress=False)
+    assert json.loads((tiny_run / "final.json").read_text())["steps"] >= 768
+
+
+def test_weights_are_plain_tensors(tiny_run: Path):
+    state = torch.load(tiny_run / "final.pt", weights_only=True)
+    assert all(isinstance(v, torch.Tensor) for v in state.values())
+
+
+def _random_success(seeds: range, task: str) -> float:
+    rng = np.random.default_rng(0)
+
+    class Random:
+        def reset(self, info):
+            pass
+
+        def act(self, obs):
+            v, w = [(0.22, 0.0), (0.0, 0.0), (0.15, 0.5), (0.15, -0.5), (0.0, 1.0), (0.0, -1.0)][rng.integers(6)]
+            return Command(v, w)
+
+    return float(
+        np.mean(
+            [run_episode(scenarios.make("random", seed=s, task=task), Random()).outcome == "success" for s in seeds]
+        )
+    )
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_agent_loads_and_runs_every_task(name: str):
+    if not (WEIGHTS_DIR / f"{name}.pt").exists():
+        pytest.fail(f"shipped weights {name}.pt are missing from {WEIGHTS_DIR}")
+    planner = make_planner(name)
+    for task in TASKS:
+        res = run_episode(scenarios.make("random", seed=7, task=task), planner, max_time=30.0)
+        assert res.outcome in OUTCOMES and res.outcome != "error", res.reason
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_agent_beats_a_random_policy(name: str):
+    seeds = range(2_000_000, 2_000_012)
+    planner = make_planner(name)
+    trained = np.mean([run_episode(scenarios.make("random", seed=s), planner).outcome == "success" for s in seeds])
+    assert trained > _random_success(seeds, "navigation")
