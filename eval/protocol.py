@@ -1,0 +1,481 @@
+"""Benchmark protocols: a TOML file describing the matrix (planners × cells × episodes), validated and expanded.
+
+A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
+
+    name = "quick"                  # what the protocol is called (report, store)
+    description = "..."             # optional, free text
+    base_seed = 2021                # integer >= 0; every episode's seed derives from it
+    timeout = 180.0                 # [s] an episode's time limit (simulated time)
+    planners = ["mpc", "ompl"]      # planner names (see hybridnav.planners.make_planner)
+    metrics = "all"                 # or a list of eval.metrics.METRICS names
+
+    [[cells]]                       # one cell: a scenario, a task and a number of episodes
+    label = "random"                # unique; names the cell in rows, keys and figures
+    scenario = "random"             # hybridnav.scenarios.SCENARIOS
+    task = "navigation"             # hybridnav.tasks.TASKS
+    episodes = 500                  # integer >= 1
+    fixed = false                   # the map's fixed start and goal (qualitative figures)
+    planners = ["ompl+mpc"]         # optional: this cell's planners instead of the protocol's
+    description = "..."             # optional
+    [cells.params]                  # passed to hybridnav.scenarios.make (map, n_pedestrians, speed, ...)
+    n_pedestrians = 20
+
+:func:`load` reads and validates a file (or a built-in protocol by name) and
+raises ``ValueError`` naming the file, the key and the allowed values for
+anything wrong, before anything runs. :func:`expand` turns a protocol into
+the deterministic list of :class:`EpisodeSpec`. An episode's seed depends
+only on ``(base_seed, cell label, episode index)`` (:func:`episode_seed`),
+never on the planner, the worker count or the backend: every planner faces
+the identical situation, and the first ``n`` episodes of a cell are the same
+whatever its episode count.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import re
+import sys
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser as a package
+    import tomli as tomllib
+
+from eval.metrics import METRICS
+from hybridnav import scenarios
+from hybridnav.planners import available_planners
+from hybridnav.tasks import TASKS
+
+__all__ = [
+    "BUILTIN_PROTOCOLS",
+    "Cell",
+    "EpisodeSpec",
+    "Protocol",
+    "builtin_path",
+    "episode_seed",
+    "expand",
+    "load",
+    "parse",
+    "validate_planner_name",
+]
+
+BUILTIN_PROTOCOLS = ("quick", "paper")
+"""Protocols shipped in ``eval/protocols/`` (load them by name)."""
+
+_TOP_KEYS = {
+    "name": "the protocol's name (text)",
+    "description": "free text (optional)",
+    "base_seed": "an integer >= 0",
+    "timeout": "an episode's time limit in seconds, > 0",
+    "planners": "a non-empty list of planner names",
+    "metrics": '"all" or a list of metric names',
+    "cells": "an array of [[cells]] tables",
+}
+_CELL_KEYS = {
+    "label": "a unique name (letters, digits, '_', '-', '.')",
+    "scenario": "a scenario name",
+    "task": "a task name",
+    "episodes": "an integer >= 1",
+    "fixed": "true or false",
+    "params": "a table of scenario parameters",
+    "planners": "a non-empty list of planner names (optional)",
+    "description": "free text (optional)",
+}
+_REQUIRED_TOP = ("name", "base_seed", "timeout", "planners", "cells")
+_REQUIRED_CELL = ("label", "scenario", "task", "episodes")
+# Scenario parameters a protocol may set: the plain fields of ScenarioParams. ``task`` and ``fixed`` are cell
+# keys; ``world`` and ``task_config`` are configuration objects, not plain values.
+_PARAM_KEYS = tuple(
+    f.name
+    for f in dataclasses.fields(scenarios.ScenarioParams)
+    if f.name not in ("task", "fixed", "world", "task_config")
+)
+_LABEL = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of the matrix: a scenario and task, run ``episodes`` times by each of its planners.
+
+    Attributes:
+        label: unique name of the cell (rows' ``cell`` column).
+        scenario: scenario name (:data:`hybridnav.scenarios.SCENARIOS`).
+        task: task name (:data:`hybridnav.tasks.TASKS`).
+        episodes: episodes per planner, >= 1.
+        fixed: use the map's fixed start and goal (same situation in every episode but the crowd's seed).
+        params: further keyword arguments of :func:`hybridnav.scenarios.make`.
+        planners: this cell's planners; ``None``: the protocol's.
+        description: free text.
+    """
+
+    label: str
+    scenario: str
+    task: str
+    episodes: int
+    fixed: bool = False
+    params: Mapping[str, Any] = field(default_factory=dict)
+    planners: tuple[str, ...] | None = None
+    description: str = ""
+
+    @property
+    def map(self) -> str:
+        """The map's name or path as given (``"open"`` by default)."""
+        return str(self.params.get("map", "open"))
+
+    def scenario_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`hybridnav.scenarios.make` besides the seed."""
+        return {"task": self.task, "fixed": self.fixed, **_tuples(self.params)}
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "label": self.label,
+            "scenario": self.scenario,
+            "task": self.task,
+            "episodes": self.episodes,
+            "fixed": self.fixed,
+            "params": copy.deepcopy(dict(self.params)),
+        }
+        if self.planners is not None:
+            out["planners"] = list(self.planners)
+        if self.description:
+            out["description"] = self.description
+        return out
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A validated benchmark protocol (see the module docstring for the file format).
+
+    Attributes:
+        name: the protocol's name.
+        base_seed: root of every episode's seed.
+        timeout: an episode's time limit [s] (simulated).
+        planners: the default planner list of the cells.
+        metrics: metric columns to store (names of :data:`eval.metrics.METRICS`).
+        cells: the matrix's cells, in file order.
+        path: the file it was read from, or the built-in name.
+        description: free text.
+    """
+
+    name: str
+    base_seed: int
+    timeout: float
+    planners: tuple[str, ...]
+    metrics: tuple[str, ...]
+    cells: tuple[Cell, ...]
+    path: str = ""
+    description: str = ""
+
+    def cell_planners(self, cell: Cell) -> tuple[str, ...]:
+        """The planners of ``cell``: its own list, else the protocol's."""
+        return cell.planners if cell.planners is not None else self.planners
+
+    @property
+    def all_planners(self) -> tuple[str, ...]:
+        """Every planner some cell runs, in first-use order."""
+        return tuple(dict.fromkeys(p for c in self.cells for p in self.cell_planners(c)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The protocol as plain data (JSON-serialisable), as stored in the results store's metadata."""
+        return {
+            "name": self.name,
+            "path": self.path,
+            "description": self.description,
+            "base_seed": self.base_seed,
+            "timeout": self.timeout,
+            "planners": list(self.planners),
+            "metrics": list(self.metrics),
+            "cells": [c.to_dict() for c in self.cells],
+        }
+
+    @property
+    def hash(self) -> str:
+        """SHA-256 (hex, 16 digits) of what decides an episode's result.
+
+        That is the name, base seed, timeout, metric list, and each cell's
+        label, scenario, task, ``fixed`` and params: not the episode counts
+        or planner lists, so that a run may grow in the same store (more
+        episodes, more planners) and stay comparable.
+        """
+        situations = {
+            "name": self.name,
+            "base_seed": self.base_seed,
+            "timeout": self.timeout,
+            "metrics": list(self.metrics),
+            "cells": [
+                {"label": c.label, "scenario": c.scenario, "task": c.task, "fixed": c.fixed, "params": dict(c.params)}
+                for c in self.cells
+            ],
+        }
+        text = json.dumps(situations, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode to run: a planner on a cell's situation with a seed. Plain data, picklable.
+
+    Attributes:
+        key: ``"<planner>|<cell>|<episode>"``, unique in a protocol.
+        planner: planner name.
+        cell: the cell's label.
+        scenario, task, fixed, params: what :func:`hybridnav.scenarios.make` gets.
+        episode: index within the cell, from 0.
+        seed: the scenario's seed (:func:`episode_seed`).
+        timeout: the episode's time limit [s].
+        metrics: metric columns to store.
+    """
+
+    key: str
+    planner: str
+    cell: str
+    scenario: str
+    task: str
+    fixed: bool
+    params: Mapping[str, Any]
+    episode: int
+    seed: int
+    timeout: float
+    metrics: tuple[str, ...]
+
+    @property
+    def map(self) -> str:
+        return str(self.params.get("map", "open"))
+
+    def make_scenario(self) -> scenarios.Scenario:
+        """The episode's scenario (the same object for every planner)."""
+        return scenarios.make(self.scenario, seed=self.seed, task=self.task, fixed=self.fixed, **_tuples(self.params))
+
+
+def episode_seed(base_seed: int, label: str, index: int) -> int:
+    """The seed of episode ``index`` of cell ``label``: a function of these three only (uint32)."""
+    seq = np.random.SeedSequence([int(base_seed), zlib.crc32(label.encode()), int(index)])
+    return int(seq.generate_state(1)[0])
+
+
+def builtin_path(name: str) -> Path:
+    """The file of a built-in protocol (``quick``, ``paper``)."""
+    return Path(__file__).with_name("protocols") / f"{name}.toml"
+
+
+def load(source: str | Path) -> Protocol:
+    """Read and validate a protocol: a built-in name (``quick``, ``paper``) or a ``.toml`` path.
+
+    Raises ``ValueError`` naming the file, the key and the allowed values.
+    """
+    text = str(source)
+    if text in BUILTIN_PROTOCOLS and not Path(text).exists():
+        path, label = builtin_path(text), text
+    else:
+        path, label = Path(source), str(source)
+        if not path.is_file():
+            raise ValueError(
+                f"protocol {label!r}: no such file; allowed: one of {list(BUILTIN_PROTOCOLS)} or a path to a .toml file"
+            )
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: not valid TOML: {err}") from None
+    return parse(data, source=label, where=str(path))
+
+
+def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | None = None) -> Protocol:
+    """Validate protocol data (a parsed TOML document) into a :class:`Protocol`.
+
+    ``source`` is kept as the protocol's ``path``; ``where`` (default
+    ``source``) names the file in error messages.
+    """
+    where = where or source
+
+    def bad(key: str, value: Any, allowed: Any) -> ValueError:
+        return ValueError(f"{where}: key {key!r} = {value!r} is invalid; allowed: {allowed}")
+
+    def check_keys(table: Mapping[str, Any], allowed: Mapping[str, str] | Sequence[str], prefix: str) -> None:
+        for key in table:
+            if key not in allowed:
+                raise ValueError(f"{where}: key {prefix + key!r} is unknown; allowed: {sorted(allowed)}")
+
+    def require(table: Mapping[str, Any], keys: Sequence[str], prefix: str) -> None:
+        for key in keys:
+            if key not in table:
+                raise ValueError(f"{where}: key {prefix + key!r} is missing; it must be set")
+
+    def integer(key: str, value: Any, low: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise bad(key, value, f"an integer >= {low}")
+        return value
+
+    def text(key: str, value: Any) -> str:
+        if not isinstance(value, str):
+            raise bad(key, value, "a string")
+        return value
+
+    def planner_list(key: str, value: Any) -> tuple[str, ...]:
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise bad(key, value, "a non-empty list of planner names")
+        if len(set(value)) != len(value):
+            raise bad(key, value, "each planner once")
+        for i, name in enumerate(value):
+            try:
+                validate_planner_name(name)
+            except ValueError as err:
+                raise bad(f"{key}[{i}]", name, str(err).partition("allowed: ")[2] or str(err)) from None
+        return tuple(value)
+
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where}: a protocol must be a table of keys; allowed keys: {sorted(_TOP_KEYS)}")
+    check_keys(data, _TOP_KEYS, "")
+    require(data, _REQUIRED_TOP, "")
+    name = text("name", data["name"])
+    if not _LABEL.match(name):
+        raise bad("name", name, "letters, digits, '_', '-', '.'")
+    base_seed = integer("base_seed", data["base_seed"], 0)
+    timeout = data["timeout"]
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, (int, float))
+        or not (math.isfinite(timeout) and timeout > 0)
+    ):
+        raise bad("timeout", timeout, "a time limit in seconds, > 0")
+    planners = planner_list("planners", data["planners"])
+    metrics_value = data.get("metrics", "all")
+    if metrics_value == "all":
+        metrics = tuple(METRICS)
+    elif isinstance(metrics_value, list) and all(isinstance(m, str) for m in metrics_value):
+        for i, m in enumerate(metrics_value):
+            if m not in METRICS:
+                raise bad(f"metrics[{i}]", m, f'"all" or names from {list(METRICS)}')
+        if len(set(metrics_value)) != len(metrics_value):
+            raise bad("metrics", metrics_value, "each metric once")
+        metrics = tuple(metrics_value)
+    else:
+        raise bad("metrics", metrics_value, f'"all" or a list of names from {list(METRICS)}')
+    raw_cells = data["cells"]
+    if not isinstance(raw_cells, list) or not raw_cells or not all(isinstance(c, Mapping) for c in raw_cells):
+        raise bad("cells", raw_cells, "a non-empty array of [[cells]] tables")
+    cells: list[Cell] = []
+    for i, raw in enumerate(raw_cells):
+        at = f"cells[{i}]."
+        check_keys(raw, _CELL_KEYS, at)
+        require(raw, _REQUIRED_CELL, at)
+        label = text(at + "label", raw["label"])
+        if not _LABEL.match(label):
+            raise bad(at + "label", label, "letters, digits, '_', '-', '.' (it is part of the episode keys)")
+        if any(c.label == label for c in cells):
+            raise bad(at + "label", label, f"a label not used by another cell (used: {[c.label for c in cells]})")
+        at = f"cells[{i}] ({label}): "
+        scenario = raw["scenario"]
+        if scenario not in scenarios.SCENARIOS:
+            raise bad(at + "scenario", scenario, list(scenarios.SCENARIOS))
+        task = raw["task"]
+        if task not in TASKS:
+            raise bad(at + "task", task, list(TASKS))
+        episodes = integer(at + "episodes", raw["episodes"], 1)
+        fixed = raw.get("fixed", False)
+        if not isinstance(fixed, bool):
+            raise bad(at + "fixed", fixed, "true or false")
+        params = raw.get("params", {})
+        if not isinstance(params, Mapping):
+            raise bad(at + "params", params, f"a table with keys from {list(_PARAM_KEYS)}")
+        check_keys(params, _PARAM_KEYS, at + "params.")
+        cell_planners = planner_list(at + "planners", raw["planners"]) if "planners" in raw else None
+        description = text(at + "description", raw.get("description", ""))
+        params = copy.deepcopy(dict(params))
+        map_path = params.get("map")
+        if isinstance(map_path, str) and map_path.endswith((".yaml", ".yml")) and Path(where).is_file():
+            # A ROS map named in a protocol file is relative to that file.
+            params["map"] = str((Path(where).parent / map_path).resolve())
+        cell = Cell(label, scenario, task, episodes, fixed, params, cell_planners, description)
+        try:  # the parameters' own checks, once per cell, before anything runs
+            scenarios.make(scenario, seed=episode_seed(base_seed, label, 0), **cell.scenario_kwargs())
+        except (ValueError, TypeError, FileNotFoundError) as err:
+            raise ValueError(f"{where}: key {at + 'params'!r}: {err}") from None
+        cells.append(cell)
+    description = text("description", data.get("description", ""))
+    return Protocol(name, base_seed, float(timeout), planners, metrics, tuple(cells), source, description)
+
+
+def validate_planner_name(name: str) -> None:
+    """Raise ``ValueError`` unless ``name`` is a planner :func:`~hybridnav.planners.make_planner` can resolve.
+
+    Known names are :func:`~hybridnav.planners.available_planners`, compositions
+    ``"<global>+<local>"`` of known names (``"ompl+mpc"``), and
+    ``"package.module:ClassName"`` (imported only when the planner is made).
+    """
+    known = available_planners()
+    allowed = (
+        f"one of {[n for n in known if not n.endswith('+')]}, a composition "
+        f"{[n + '<local>' for n in known if n.endswith('+')]}, or 'package.module:ClassName'"
+    )
+    if ":" in name:
+        module, _, attr = name.partition(":")
+        if module and attr.isidentifier() and all(part.isidentifier() for part in module.split(".")):
+            return
+        raise ValueError(f"planner {name!r} is malformed; allowed: {allowed}")
+    if "+" in name:
+        outer, _, inner = name.partition("+")
+        if outer + "+" in known and inner:
+            validate_planner_name(inner)
+            return
+        raise ValueError(f"planner {name!r} is unknown; allowed: {allowed}")
+    if name in known and not name.endswith("+"):
+        return
+    raise ValueError(f"planner {name!r} is unknown; allowed: {allowed}")
+
+
+def expand(
+    protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None
+) -> list[EpisodeSpec]:
+    """The protocol's episodes, in a fixed order: cell by cell, episode by episode, planner by planner.
+
+    Args:
+        episodes: at most this many episodes per cell (the first ones: same seeds as the full protocol).
+        planners: run only these of each cell's planners (``None``: all of them); a name that no cell
+            lists (a planner of your own, ``"package.module:ClassName"``) joins the cells that use the
+            protocol's default planner list.
+    """
+    if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1):
+        raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1 or None")
+    chosen = None if planners is None else list(dict.fromkeys(planners))
+    extra = [] if chosen is None else [p for p in chosen if p not in protocol.all_planners]
+    specs = []
+    for cell in protocol.cells:
+        names = [p for p in protocol.cell_planners(cell) if chosen is None or p in chosen]
+        if cell.planners is None:
+            names += extra
+        count = cell.episodes if episodes is None else min(episodes, cell.episodes)
+        for index in range(count):
+            seed = episode_seed(protocol.base_seed, cell.label, index)
+            for planner in names:
+                specs.append(
+                    EpisodeSpec(
+                        key=f"{planner}|{cell.label}|{index}",
+                        planner=planner,
+                        cell=cell.label,
+                        scenario=cell.scenario,
+                        task=cell.task,
+                        fixed=cell.fixed,
+                        params=cell.params,
+                        episode=index,
+                        seed=seed,
+                        timeout=protocol.timeout,
+                        metrics=protocol.metrics,
+                    )
+                )
+    return specs
+
+
+def _tuples(params: Mapping[str, Any]) -> dict[str, Any]:
+    """TOML arrays as tuples (``start``, ``goal``, ``group_size``, ... are tuples in ScenarioParams)."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}

@@ -1,0 +1,487 @@
+"""Run a benchmark protocol: expand the matrix, run its episodes in parallel, store each row as it arrives.
+
+>>> from eval.runner import run_protocol
+>>> summary = run_protocol("quick", "runs/quick", workers=2)          # doctest: +SKIP
+>>> summary = run_protocol("paper", "runs/paper", backend="ray", address="auto")  # doctest: +SKIP
+
+The parent process expands the protocol (:func:`eval.protocol.expand`),
+checks once that each planner can be made, opens the run folder's store
+(:class:`eval.store.Store`; a rerun skips the episodes already there) and
+hands the remaining :class:`~eval.protocol.EpisodeSpec` to a backend:
+
+* ``"local"``: ``workers`` processes (``spawn``), each fed one spec at a time
+  over a pipe. An episode that runs longer than the wall-clock limit has its
+  worker killed and replaced, and is recorded with outcome ``error`` and a
+  reason starting with ``"wall-clock limit"``; a worker that dies is recorded
+  the same way with the exit code.
+* ``"ray"``: one Ray task per episode on a local instance
+  (``num_cpus=workers``) or the cluster at ``address``; no more tasks in
+  flight than the cluster has CPUs, so the wall-clock limit measures running
+  time; an overdue task is cancelled with ``ray.cancel(force=True)``.
+
+Both backends run the same function, :func:`run_spec`, in their workers: it
+builds the scenario from the spec's seed, runs
+:func:`hybridnav.run_episode`, computes :func:`eval.metrics.episode_metrics`
+and returns the row and the encoded trajectory. A planner's failure is a
+result (``run_episode`` records it as ``error``); a failure of the harness
+itself (scenario, metrics) stops the run with its traceback, and a rerun
+resumes once it is fixed. The stored numbers do not depend on the backend
+or the worker count (only ``wall_s`` does).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import functools
+import math
+import multiprocessing as mp
+import os
+import signal
+import sys
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from eval import protocol as protocols
+from eval.protocol import EpisodeSpec, Protocol
+from eval.store import Store, encode_trajectory
+
+__all__ = [
+    "BACKENDS",
+    "WALL_LIMIT_FACTOR",
+    "HarnessError",
+    "RunSummary",
+    "default_workers",
+    "run_protocol",
+    "run_spec",
+    "usable_planners",
+]
+
+BACKENDS = ("local", "ray")
+WALL_LIMIT_FACTOR = 10.0
+"""Default wall-clock limit of an episode: this many times the protocol's (simulated) timeout."""
+_POLL = 0.5  # [s] longest wait between checks of the wall-clock limits
+
+Result = tuple[EpisodeSpec, dict[str, Any], bytes | None]
+
+
+class HarnessError(RuntimeError):
+    """The benchmark itself (not a planner) failed in a worker; the run stops."""
+
+
+@dataclass
+class RunSummary:
+    """What :func:`run_protocol` did.
+
+    Attributes:
+        out_dir: the run folder (the store is ``out_dir / "results.sqlite"``).
+        total: episodes of the (selected) protocol.
+        done_before: of those, already in the store when the run began.
+        ran: episodes run and stored now.
+        errors: of those, episodes with outcome ``error``.
+        planners: the planners run.
+        skipped: planners left out, with the reason.
+        wall_s: wall-clock duration of the run [s].
+    """
+
+    out_dir: Path
+    total: int
+    done_before: int
+    ran: int
+    errors: int
+    planners: list[str]
+    skipped: dict[str, str] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    @property
+    def store_path(self) -> Path:
+        return self.out_dir / "results.sqlite"
+
+
+def default_workers() -> int:
+    """The CPUs this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def run_protocol(
+    protocol: Protocol | str | Path,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    episodes: int | None = None,
+    planners: Sequence[str] | None = None,
+    progress: bool = True,
+    episode_wall_limit: float | None = None,
+    force: bool = False,
+    log: Callable[[str], None] = print,
+) -> RunSummary:
+    """Run ``protocol`` (a :class:`~eval.protocol.Protocol`, a built-in name or a ``.toml`` path) into ``out_dir``.
+
+    Args:
+        workers: worker processes (local) or CPUs of the local Ray instance; default: this machine's CPUs.
+        backend: ``"local"`` (process pool) or ``"ray"``.
+        address: Ray cluster address (``"auto"``, ``"ray://host:10001"``); ``None``: a local Ray instance.
+        episodes: at most this many episodes per cell (the first ones of the protocol).
+        planners: run only these planners (names a cell does not list join the cells that use the protocol's
+            planner list). ``None``: every planner of the protocol that can be made here; the ones whose
+            weights or dependencies are missing are skipped with a note.
+        progress: show a progress bar (done/total, rate, ETA) on stderr.
+        episode_wall_limit: wall-clock seconds after which an episode is stopped and recorded as ``error``;
+            default :data:`WALL_LIMIT_FACTOR` × the protocol's timeout.
+        force: discard a store of another protocol or code version in ``out_dir`` instead of refusing.
+        log: where notes go (skipped planners, the resume count).
+
+    Raises:
+        ValueError: a bad protocol, planner name or argument (before anything runs).
+        eval.store.StoreError: the folder's store cannot be used (see :meth:`eval.store.Store.create`).
+    """
+    t0 = time.perf_counter()
+    proto = protocol if isinstance(protocol, Protocol) else protocols.load(protocol)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is unknown; allowed: {list(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address={address!r} needs backend='ray', got backend={backend!r}")
+    workers = default_workers() if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers={workers!r} is invalid; allowed: an integer >= 1")
+    limit = WALL_LIMIT_FACTOR * proto.timeout if episode_wall_limit is None else float(episode_wall_limit)
+    if not (math.isfinite(limit) and limit > 0):
+        raise ValueError(f"episode_wall_limit={episode_wall_limit!r} is invalid; allowed: seconds > 0")
+    chosen, skipped = usable_planners(proto, planners)
+    for name, why in skipped.items():
+        log(f"note: skipping planner {name!r}: {why}")
+    specs = protocols.expand(proto, episodes=episodes, planners=chosen)
+    if not specs:
+        raise ValueError(f"nothing to run: no cell of protocol {proto.name!r} has any of the planners {chosen}")
+
+    store = Store.create(out_dir, protocol=proto.to_dict(), protocol_hash=proto.hash, force=force)
+    try:
+        done = store.done_keys()
+        todo = [s for s in specs if s.key not in done]
+        done_before = len(specs) - len(todo)
+        if done_before:
+            log(f"resuming {store.path}: {done_before} of {len(specs)} episodes already stored, {len(todo)} to run")
+        store.add_run(
+            {
+                "started": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+                "backend": backend,
+                "address": address,
+                "workers": workers,
+                "episodes": episodes,
+                "planners": list(dict.fromkeys(s.planner for s in specs)),
+                "skipped": skipped,
+                "episode_wall_limit": limit,
+                "to_run": len(todo),
+            }
+        )
+        run = _run_local(todo, workers, limit) if backend == "local" else _run_ray(todo, workers, limit, address)
+        ran = errors = 0
+        bar = tqdm(
+            total=len(specs), initial=done_before, disable=not progress, unit="ep", desc=proto.name, smoothing=0.05
+        )
+        with contextlib.closing(run), bar:  # closing: the workers stop at once on an error or Ctrl-C
+            for _, row, blob in run:
+                store.add(row, blob)
+                ran += 1
+                errors += row["outcome"] == "error"
+                bar.update()
+                if errors:
+                    bar.set_postfix(errors=errors, refresh=False)
+    finally:
+        store.close()
+    planner_names = list(dict.fromkeys(s.planner for s in specs))
+    return RunSummary(
+        Path(out_dir), len(specs), done_before, ran, errors, planner_names, skipped, time.perf_counter() - t0
+    )
+
+
+# ---------------------------------------------------------------------- planners
+def usable_planners(proto: Protocol, planners: Sequence[str] | None) -> tuple[list[str], dict[str, str]]:
+    """The planners to run and the ones skipped, with why: each is made once here to find out.
+
+    ``planners=None`` means every planner of the protocol, skipping those that
+    raise ``ImportError`` or ``FileNotFoundError`` (missing dependencies or
+    weights); an explicit list raises ``ValueError`` for such a planner instead.
+    """
+    from hybridnav.planners import make_planner
+
+    explicit = planners is not None
+    names = list(dict.fromkeys(planners)) if explicit else list(proto.all_planners)
+    if explicit and not names:
+        raise ValueError("planners=[] selects nothing; allowed: a non-empty list of planner names, or None")
+    for name in names:
+        protocols.validate_planner_name(name)
+    chosen, skipped = [], {}
+    for name in names:
+        try:
+            make_planner(name)
+        except (ImportError, FileNotFoundError) as err:
+            if explicit:
+                raise ValueError(f"planner {name!r} cannot be made here: {type(err).__name__}: {err}") from None
+            skipped[name] = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+            continue
+        chosen.append(name)
+    return chosen, skipped
+
+
+@functools.cache
+def _planner(name: str) -> Any:
+    """The worker process's planner ``name``, made once and reset for every episode."""
+    from hybridnav.planners import make_planner
+
+    planner = make_planner(name)
+    if "torch" in sys.modules:  # a learned planner: one thread each, the workers already use every core
+        sys.modules["torch"].set_num_threads(1)
+    return planner
+
+
+@functools.cache
+def _init_worker() -> None:
+    """Once per worker process: one thread for torch, should a planner import it.
+
+    Importing torch takes seconds; it is not imported for planners that do
+    not need it, so the thread count is set through the environment here and
+    with ``torch.set_num_threads(1)`` once a planner has imported it.
+    """
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+# ---------------------------------------------------------------------- one episode
+def run_spec(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes]:
+    """Run one episode in this process: its row (base columns and metrics) and its encoded trajectory."""
+    from eval.metrics import episode_metrics
+    from hybridnav.episode import run_episode
+
+    _init_worker()
+    scenario = spec.make_scenario()
+    # The parent made this planner once already: failing here is the worker's environment, not a result.
+    planner = _planner(spec.planner)
+    t0 = time.perf_counter()
+    result = run_episode(scenario, planner, spec.timeout)
+    wall = time.perf_counter() - t0
+    world = scenario.params.world
+    metrics = episode_metrics(
+        result.trajectory,
+        task=spec.task,
+        dt=world.dt,
+        robot_radius=world.robot.radius,
+        start=scenario.start,
+        outcome=result.outcome,
+        goal_radius=scenario.params.task_config.goal_radius,
+    )
+    row = _base_row(spec) | {
+        "outcome": result.outcome,
+        "reason": result.reason,
+        "time": float(result.time),
+        "steps": int(result.steps),
+        "path_length": float(result.path_length),
+        "wall_s": wall,
+    }
+    # A metric of a base column's name (path_length) is the same quantity: the episode's own value stays.
+    row |= {m: float(metrics[m]) for m in spec.metrics if m not in row}
+    return row, encode_trajectory({**result.trajectory, "start": scenario.start})
+
+
+def _base_row(spec: EpisodeSpec) -> dict[str, Any]:
+    return {
+        "key": spec.key,
+        "planner": spec.planner,
+        "cell": spec.cell,
+        "scenario": spec.scenario,
+        "task": spec.task,
+        "map": spec.map,
+        "fixed": spec.fixed,
+        "episode": spec.episode,
+        "seed": spec.seed,
+    }
+
+
+def _error_row(spec: EpisodeSpec, reason: str, wall_s: float) -> dict[str, Any]:
+    """The row of an episode that produced no result (stopped at the wall-clock limit, or its worker died)."""
+    nan = math.nan
+    row = _base_row(spec) | {"outcome": "error", "reason": reason, "time": nan, "steps": None, "path_length": nan}
+    return row | {"wall_s": wall_s} | {m: nan for m in spec.metrics if m not in row}
+
+
+def _limit_reason(limit: float) -> str:
+    return f"wall-clock limit: the episode ran longer than {limit:g} s of wall-clock time and was stopped"
+
+
+# ---------------------------------------------------------------------- local backend
+def _worker_main(conn: Connection) -> None:
+    """A local worker: receive a spec, send back ``("ok", row, blob)`` or ``("fail", traceback)``; ``None`` ends."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
+    _init_worker()
+    conn.send(("ready",))
+    while True:
+        try:
+            spec = conn.recv()
+        except (EOFError, OSError):  # the parent is gone
+            return
+        if spec is None:
+            return
+        try:
+            row, blob = run_spec(spec)
+            message: tuple = ("ok", row, blob)
+        except Exception:
+            message = ("fail", traceback.format_exc())
+        try:
+            conn.send(message)
+        except (BrokenPipeError, OSError):
+            return
+
+
+class _Worker:
+    def __init__(self, ctx: Any):
+        self.conn, child = ctx.Pipe()
+        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True, name="hybridnav-benchmark")
+        self.process.start()
+        child.close()
+        self.ready = False
+        self.spec: EpisodeSpec | None = None
+        self.started = 0.0
+
+    def give(self, spec: EpisodeSpec) -> None:
+        self.spec, self.started = spec, time.monotonic()
+        self.conn.send(spec)
+
+    def stop(self, *, kill: bool = False) -> None:
+        if not kill:
+            try:
+                self.conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout=5)
+        self.conn.close()
+
+
+def _run_local(specs: Sequence[EpisodeSpec], workers: int, limit: float) -> Iterator[Result]:
+    """Run ``specs`` on a pool of worker processes; yield each result as it arrives."""
+    if not specs:
+        return
+    ctx = mp.get_context("spawn")
+    pending = deque(specs)
+    pool = [_Worker(ctx) for _ in range(min(workers, len(specs)))]
+    try:
+        while pending or any(w.spec is not None for w in pool):
+            for w in pool:
+                if w.ready and w.spec is None and pending:
+                    w.give(pending.popleft())
+            now = time.monotonic()
+            deadlines = [w.started + limit - now for w in pool if w.spec is not None]
+            timeout = min([_POLL, *deadlines]) if deadlines else _POLL
+            wait([w.conn for w in pool] + [w.process.sentinel for w in pool], timeout=max(0.0, timeout))
+            for i, w in enumerate(pool):
+                message = None
+                try:
+                    if w.conn.poll():
+                        message = w.conn.recv()
+                except (EOFError, OSError):
+                    message = None
+                if message is not None and message[0] == "ready":
+                    w.ready = True
+                    continue
+                if message is not None and message[0] == "ok":
+                    spec, w.spec = w.spec, None
+                    yield spec, message[1], message[2]
+                    continue
+                if message is not None and message[0] == "fail":
+                    raise HarnessError(f"the benchmark failed on episode {w.spec.key!r} in a worker:\n{message[1]}")
+                if not w.process.is_alive():
+                    code = w.process.exitcode
+                    w.stop(kill=True)
+                    pool[i] = _Worker(ctx)
+                    if w.spec is not None:
+                        reason = f"worker process died (exit code {code}) during the episode"
+                        yield w.spec, _error_row(w.spec, reason, time.monotonic() - w.started), None
+                    elif not w.ready:
+                        raise HarnessError(f"a benchmark worker died while starting (exit code {code})")
+                    continue
+                if w.spec is not None and time.monotonic() - w.started > limit:
+                    w.stop(kill=True)
+                    pool[i] = _Worker(ctx)
+                    yield w.spec, _error_row(w.spec, _limit_reason(limit), time.monotonic() - w.started), None
+    finally:
+        for w in pool:
+            w.stop(kill=any(x.spec is not None for x in pool))
+
+
+# ---------------------------------------------------------------------- ray backend
+def _ray_episode(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes]:
+    return run_spec(spec)
+
+
+def _ray_warm_up() -> None:
+    import eval.metrics  # noqa: F401
+    import hybridnav.episode  # noqa: F401
+
+    _init_worker()
+
+
+def _run_ray(specs: Sequence[EpisodeSpec], workers: int, limit: float, address: str | None) -> Iterator[Result]:
+    """Run ``specs`` as Ray tasks; yield each result as it arrives."""
+    if not specs:
+        return
+    try:
+        import ray
+        from ray import exceptions as rx
+    except ImportError as err:
+        raise ValueError("backend='ray' needs ray (pip install 'hybridnav[eval]')") from err
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address is None:
+            # Like the spawned local workers, the Ray workers of a local instance see this process's sys.path.
+            path = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
+            ray.init(num_cpus=workers, include_dashboard=False, runtime_env={"env_vars": {"PYTHONPATH": path}})
+        else:
+            ray.init(address=address)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)
+        slots = max(1, int(ray.cluster_resources().get("CPU", workers)))
+        # Start the workers and import the simulator before the clock of any episode runs.
+        ray.get([ray.remote(num_cpus=1)(_ray_warm_up).remote() for _ in range(min(slots, len(specs)))])
+        pending = deque(specs)
+        running: dict[Any, tuple[EpisodeSpec, float]] = {}
+        while pending or running:
+            while pending and len(running) < slots:
+                spec = pending.popleft()
+                running[task.remote(spec)] = (spec, time.monotonic())
+            now = time.monotonic()
+            timeout = max(0.0, min([_POLL, *(t + limit - now for _, t in running.values())]))
+            ready, _ = ray.wait(list(running), num_returns=1, timeout=timeout)
+            for ref in ready:
+                spec, t0 = running.pop(ref)
+                try:
+                    row, blob = ray.get(ref)
+                except (rx.WorkerCrashedError, rx.TaskCancelledError) as err:
+                    reason = f"worker process died during the episode ({type(err).__name__})"
+                    yield spec, _error_row(spec, reason, time.monotonic() - t0), None
+                    continue
+                except rx.RayTaskError as err:
+                    raise HarnessError(f"the benchmark failed on episode {spec.key!r} in a Ray task:\n{err}") from None
+                yield spec, row, blob
+            now = time.monotonic()
+            for ref, (spec, t0) in list(running.items()):
+                if now - t0 > limit:
+                    ray.cancel(ref, force=True)
+                    del running[ref]
+                    yield spec, _error_row(spec, _limit_reason(limit), now - t0), None
+    finally:
+        if started_here:
+            ray.shutdown()

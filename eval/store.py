@@ -1,0 +1,445 @@
+"""The results store: one SQLite file per benchmark run folder, written episode by episode, resumable.
+
+``<out_dir>/results.sqlite`` holds three tables:
+
+* ``meta``: key → JSON value: ``protocol`` (the parsed protocol as a dict),
+  ``protocol_hash``, ``code_version``, ``machine``, ``created``, and ``runs``
+  (one entry per run into the store: when, how, which selection).
+* ``episodes``: one row per finished episode, keyed by ``key``
+  (``"<planner>|<cell>|<episode>"``): :data:`BASE_COLUMNS`, then one ``REAL``
+  column per metric (added as metrics appear).
+* ``trajectories``: ``key`` → the episode's trajectory as a compressed
+  ``.npz`` blob (``EpisodeResult.trajectory`` plus ``start`` ``(3,)``).
+
+Every episode is committed in its own transaction (WAL journal,
+``synchronous=FULL``), so a run killed at any moment loses at most the
+episodes in flight; reopening the store with the same protocol hash and code
+version resumes it (:meth:`Store.done_keys`). A store made by another
+protocol or code version, a foreign SQLite file and a corrupt file are
+refused with a message saying what to do. One process writes a store at a
+time (an advisory lock, released when the process ends, however it ends).
+
+The store only holds data; metrics, plots and the report are computed from
+:meth:`Store.rows` and :meth:`Store.trajectory`.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import fcntl
+import io
+import json
+import math
+import os
+import platform
+import re
+import sqlite3
+import subprocess
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "BASE_COLUMNS",
+    "FILENAME",
+    "Store",
+    "StoreError",
+    "code_version",
+    "decode_trajectory",
+    "encode_trajectory",
+    "machine_info",
+]
+
+FILENAME = "results.sqlite"
+"""The store's file name inside a run folder."""
+_APPLICATION_ID = 0x686E6176  # "hnav": marks the SQLite file as a hybridnav results store
+_SCHEMA_VERSION = 1
+BASE_COLUMNS: dict[str, str] = {
+    "key": "TEXT PRIMARY KEY",
+    "planner": "TEXT NOT NULL",
+    "cell": "TEXT NOT NULL",
+    "scenario": "TEXT NOT NULL",
+    "task": "TEXT NOT NULL",
+    "map": "TEXT NOT NULL",
+    "fixed": "INTEGER NOT NULL",
+    "episode": "INTEGER NOT NULL",
+    "seed": "INTEGER NOT NULL",
+    "outcome": "TEXT NOT NULL",
+    "reason": "TEXT NOT NULL",
+    "time": "REAL",
+    "steps": "INTEGER",
+    "path_length": "REAL",
+    "wall_s": "REAL",
+}
+"""Columns of every episode row with their SQLite types; metric columns (``REAL``) follow."""
+_COLUMN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class StoreError(RuntimeError):
+    """The folder's store cannot be used for this run (foreign, corrupt, other protocol or code, locked)."""
+
+
+def code_version() -> str:
+    """``hybridnav <version>``, plus ``(git <commit>)`` when the package lives in a git checkout."""
+    import hybridnav
+
+    text = f"hybridnav {hybridnav.__version__}"
+    root = Path(hybridnav.__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return text
+    return f"{text} (git {commit[:12]})" if commit else text
+
+
+def machine_info() -> dict[str, Any]:
+    """What machine ran the benchmark: platform, CPUs, Python and numpy versions."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {
+        "host": platform.node(),
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": cpus,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+
+
+def encode_trajectory(trajectory: Mapping[str, np.ndarray]) -> bytes:
+    """A trajectory dict as compressed ``.npz`` bytes."""
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in trajectory.items()})
+    return buf.getvalue()
+
+
+def decode_trajectory(blob: bytes) -> dict[str, np.ndarray]:
+    """The inverse of :func:`encode_trajectory`."""
+    with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
+        return {k: npz[k] for k in npz.files}
+
+
+class Store:
+    """A run folder's results store. Open it with :meth:`create` (to run into) or :meth:`open` (to read).
+
+    Attributes:
+        path: the SQLite file.
+    """
+
+    def __init__(self, path: Path, conn: sqlite3.Connection, lock: int | None = None):
+        self.path = path
+        self._conn = conn
+        self._lock = lock
+        self._columns = [r[1] for r in conn.execute("PRAGMA table_info(episodes)")]
+
+    # ------------------------------------------------------------------ opening
+    @classmethod
+    def create(
+        cls,
+        out_dir: str | Path,
+        *,
+        protocol: Mapping[str, Any],
+        protocol_hash: str,
+        version: str | None = None,
+        force: bool = False,
+    ) -> Store:
+        """Open ``out_dir``'s store to run ``protocol`` into it: a new one, or the same run's to resume.
+
+        Raises :class:`StoreError` when the folder holds a store of another
+        protocol hash or code version (unless ``force``: it is then
+        discarded), a foreign or corrupt file, or a store another process is
+        writing.
+        """
+        out = Path(out_dir)
+        if out.exists() and not out.is_dir():
+            raise StoreError(f"{out} is a file, not a folder; choose a new --out folder")
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / FILENAME
+        lock = _lock(out)
+        try:
+            version = code_version() if version is None else version
+            conn = None
+            if path.exists() and path.stat().st_size > 0:
+                conn = _connect(path, write=True)
+                _check(conn, path)
+                problem = _mismatch(_read_meta(conn), path, protocol, protocol_hash, version)
+                if problem and not force:
+                    conn.close()
+                    raise StoreError(
+                        f"{problem}; rerun with --force (run_protocol(..., force=True)) to discard the stored "
+                        f"results, or choose a new --out folder"
+                    )
+                if problem:
+                    conn.close()
+                    conn = None
+                    for p in (path, path.with_name(path.name + "-wal"), path.with_name(path.name + "-shm")):
+                        p.unlink(missing_ok=True)
+            if conn is None:
+                conn = _connect(path, write=True)
+                _init_schema(conn, protocol, protocol_hash, version)
+            else:
+                with conn:  # the latest protocol text (episode counts and planner lists may have changed)
+                    conn.execute("UPDATE meta SET value = ? WHERE key = 'protocol'", (json.dumps(dict(protocol)),))
+        except BaseException:
+            _unlock(lock)
+            raise
+        return cls(path, conn, lock)
+
+    @classmethod
+    def open(cls, location: str | Path) -> Store:
+        """Open an existing store to read it: a run folder or the SQLite file itself."""
+        path = Path(location)
+        path = path / FILENAME if path.is_dir() else path
+        if not path.is_file():
+            raise StoreError(f"{path}: no results store there (expected a folder with {FILENAME})")
+        conn = _connect(path, write=False)
+        _check(conn, path)
+        return cls(path, conn)
+
+    def close(self) -> None:
+        self._conn.close()
+        _unlock(self._lock)
+        self._lock = None
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ writing
+    def add(self, row: Mapping[str, Any], trajectory: bytes | None) -> None:
+        """Store one finished episode (its row and its encoded trajectory, if any) in one transaction."""
+        missing = [c for c in BASE_COLUMNS if c not in row]
+        if missing:
+            raise ValueError(f"episode row lacks the columns {missing}")
+        values = {k: _sql_value(v) for k, v in row.items()}
+        new = [k for k in values if k not in self._columns]
+        for name in new:
+            if not _COLUMN.match(name):
+                raise ValueError(f"episode row column {name!r} is not a valid name; allowed: [A-Za-z_][A-Za-z0-9_]*")
+        for name in new:  # a new metric column (its own statement: SQLite commits schema changes at once)
+            with self._conn:
+                self._conn.execute(f'ALTER TABLE episodes ADD COLUMN "{name}" REAL')
+            self._columns.append(name)
+        names = ", ".join(f'"{k}"' for k in values)
+        marks = ", ".join("?" for _ in values)
+        with self._conn:
+            self._conn.execute(f"INSERT INTO episodes ({names}) VALUES ({marks})", list(values.values()))
+            if trajectory is not None:
+                self._conn.execute("INSERT INTO trajectories (key, npz) VALUES (?, ?)", (row["key"], trajectory))
+
+    def add_run(self, run: Mapping[str, Any]) -> None:
+        """Append a record of one run into this store to ``meta['runs']``."""
+        runs = self.meta().get("runs", [])
+        with self._conn:
+            self._conn.execute(
+                "INSERT OR REPLACE INTO meta (key, value) VALUES ('runs', ?)", (json.dumps([*runs, dict(run)]),)
+            )
+
+    # ------------------------------------------------------------------ reading
+    def done_keys(self) -> set[str]:
+        """Keys of the episodes already stored."""
+        return {k for (k,) in self._conn.execute("SELECT key FROM episodes")}
+
+    def __len__(self) -> int:
+        return int(self._conn.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+
+    @property
+    def columns(self) -> list[str]:
+        """Column names of the episode rows, in order."""
+        return list(self._columns)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Every episode row as a dict, ordered by planner, cell and episode.
+
+        ``fixed`` is a bool; empty ``REAL`` values (undefined metrics, the
+        time of an episode stopped by the wall-clock limit) are ``nan``;
+        an empty ``steps`` is ``None``.
+        """
+        cur = self._conn.execute("SELECT * FROM episodes ORDER BY planner, cell, episode, key")
+        names = [d[0] for d in cur.description]
+        real = {n for n in names if n not in BASE_COLUMNS or BASE_COLUMNS[n] == "REAL"}
+        out = []
+        for values in cur:
+            row = dict(zip(names, values, strict=True))
+            for n in real:
+                if row[n] is None:
+                    row[n] = math.nan
+            row["fixed"] = bool(row["fixed"])
+            out.append(row)
+        return out
+
+    def trajectory(self, key: str) -> dict[str, np.ndarray]:
+        """The stored trajectory of episode ``key`` (``KeyError`` when there is none, e.g. a killed episode)."""
+        found = self._conn.execute("SELECT npz FROM trajectories WHERE key = ?", (key,)).fetchone()
+        if found is None:
+            raise KeyError(f"no trajectory stored for episode {key!r}")
+        return decode_trajectory(found[0])
+
+    def meta(self) -> dict[str, Any]:
+        """The store's metadata: protocol (dict), protocol_hash, code_version, machine (dict), created, runs."""
+        return _read_meta(self._conn)
+
+    # ------------------------------------------------------------------ exports
+    def export_csv(self, path: str | Path) -> Path:
+        """Write the episode rows as CSV (empty fields for undefined values); returns the path."""
+        path = Path(path)
+        rows = self.rows()
+        with path.open("w", newline="", encoding="utf-8") as f:
+            writer = csv.DictWriter(f, fieldnames=self.columns)
+            writer.writeheader()
+            for row in rows:
+                writer.writerow({k: _csv_value(v) for k, v in row.items()})
+        return path
+
+    def export_parquet(self, path: str | Path) -> Path:
+        """Write the episode rows as Parquet (needs pyarrow, the ``eval`` extra); returns the path."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        path = Path(path)
+        types = {n: _arrow_type(pa, n) for n in self.columns}
+        rows = self.rows()
+        table = pa.table({n: pa.array([r[n] for r in rows], type=t) for n, t in types.items()})
+        pq.write_table(table, path)
+        return path
+
+
+# ---------------------------------------------------------------------- helpers
+def _lock(out: Path) -> int:
+    fd = os.open(out / ".results.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise StoreError(
+            f"{out}: another process is running a benchmark into this folder; wait or choose a new --out"
+        ) from None
+    return fd
+
+
+def _unlock(fd: int | None) -> None:
+    if fd is not None:
+        os.close(fd)  # closing the descriptor releases the flock
+
+
+def _connect(path: Path, *, write: bool) -> sqlite3.Connection:
+    try:
+        if write:
+            conn = sqlite3.connect(path, isolation_level="DEFERRED")
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=FULL")
+        else:
+            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        conn.execute("PRAGMA application_id").fetchone()
+    except sqlite3.DatabaseError as err:
+        raise StoreError(
+            f"{path} is not a hybridnav results store ({err}); it may be another program's file or corrupt: "
+            f"choose a new --out folder, or move the file away"
+        ) from None
+    return conn
+
+
+def _init_schema(conn: sqlite3.Connection, protocol: Mapping[str, Any], protocol_hash: str, version: str) -> None:
+    columns = ", ".join(f'"{k}" {t}' for k, t in BASE_COLUMNS.items())
+    meta = {
+        "protocol": dict(protocol),
+        "protocol_hash": protocol_hash,
+        "code_version": version,
+        "machine": machine_info(),
+        "created": _dt.datetime.now(_dt.timezone.utc).astimezone().isoformat(timespec="seconds"),
+        "runs": [],
+    }
+    with conn:
+        conn.execute(f"PRAGMA application_id = {_APPLICATION_ID}")
+        conn.execute(f"PRAGMA user_version = {_SCHEMA_VERSION}")
+        conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+        conn.execute(f"CREATE TABLE episodes ({columns})")
+        conn.execute("CREATE TABLE trajectories (key TEXT PRIMARY KEY REFERENCES episodes(key), npz BLOB NOT NULL)")
+        conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", [(k, json.dumps(v)) for k, v in meta.items()])
+
+
+def _check(conn: sqlite3.Connection, path: Path) -> None:
+    """Refuse a file that is not an intact hybridnav store of this schema."""
+    advice = "choose a new --out folder, or move the file away"
+    try:
+        app = conn.execute("PRAGMA application_id").fetchone()[0]
+        version = conn.execute("PRAGMA user_version").fetchone()[0]
+        if app != _APPLICATION_ID:
+            tables = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+            raise StoreError(
+                f"{path} is an SQLite file of another program (application id {app:#x}, tables {tables}), "
+                f"not a hybridnav results store; {advice}"
+            )
+        if version != _SCHEMA_VERSION:
+            raise StoreError(
+                f"{path} is a hybridnav results store of schema version {version}, this code reads version "
+                f"{_SCHEMA_VERSION}; {advice}"
+            )
+        check = [r[0] for r in conn.execute("PRAGMA quick_check")]
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    except sqlite3.DatabaseError as err:
+        conn.close()
+        raise StoreError(f"{path} is corrupt or not a hybridnav results store ({err}); {advice}") from None
+    except StoreError:
+        conn.close()
+        raise
+    if check != ["ok"] or not {"meta", "episodes", "trajectories"} <= tables:
+        conn.close()
+        problem = "; ".join(check[:3]) if check != ["ok"] else f"tables {sorted(tables)}"
+        raise StoreError(f"{path} is a damaged hybridnav results store ({problem}); {advice}")
+
+
+def _mismatch(
+    meta: Mapping[str, Any], path: Path, protocol: Mapping[str, Any], protocol_hash: str, version: str
+) -> str | None:
+    """Why the stored results cannot be continued by this run, or ``None``."""
+    if meta.get("protocol_hash") != protocol_hash:
+        stored = meta.get("protocol") or {}
+        return (
+            f"{path} holds results of protocol {stored.get('name')!r} with hash {meta.get('protocol_hash')!r}, "
+            f"not of this protocol {protocol.get('name')!r} with hash {protocol_hash!r} (its name, cells, seeds, "
+            f"timeout or metrics differ)"
+        )
+    if meta.get("code_version") != version:
+        return (
+            f"{path} holds results of code version {meta.get('code_version')!r}, not of the running "
+            f"{version!r}; results of different code are not comparable"
+        )
+    return None
+
+
+def _read_meta(conn: sqlite3.Connection) -> dict[str, Any]:
+    return {k: json.loads(v) for k, v in conn.execute("SELECT key, value FROM meta")}
+
+
+def _sql_value(v: Any) -> Any:
+    if isinstance(v, (bool, np.bool_)):
+        return int(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return v
+
+
+def _csv_value(v: Any) -> Any:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return ""
+    return v
+
+
+def _arrow_type(pa: Any, name: str) -> Any:
+    sql = BASE_COLUMNS.get(name, "REAL")
+    if name == "fixed":
+        return pa.bool_()
+    if sql.startswith("INTEGER"):
+        return pa.int64()
+    if sql.startswith("TEXT"):
+        return pa.string()
+    return pa.float64()

@@ -1,0 +1,52 @@
+"""Planners that misbehave, for the benchmark runner's tests (importable by worker processes).
+
+Name them ``"dummy_planners:Raises"`` etc.: pytest puts this folder on
+``sys.path``, worker processes inherit it (``spawn`` passes ``sys.path``; the
+tests hand it to subprocesses and Ray through ``PYTHONPATH``).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+from hybridnav.planners import Command, EpisodeInfo, Observation, ReferencePlanner
+
+
+class Raises(ReferencePlanner):
+    """Drives like the reference planner, then raises after a few steps."""
+
+    def act(self, obs: Observation) -> Command:
+        if obs.step >= 3:
+            raise RuntimeError("dummy planner failure")
+        return super().act(obs)
+
+
+class Hangs(ReferencePlanner):
+    """Never returns from ``act`` (the wall-clock limit must stop it)."""
+
+    def act(self, obs: Observation) -> Command:
+        while True:
+            time.sleep(0.05)
+
+
+class Dies(ReferencePlanner):
+    """Ends its worker process at once, as a segfault would."""
+
+    def reset(self, info: EpisodeInfo) -> None:
+        os._exit(3)
+
+
+class Slow(ReferencePlanner):
+    """The reference planner, 5 ms slower per step (so that a test can kill a run in the middle)."""
+
+    def act(self, obs: Observation) -> Command:
+        time.sleep(0.005)
+        return super().act(obs)
+
+
+class NeedsWeights(ReferencePlanner):
+    """A planner whose weights are not installed: cannot be made."""
+
+    def __init__(self) -> None:
+        raise FileNotFoundError("dummy planner: no weights installed")

@@ -1,0 +1,186 @@
+"""Tests for eval.protocol: the shipped protocols, validation messages, matrix expansion and seeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from eval import protocol as protocols
+from eval.metrics import METRICS
+from eval.protocol import episode_seed, expand
+
+PAPER_PLANNERS = ["sdrl-complete", "sdrl-safe", "sdrl-nosafe", "sdrl-raw", "mpc", "ompl", "reference"]
+
+GOOD = """
+name = "t"
+base_seed = 3
+timeout = 20.0
+planners = ["reference", "ompl"]
+metrics = ["success", "spl"]
+
+[[cells]]
+label = "a"
+scenario = "random"
+task = "navigation"
+episodes = 3
+params = { n_pedestrians = 5 }
+
+[[cells]]
+label = "b"
+scenario = "crowd"
+task = "following"
+episodes = 2
+planners = ["ompl+mpc", "reference"]
+params = { n_pedestrians = 5, group_size = [2, 3] }
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "proto.toml"
+    path.write_text(text)
+    return path
+
+
+# ------------------------------------------------------------------ the shipped protocols
+def test_paper_protocol_is_the_papers_section_iv():
+    p = protocols.load("paper")
+    assert p.name == "paper" and p.timeout == 180.0 and list(p.planners) == PAPER_PLANNERS
+    assert p.metrics == tuple(METRICS)
+    cells = {c.label: c for c in p.cells}
+    for label, speed in (("random", 0.3), ("crowd", 0.3), ("running", 1.0)):
+        c = cells[label]
+        assert (c.scenario, c.task, c.episodes, c.fixed) == (label, "navigation", 500, False)
+        assert c.params["n_pedestrians"] == 20 and c.params["speed"] == speed
+        q = cells[f"fixed-{label}"]
+        assert (q.scenario, q.task, q.episodes, q.fixed) == (label, "navigation", 1, True)
+    for task in ("guiding", "following"):
+        c = cells[task]
+        assert (c.task, c.episodes, c.params["n_pedestrians"]) == (task, 100, 20)
+    station = cells["station"]
+    assert station.map == "station"
+    assert {"ompl+sdrl-complete", "ompl+mpc"} <= set(station.planners) and "mpc" in station.planners
+
+
+def test_quick_is_the_paper_matrix_small():
+    quick, paper = protocols.load("quick"), protocols.load("paper")
+    assert quick.base_seed == paper.base_seed and quick.timeout == paper.timeout and quick.planners == paper.planners
+    assert [(c.label, c.scenario, c.task, c.fixed, c.params, c.planners) for c in quick.cells] == [
+        (c.label, c.scenario, c.task, c.fixed, c.params, c.planners) for c in paper.cells
+    ]
+    assert all(c.episodes <= 4 for c in quick.cells)
+    # Same base seed and labels: quick's episodes are the first episodes of the paper protocol.
+    assert expand(quick) == [s for s in expand(paper, episodes=4)]
+
+
+def test_builtin_names_and_paths_load_the_same(tmp_path: Path):
+    by_name = protocols.load("quick")
+    by_path = protocols.load(protocols.builtin_path("quick"))
+    assert by_name.hash == by_path.hash and by_name.to_dict()["cells"] == by_path.to_dict()["cells"]
+
+
+# ------------------------------------------------------------------ expansion and seeds
+def test_expansion_is_deterministic_and_ordered(tmp_path: Path):
+    p = protocols.load(write(tmp_path, GOOD))
+    specs = expand(p)
+    assert specs == expand(protocols.load(write(tmp_path, GOOD)))
+    assert [s.key for s in specs] == [
+        "reference|a|0", "ompl|a|0", "reference|a|1", "ompl|a|1", "reference|a|2", "ompl|a|2",
+        "ompl+mpc|b|0", "reference|b|0", "ompl+mpc|b|1", "reference|b|1",
+    ]  # fmt: skip
+    assert len({s.key for s in specs}) == len(specs)
+    assert all(s.metrics == ("success", "spl") and s.timeout == 20.0 for s in specs)
+
+
+def test_seed_depends_on_base_seed_label_and_index_only(tmp_path: Path):
+    specs = expand(protocols.load(write(tmp_path, GOOD)))
+    for s in specs:
+        assert s.seed == episode_seed(3, s.cell, s.episode)
+    # Every planner faces the same situation.
+    by_situation: dict[tuple[str, int], set[int]] = {}
+    for s in specs:
+        by_situation.setdefault((s.cell, s.episode), set()).add(s.seed)
+    assert all(len(seeds) == 1 for seeds in by_situation.values())
+    assert len({next(iter(v)) for v in by_situation.values()}) == len(by_situation)
+    # Golden values: stored results stay comparable across versions of this code.
+    assert episode_seed(2021, "random", 0) == 3664752343
+    assert episode_seed(2021, "random", 1) != episode_seed(2022, "random", 1) != episode_seed(2021, "crowd", 1)
+
+
+def test_episode_override_and_planner_subset_keep_the_seeds(tmp_path: Path):
+    p = protocols.load(write(tmp_path, GOOD))
+    full = {s.key: s for s in expand(p)}
+    few = expand(p, episodes=1, planners=["reference"])
+    assert [s.key for s in few] == ["reference|a|0", "reference|b|0"]
+    assert all(s == full[s.key] for s in few)
+    # More than a cell has: the cell's own count.
+    assert len(expand(p, episodes=100)) == len(full)
+    # A planner no cell lists joins the cells with the default planner list.
+    extra = expand(p, planners=["reference", "my.pkg:Planner"])
+    assert [s.key for s in extra if s.planner == "my.pkg:Planner"] == [f"my.pkg:Planner|a|{i}" for i in range(3)]
+    with pytest.raises(ValueError, match="episodes"):
+        expand(p, episodes=0)
+
+
+def test_specs_make_their_scenario(tmp_path: Path):
+    spec = expand(protocols.load(write(tmp_path, GOOD)))[-1]
+    sc = spec.make_scenario()
+    assert (sc.name, sc.task, sc.seed, len(sc.pedestrians.pos)) == ("crowd", "following", spec.seed, 5)
+    assert sc.params.group_size == (2, 3)
+
+
+# ------------------------------------------------------------------ validation
+@pytest.mark.parametrize(
+    ("old", "new", "key", "allowed"),
+    [
+        ('planners = ["reference", "ompl"]', 'planners = ["reference", "opml"]', "planners[1]", "'mpc'"),
+        ('planners = ["ompl+mpc", "reference"]', 'planners = ["ompl+mcp", "reference"]', "planners[0]", "ompl+"),
+        ('planners = ["reference", "ompl"]', 'planners = ["reference", "mpc+ompl"]', "planners[1]", "ompl+<local>"),
+        ('planners = ["reference", "ompl"]', 'planners = ["reference", "a b:C"]', "planners[1]", "module:ClassName"),
+        ('planners = ["reference", "ompl"]', "planners = []", "planners", "non-empty list"),
+        ('planners = ["reference", "ompl"]', 'planners = ["ompl", "ompl"]', "planners", "each planner once"),
+        ('scenario = "random"', 'scenario = "randon"', "scenario", "'running'"),
+        ('task = "navigation"', 'task = "nav"', "task", "'guiding'"),
+        ('metrics = ["success", "spl"]', 'metrics = ["success", "sucess"]', "metrics[1]", "'time_to_goal'"),
+        ('metrics = ["success", "spl"]', 'metrics = "some"', "metrics", '"all"'),
+        ("episodes = 3", "episodes = 0", "episodes", "an integer >= 1"),
+        ("episodes = 3", "episodes = -2", "episodes", "an integer >= 1"),
+        ("episodes = 3", "episodes = 2.5", "episodes", "an integer >= 1"),
+        ("base_seed = 3", "base_seed = -1", "base_seed", "an integer >= 0"),
+        ("timeout = 20.0", "timeout = 0", "timeout", "> 0"),
+        ('label = "b"', 'label = "a"', "label", "not used by another cell"),
+        ('label = "b"', 'label = "b|c"', "label", "letters, digits"),
+        ("timeout = 20.0", "timeout = 20.0\ntimout = 3", "timout", "'timeout'"),
+        ('label = "a"', 'label = "a"\nepisode = 3', "cells[0].episode", "'episodes'"),
+        ("{ n_pedestrians = 5 }", "{ n_pedestrian = 5 }", "params.n_pedestrian", "'n_pedestrians'"),
+        ("{ n_pedestrians = 5 }", "{ n_pedestrians = -5 }", "params", "an integer >= 0"),
+        ("{ n_pedestrians = 5 }", "{ task = 'guiding' }", "params.task", "'speed'"),
+        ('name = "t"', "", "name", "missing"),
+    ],
+)
+def test_a_bad_protocol_is_rejected_naming_file_key_and_allowed_values(tmp_path, old, new, key, allowed):
+    assert old in GOOD
+    path = write(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(ValueError) as info:
+        protocols.load(path)
+    message = str(info.value)
+    assert str(path) in message and key in message and allowed in message, message
+
+
+def test_not_toml_and_no_file_are_rejected(tmp_path: Path):
+    path = write(tmp_path, "name = \n")
+    with pytest.raises(ValueError, match=rf"{path}: not valid TOML"):
+        protocols.load(path)
+    with pytest.raises(ValueError, match=r"no such file; allowed: one of \['quick', 'paper'\]"):
+        protocols.load(tmp_path / "nope.toml")
+
+
+def test_protocol_hash_covers_situations_not_counts(tmp_path: Path):
+    base = protocols.load(write(tmp_path, GOOD))
+    more = protocols.load(write(tmp_path, GOOD.replace("episodes = 3", "episodes = 30")))
+    fewer_planners = protocols.load(write(tmp_path, GOOD.replace('["reference", "ompl"]', '["reference"]')))
+    other_seed = protocols.load(write(tmp_path, GOOD.replace("base_seed = 3", "base_seed = 4")))
+    other_params = protocols.load(write(tmp_path, GOOD.replace("{ n_pedestrians = 5 }", "{ n_pedestrians = 6 }")))
+    other_timeout = protocols.load(write(tmp_path, GOOD.replace("timeout = 20.0", "timeout = 21.0")))
+    assert base.hash == more.hash == fewer_planners.hash
+    assert len({base.hash, other_seed.hash, other_params.hash, other_timeout.hash}) == 4
