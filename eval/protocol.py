@@ -70,7 +70,7 @@ __all__ = [
     "validate_planner_name",
 ]
 
-BUILTIN_PROTOCOLS = ("quick", "paper")
+BUILTIN_PROTOCOLS = ("quick", "paper", "agents")
 """Protocols shipped in ``eval/protocols/`` (load them by name)."""
 
 _TOP_KEYS = {

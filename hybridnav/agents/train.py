@@ -34,7 +34,7 @@ from hybridnav.agents.vec_env import CrowdVecEnv
 from hybridnav.episode import run_episode
 from hybridnav.tasks import TASKS
 
-__all__ = ["STAGES", "CurriculumCallback", "Stage", "TrainConfig", "evaluate", "train"]
+__all__ = ["STAGES", "CurriculumCallback", "Stage", "TrainConfig", "evaluate", "ship", "train"]
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,9 @@ class TrainConfig:
 
 
 EVAL_SEED_OFFSET = 1_000_000
-"""Evaluation seeds start here; training draws its own from the env generators."""
+"""Evaluation seeds during training start here; training draws its own from the env generators."""
+VALIDATION_SEED_OFFSET = 1_100_000
+"""Seeds of :func:`ship`'s best-versus-final validation (neither training's nor the benchmark's)."""
 
 
 def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
@@ -309,3 +311,26 @@ def plot_learning_curve(out: Path) -> Path | None:
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
+
+
+def ship(run: str | Path, name: str, episodes: int = 60, weights_dir: Path | None = None) -> dict:
+    """Copy a run's agent into the package as ``weights_dir/name.pt/.json``.
+
+    The run's ``best`` (chosen on 30 noisy held-out episodes during training)
+    and ``final`` weights are compared on ``episodes`` fresh validation
+    episodes; the better one ships (a tie ships ``final``). The validation
+    numbers and the choice go into the metadata.
+    """
+    from hybridnav.agents.policy import WEIGHTS_DIR, load_policy
+
+    run = Path(run)
+    torch.set_num_threads(1)
+    scores = {}
+    for candidate in ("final", "best"):
+        planner = SDRLPlanner(run / candidate)
+        scores[candidate] = evaluate(planner, episodes, seed0=VALIDATION_SEED_OFFSET)
+    chosen = "best" if scores["best"]["success"] > scores["final"]["success"] else "final"
+    policy, meta = load_policy(run / chosen)
+    meta |= {"name": name, "shipped_from": f"{run.name}/{chosen}", "validation": scores}
+    save_policy(policy, (weights_dir or WEIGHTS_DIR) / name, meta)
+    return meta

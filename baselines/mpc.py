@@ -1,0 +1,666 @@
+"""The MPC baseline: casadi nonlinear model predictive control with Kalman-tracked pedestrians.
+
+Each step, :class:`MPCPlanner` updates its :class:`~baselines.tracking.Tracker`
+with noisy detections of the observed humans and solves one nonlinear
+program with ipopt (multiple shooting over ``horizon`` steps of ``dt``):
+
+* model: the robot's own :func:`hybridnav.sim.robot.unicycle_step`, evaluated
+  with ``casadi.sin``/``cos`` (:func:`casadi_step`): the MPC predicts with the
+  same kinematics the world steps with;
+* cost: progress to the task's current subgoal (a smoothed distance summed
+  over the horizon, plus a terminal term), facing it, turn rate, and changes of the
+  command (the first against the last applied command); the subgoal being
+  the robot's own position means *wait*, and the cost then holds it still;
+* pedestrians: the ``n_pedestrians`` nearest confirmed tracks, predicted
+  at constant velocity, as keep-out discs of radius robot radius + body
+  radius + ``margin`` (+ ``safety_distance_factor`` × the semantic safety
+  distance, + ``sigma_inflation`` standard deviations of the predicted
+  position) — soft, with one slack per disc and step, penalised linearly
+  and quadratically and less so later in the horizon, so that the problem
+  stays solvable when someone walks into the robot;
+* walls: the ``n_walls`` nearest wall segments of the map, each linearised
+  at its point nearest to the robot into a half-plane the robot keeps
+  ``static_margin`` from; pillars: the ``n_circles`` nearest solid circles
+  as keep-out discs (both soft as well);
+* bounds: ``v_min..v_max`` and ``±w_max`` of ``EpisodeInfo.robot``.
+
+The NLP is built once per planner (every episode-dependent number is a
+parameter) and warm-started from the previous solution, shifted by the
+time since it was solved, primal and dual (ipopt's ``warm_start_init_point``);
+a warm start that has not converged after ``warm_max_iter`` iterations is
+restarted cold from the same primal guess. A solve that fails, ends over
+``max_solve_time`` (if set), or whose first step would drive the robot's
+body into a predicted pedestrian's (moving out of an overlap is allowed)
+gives a fallback command instead: the previous plan shifted on (when it is
+still clear), else a brake (``v = 0``). It never raises. Every step's solve
+time, iterations, status and fallback land in :attr:`MPCPlanner.stats`.
+
+The default horizon is 20 steps of 0.2 s (4 s, while the world steps at
+0.1 s): at 0.22 m/s the robot needs about 4 s to step out of the way of a
+pedestrian walking at it, and with a 1.5 s horizon it sees the conflict
+only when stopping is all it can do.
+
+>>> from hybridnav import scenarios, run_episode
+>>> res = run_episode(scenarios.make("random", seed=1), MPCPlanner(horizon=15))  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from baselines.tracking import Tracker, TrackerConfig, TrackSet
+from hybridnav.planners import Command, EpisodeInfo, Observation
+from hybridnav.sim.robot import RobotConfig, unicycle_step, wrap_angle
+
+__all__ = ["PERCEPTIONS", "MPCConfig", "MPCPlanner", "casadi_step"]
+
+PERCEPTIONS = ("tracker", "truth")
+"""Where the MPC's pedestrians come from: the Kalman tracker on noisy detections, or the true state (ablation)."""
+
+_FAR = 30.0  # [m] offset of the unused pedestrian slots from the robot (their constraints are then inactive)
+_EPS2 = 1e-4  # [m²] keeps sqrt smooth at zero distance
+_SEED_TAG = 0x4D5043  # "MPC": mixed with the episode seed for the detection noise generator
+
+
+def casadi_step(dt: float | None = None) -> ca.Function:
+    """The robot's motion model as a casadi ``Function`` ``(x[3], u[2], dt) -> x_next[3]``.
+
+    Built by calling :func:`hybridnav.sim.robot.unicycle_step` with casadi's
+    ``sin``/``cos``: the one definition of the robot's kinematics. With a
+    number ``dt`` [s] the function takes only ``(x, u)``.
+    """
+    x = ca.SX.sym("x", 3)
+    u = ca.SX.sym("u", 2)
+    h = ca.SX.sym("dt") if dt is None else float(dt)
+    nxt = ca.vertcat(*unicycle_step(x[0], x[1], x[2], u[0], u[1], h, sin=ca.sin, cos=ca.cos))
+    if dt is not None:
+        return ca.Function("unicycle_step", [x, u], [nxt], ["x", "u"], ["x_next"])
+    return ca.Function("unicycle_step", [x, u, h], [nxt], ["x", "u", "dt"], ["x_next"])
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Settings of :class:`MPCPlanner`; validated at construction (errors name the field).
+
+    Attributes:
+        horizon: [steps] prediction horizon N (``horizon × dt`` seconds).
+        dt: [s] step of the prediction model; ``None``: the episode's control period. The
+            default 20 × 0.2 s = 4 s: the 0.22 m/s robot needs about 4 s to step aside from a
+            pedestrian walking at it (a 1.5 s horizon sees the conflict too late and can only stop).
+        n_pedestrians: [-] pedestrian discs in the NLP (the nearest tracks; fixed so it is built once).
+        n_walls: [-] wall half-planes in the NLP (the nearest wall segments).
+        n_circles: [-] pillar discs in the NLP (the nearest solid circles of the map).
+        pedestrian_range: [m] tracks farther than this from the robot are left out.
+        static_range: [m] walls and pillars farther than this are left out.
+        margin: [m] added to robot radius + body radius of every pedestrian disc.
+        safety_distance_factor: [-] share of a track's semantic safety distance added to its disc (0: off).
+        sigma_inflation: [-] standard deviations of the predicted position added to a disc's radius.
+        max_inflation: [m] cap of that addition.
+        static_margin: [m] clearance kept from walls and pillars beyond the robot radius.
+        w_goal: [1/m] weight of the smoothed distance to the subgoal at each step.
+        w_terminal: [1/m] extra weight of that distance at the last step.
+        goal_smoothing: [m] ε of the smoothed distance sqrt(d² + ε²) − ε.
+        w_heading: [-] weight of 1 − cos(heading error to the subgoal) at each step (its smoothed form).
+        heading_fade: [m] closer to the subgoal than this, ``w_heading`` fades linearly to 0 (0 when waiting).
+        w_turn: [s²/rad²] weight of w² per step.
+        w_dv: [s²/m²] weight of (Δv)² between consecutive commands.
+        w_dw: [s²/rad²] weight of (Δw)² between consecutive commands.
+        w_slack: [1/m] linear weight of the slacks (violations of the keep-out distances, in metres).
+        w_slack_sq: [1/m²] quadratic weight of the slacks.
+        slack_decay: [-] the slack weights at step k are scaled by ``slack_decay**k``, in (0, 1].
+        wait_tolerance: [m] a subgoal this close to the robot means wait (hold position).
+        max_iter: [-] ipopt iteration limit of a cold solve (bounds the work: roughly 1.5–3 ms per
+            iteration on a 2-core machine; a warm-started solve takes 1–3, a hard cold one 10–30).
+        max_solve_time: [s] wall-clock budget of one solve (ipopt's ``max_wall_time``); a solve over
+            it is not used. ``None`` (default): no budget, so that episodes do not depend on the
+            machine's load and replay bit for bit; set it for real-time use.
+        tol: [-] ipopt's convergence tolerance.
+        mu_init: [-] ipopt's initial barrier parameter on warm-started solves (``"monotone"`` only).
+        mu_strategy: ipopt's barrier update, ``"adaptive"`` or ``"monotone"``.
+        warm_max_iter: [-] iterations of a warm-started solve; if it has not converged by then, the
+            solve restarts cold from the same primal guess (within ``max_iter`` more iterations).
+            Warm starts converge in 1–3 iterations, but in hard cases (a close pass between
+            people) they need 40–70 where a cold start needs 15–25.
+        warm_start_duals: warm-start ipopt's multipliers as well as the primal point.
+        fallback: ``"shift"`` (the previous plan shifted on, if still clear, else brake) or ``"brake"``.
+        perception: ``"tracker"`` (Kalman tracker on noisy detections) or ``"truth"`` (true
+            positions and velocities; an ablation), see :data:`PERCEPTIONS`.
+        tracker: the tracker's and detection model's settings (a dict is accepted).
+    """
+
+    horizon: int = 20
+    dt: float | None = 0.2
+    n_pedestrians: int = 8
+    n_walls: int = 4
+    n_circles: int = 3
+    pedestrian_range: float = 6.0
+    static_range: float = 3.0
+    margin: float = 0.1
+    safety_distance_factor: float = 0.0
+    sigma_inflation: float = 0.0
+    max_inflation: float = 0.3
+    static_margin: float = 0.05
+    w_goal: float = 1.0
+    w_terminal: float = 2.0
+    goal_smoothing: float = 0.1
+    w_heading: float = 0.5
+    heading_fade: float = 0.5
+    w_turn: float = 0.02
+    w_dv: float = 2.0
+    w_dw: float = 0.3
+    w_slack: float = 200.0
+    w_slack_sq: float = 2000.0
+    slack_decay: float = 0.9
+    wait_tolerance: float = 0.05
+    max_iter: int = 30
+    max_solve_time: float | None = None
+    tol: float = 1e-4
+    mu_init: float = 1e-3
+    mu_strategy: str = "adaptive"
+    warm_max_iter: int = 8
+    warm_start_duals: bool = True
+    fallback: str = "shift"
+    perception: str = "tracker"
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.tracker, dict):
+            object.__setattr__(self, "tracker", TrackerConfig(**self.tracker))
+
+        def bad(name: str, allowed: str) -> ValueError:
+            return ValueError(f"MPCConfig.{name}={getattr(self, name)!r} is invalid; allowed: {allowed}")
+
+        counts = {"horizon": 2, "n_pedestrians": 1, "n_walls": 0, "n_circles": 0, "max_iter": 1, "warm_max_iter": 1}
+        for f in fields(self):
+            name, value = f.name, getattr(self, f.name)
+            if name in counts:
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < counts[name]:
+                    raise bad(name, f"an integer >= {counts[name]}")
+            elif name in ("fallback", "perception", "mu_strategy"):
+                allowed = {"fallback": ("shift", "brake"), "perception": PERCEPTIONS}.get(
+                    name, ("adaptive", "monotone")
+                )
+                if value not in allowed:
+                    raise bad(name, f"one of {list(allowed)}")
+            elif name == "warm_start_duals":
+                if not isinstance(value, bool):
+                    raise bad(name, "True or False")
+            elif name == "tracker":
+                if not isinstance(value, TrackerConfig):
+                    raise bad(name, "a TrackerConfig or a dict of its fields")
+            elif name in ("dt", "max_solve_time") and value is None:
+                continue
+            elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise bad(name, "a finite number")
+        positive = (
+            "dt",
+            "heading_fade",
+            "pedestrian_range",
+            "static_range",
+            "goal_smoothing",
+            "max_solve_time",
+            "tol",
+            "mu_init",
+        )
+        for name in positive:
+            if getattr(self, name) is not None and not getattr(self, name) > 0:
+                raise bad(name, "a number > 0")
+        for name in (
+            "margin",
+            "safety_distance_factor",
+            "sigma_inflation",
+            "max_inflation",
+            "static_margin",
+            "w_goal",
+            "w_terminal",
+            "w_heading",
+            "w_turn",
+            "w_dv",
+            "w_dw",
+            "w_slack",
+            "w_slack_sq",
+            "wait_tolerance",
+        ):
+            if not getattr(self, name) >= 0:
+                raise bad(name, "a number >= 0")
+        if not 0 < self.slack_decay <= 1:
+            raise bad("slack_decay", "a factor in (0, 1]")
+        if not self.w_slack + self.w_slack_sq > 0:
+            raise bad("w_slack", "a number >= 0 with w_slack + w_slack_sq > 0 (the slacks must cost something)")
+
+
+class _NLP:
+    """The MPC's nonlinear program, built once: variables, parameters, solvers and the index maps to pack them."""
+
+    def __init__(self, c: MPCConfig):
+        n, k, m, nc = c.horizon, c.n_pedestrians, c.n_walls, c.n_circles
+        self.n, self.k, self.m, self.nc = n, k, m, nc
+        self.n_soft = k + m + nc  # soft constraints (and slacks) per step
+        self.n_slacks = n * self.n_soft
+        step = casadi_step()
+        u = ca.SX.sym("u", 2, n)  # (v, w) per step
+        x = ca.SX.sym("x", 3, n)  # states 1..N
+        slack = ca.SX.sym("slack", self.n_soft, n)  # per step: pedestrians, walls, pillars
+        x0, u_prev, target, h = ca.SX.sym("x0", 3), ca.SX.sym("u_prev", 2), ca.SX.sym("target", 2), ca.SX.sym("dt")
+        w_heading = ca.SX.sym("w_heading")  # faded out near the target: facing a point you stand on is undefined
+        ped = ca.SX.sym("ped", 3, k * n)  # per (step, disc): centre x, y and keep-out radius
+        wall = ca.SX.sym("wall", 3, m)  # per half-plane: normal x, y and offset (n·p >= offset)
+        circle = ca.SX.sym("circle", 3, nc)  # per pillar: centre x, y and keep-out radius
+
+        eps = c.goal_smoothing
+        cost = 0
+        g = []
+        prev_x, prev_u = x0, u_prev
+        for i in range(n):
+            xi, ui = x[:, i], u[:, i]
+            g.append(xi - step(prev_x, ui, h))
+            si = slack[:, i]
+            for j in range(k):
+                col = ped[:, i * k + j]
+                d2 = (xi[0] - col[0]) ** 2 + (xi[1] - col[1]) ** 2
+                # Distance (not squared distance) keeps the slack in metres and the constraint well scaled.
+                g.append(ca.sqrt(d2 + _EPS2) - col[2] + si[j])
+            for j in range(m):
+                g.append(wall[0, j] * xi[0] + wall[1, j] * xi[1] - wall[2, j] + si[k + j])
+            for j in range(nc):
+                d2 = (xi[0] - circle[0, j]) ** 2 + (xi[1] - circle[1, j]) ** 2
+                g.append(ca.sqrt(d2 + _EPS2) - circle[2, j] + si[k + m + j])
+            # Violations soon weigh more than violations late in the horizon.
+            weight = c.slack_decay**i
+            cost += weight * (c.w_slack * ca.sum1(si) + c.w_slack_sq * ca.sumsqr(si))
+            dx, dy = target[0] - xi[0], target[1] - xi[1]
+            smooth = ca.sqrt(dx**2 + dy**2 + eps**2)
+            dist = smooth - eps
+            # 1 - cos(heading error), smoothed: turning to face the target pays before moving does.
+            facing = 1 - (dx * ca.cos(xi[2]) + dy * ca.sin(xi[2])) / smooth
+            cost += c.w_goal * dist + w_heading * facing + c.w_turn * ui[1] ** 2
+            cost += c.w_dv * (ui[0] - prev_u[0]) ** 2 + c.w_dw * (ui[1] - prev_u[1]) ** 2
+            prev_x, prev_u = xi, ui
+        cost += c.w_terminal * dist
+        w = ca.vertcat(ca.vec(u), ca.vec(x), ca.vec(slack))
+        p = ca.vertcat(x0, u_prev, target, h, w_heading, ca.vec(ped), ca.vec(wall), ca.vec(circle))
+        self.n_w, self.n_p = w.shape[0], p.shape[0]
+        self.n_g_step = 3 + self.n_soft  # constraints per step: dynamics, then the soft ones
+        self.lbg = np.zeros(n * self.n_g_step)
+        self.ubg = np.tile(np.r_[np.zeros(3), np.full(self.n_soft, np.inf)], n)
+        problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+        base = {
+            "print_time": False,
+            "error_on_fail": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": c.max_iter,
+            "ipopt.tol": c.tol,
+            "ipopt.acceptable_tol": 10 * c.tol,
+            "ipopt.mu_strategy": c.mu_strategy,
+        }
+        if c.max_solve_time is not None:
+            base["ipopt.max_wall_time"] = c.max_solve_time
+        warm = base | {
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.mu_init": c.mu_init,
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_bound_frac": 1e-6,
+            "ipopt.warm_start_slack_bound_push": 1e-6,
+            "ipopt.warm_start_slack_bound_frac": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+        }
+        self.cold = ca.nlpsol("mpc_cold", "ipopt", problem, base)
+        self.warm = ca.nlpsol("mpc_warm", "ipopt", problem, warm | {"ipopt.max_iter": c.warm_max_iter})
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(U (N, 2), X (N, 3), slacks (N, soft constraints per step))`` from a primal vector."""
+        n = self.n
+        return w[: 2 * n].reshape(n, 2), w[2 * n : 5 * n].reshape(n, 3), w[5 * n :].reshape(n, self.n_soft)
+
+    def shift(self, v: np.ndarray, g_like: bool, s: int) -> np.ndarray:
+        """Shift a primal/``lam_x`` (``g_like=False``) or ``lam_g`` vector by ``s`` steps, repeating the last step."""
+        n = self.n
+        if s <= 0:
+            return v.copy()
+        s = min(s, n - 1)
+
+        def roll(block: np.ndarray, width: int) -> np.ndarray:
+            b = block.reshape(n, width)
+            return np.vstack([b[s:], np.repeat(b[-1:], s, axis=0)]).ravel()
+
+        if g_like:
+            return roll(v, self.n_g_step)
+        return np.concatenate([roll(v[: 2 * n], 2), roll(v[2 * n : 5 * n], 3), roll(v[5 * n :], self.n_soft)])
+
+
+@dataclass
+class _Plan:
+    """A solved plan: controls ``(N, 2)``, the solver's primal/dual vectors, and the time [s] since it was solved."""
+
+    u: np.ndarray
+    w: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    elapsed: float = 0.0
+
+    def index(self, dt: float) -> int:
+        """The plan step (of ``dt`` [s]) the robot is in now."""
+        return int(self.elapsed / dt + 1e-9)
+
+
+class MPCPlanner:
+    """Nonlinear MPC with tracked pedestrians as soft keep-out discs (see the module docstring).
+
+    Args:
+        config: the settings; or give them as keyword arguments
+            (``MPCPlanner(horizon=20, tracker={"dropout": 0.1})``), which is
+            how :func:`~hybridnav.planners.make_planner` calls it.
+
+    Attributes:
+        stats: one dict per :meth:`act` call of the current episode:
+            ``step``, ``time`` [s] (the whole call), ``solve_time`` [s] (ipopt's call, wall
+            clock), ``solve_cpu_time`` [s] (the same, process CPU time),
+            ``tracker_time`` [s], ``iterations`` (both attempts), ``restarted`` (the warm
+            start failed and a cold solve followed), ``status`` (ipopt's return
+            status, or ``"exception"``), ``fallback`` (bool), ``reason``
+            (``""``, ``"solver"``, ``"budget"``, ``"collision"``),
+            ``slack_max`` and ``n_tracks``.
+        tracker: the pedestrian tracker.
+    """
+
+    def __init__(self, config: MPCConfig | None = None, **settings: Any):
+        if config is not None and settings:
+            config = dataclasses.replace(config, **settings)
+        self.config = config if config is not None else MPCConfig(**settings)
+        self._nlp = _NLP(self.config)
+        self.stats: list[dict[str, Any]] = []
+        self.tracker = Tracker(self.config.tracker)
+        self._info: EpisodeInfo | None = None
+        self._limits = RobotConfig()
+        self._dt = 0.1
+        self._control_dt = 0.1
+        self._plan: _Plan | None = None
+        self._pillars = np.zeros((0, 3))
+        self._segments = np.zeros((0, 4))
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, info: EpisodeInfo) -> None:
+        """Take the episode's robot limits, time step and map; seed the detection noise from ``info.seed``."""
+        c = self.config
+        self._info = info
+        self._limits = info.robot
+        self._dt = c.dt if c.dt is not None else info.dt
+        self._control_dt = info.dt
+        self.tracker = Tracker(c.tracker, info.dt, np.random.default_rng([int(info.seed), _SEED_TAG]))
+        self._plan = None
+        self.stats = []
+        self._segments = np.asarray(info.map.segments, dtype=float).reshape(-1, 4)
+        self._pillars = np.asarray(info.map.circles, dtype=float).reshape(-1, 3)
+
+    @property
+    def fallback_count(self) -> int:
+        """Fallback commands given in the current episode."""
+        return sum(1 for s in self.stats if s["fallback"])
+
+    def act(self, obs: Observation) -> Command:
+        """One MPC step: track, solve, check, and return the first command (or a fallback)."""
+        c, nlp = self.config, self._nlp
+        if self._info is None:
+            raise RuntimeError("MPCPlanner.act called before reset(info)")
+        t_start = time.perf_counter()
+        tracks = self._perceive(obs)
+        tracker_time = time.perf_counter() - t_start
+        x0 = np.array(obs.robot_pose, dtype=float)
+        x0[2] = float(wrap_angle(x0[2]))
+        discs, bodies = self._discs(x0, tracks, obs.robot_radius)
+        walls, circles = self._walls(x0, obs.robot_radius), self._circles(x0, obs.robot_radius)
+        sub = np.asarray(obs.subgoal, dtype=float)
+        target = x0[:2].copy() if math.dist(sub, x0[:2]) <= c.wait_tolerance else sub
+        u_prev = np.asarray(obs.robot_velocity, dtype=float)
+        w_heading = c.w_heading * min(1.0, math.dist(target, x0[:2]) / c.heading_fade)
+        p = np.concatenate(
+            [x0, u_prev, target, [self._dt, w_heading], discs.ravel("F"), walls.ravel("F"), circles.ravel("F")]
+        )
+        lbx, ubx = self._bounds()
+        args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": nlp.lbg, "ubg": nlp.ubg}
+        plan = self._plan
+        if plan is not None:
+            plan.elapsed += self._control_dt
+            age = plan.index(self._dt)
+            u0, _, s0 = nlp.split(nlp.shift(plan.w, False, age))
+            args["x0"] = self._initial(x0, u0, s0)
+            if c.warm_start_duals:
+                args["lam_x0"] = nlp.shift(plan.lam_x, False, age)
+                args["lam_g0"] = nlp.shift(plan.lam_g, True, age)
+        else:
+            args["x0"] = self._initial(x0, self._heuristic(x0, target), np.zeros(nlp.n_slacks))
+        t_solve, cpu_solve = time.perf_counter(), time.process_time()
+        restarted = False
+        sol, status, iterations, ok = _solve(nlp.warm if plan is not None else nlp.cold, args)
+        if plan is not None and not ok and not status.startswith("Maximum_WallTime"):
+            # A warm start that does not converge fast is usually a hard case; there a cold start
+            # (default barrier and pushes) from the same primal guess converges in fewer iterations.
+            restarted = True
+            args = {key: value for key, value in args.items() if key not in ("lam_x0", "lam_g0")}
+            sol, status, more, ok = _solve(nlp.cold, args)
+            iterations += more
+        solve_time, solve_cpu = time.perf_counter() - t_solve, time.process_time() - cpu_solve
+
+        reason, slack_max = "", math.nan
+        if sol is not None and ok:
+            w = np.asarray(sol["x"]).ravel()
+            if not np.all(np.isfinite(w)):
+                ok = False
+        if not ok:
+            reason = "solver"
+        elif c.max_solve_time is not None and solve_time > c.max_solve_time:
+            reason = "budget"
+        else:
+            u_plan, _, slacks = nlp.split(w)
+            slack_max = float(slacks.max()) if len(slacks) else 0.0
+            if self._collides(x0, u_plan[0], discs, bodies):
+                reason = "collision"
+        if reason:
+            command = self._fallback(x0, discs, bodies, reason)
+        else:
+            self._plan = _Plan(u_plan, w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
+            command = u_plan[0]
+        v = float(np.clip(command[0], self._limits.v_min, self._limits.v_max))
+        wz = float(np.clip(command[1], -self._limits.w_max, self._limits.w_max))
+        self.stats.append(
+            {
+                "step": obs.step,
+                "time": time.perf_counter() - t_start,
+                "solve_time": solve_time,
+                "solve_cpu_time": solve_cpu,
+                "tracker_time": tracker_time,
+                "iterations": iterations,
+                "restarted": restarted,
+                "status": status,
+                "fallback": bool(reason),
+                "reason": reason,
+                "slack_max": slack_max,
+                "n_tracks": len(tracks),
+            }
+        )
+        return Command(v, wz)
+
+    # ------------------------------------------------------------------ pieces
+    def _perceive(self, obs: Observation) -> TrackSet:
+        if self.config.perception == "truth":
+            h = obs.humans
+            n = len(h)
+            return TrackSet(
+                pos=np.asarray(h.pos, dtype=float),
+                vel=np.asarray(h.vel, dtype=float),
+                cov=np.zeros((n, 4, 4)),
+                radius=np.asarray(h.radius, dtype=float),
+                kind=np.asarray(h.kind),
+                state=np.asarray(h.state),
+                safety_distance=np.asarray(h.safety_distance, dtype=float),
+                id=np.asarray(h.id),
+                detection_id=np.asarray(h.id),
+                misses=np.zeros(n, dtype=np.int64),
+            )
+        self.tracker.step(obs)
+        return self.tracker.estimates()
+
+    def _discs(self, x0: np.ndarray, tracks: TrackSet, robot_radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """Pedestrian disc parameters ``(3, N·K)`` (per step, per slot: centre x, y, keep-out radius).
+
+        Also the slots' body radii ``(K,)``, robot + pedestrian (0: unused slot).
+        """
+        c, n, k = self.config, self._nlp.n, self._nlp.k
+        bodies = np.zeros(k)
+        out = np.empty((n, k, 3))
+        out[:, :, 0] = x0[0] + _FAR
+        out[:, :, 1] = x0[1]
+        out[:, :, 2] = 0.0
+        if len(tracks):
+            d = np.hypot(tracks.pos[:, 0] - x0[0], tracks.pos[:, 1] - x0[1])
+            near = np.flatnonzero(d <= c.pedestrian_range)
+            near = near[np.argsort(d[near], kind="stable")][:k]
+            if len(near):
+                sub = _subset(tracks, near)
+                times = self._dt * np.arange(1, n + 1)
+                mean = sub.pos[:, None, :] + sub.vel[:, None, :] * times[None, :, None]
+                radius = robot_radius + sub.radius + c.margin + c.safety_distance_factor * sub.safety_distance
+                radius = np.repeat(radius[:, None], n, axis=1)
+                if c.sigma_inflation > 0 and self.config.perception == "tracker":
+                    cov = self.tracker.predict(n, self._dt, sub).cov
+                    sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[..., -1], 0.0))
+                    radius = radius + np.minimum(c.sigma_inflation * sigma, c.max_inflation)
+                out[:, : len(near), :2] = mean.transpose(1, 0, 2)
+                out[:, : len(near), 2] = radius.T
+                bodies[: len(near)] = robot_radius + sub.radius
+        return out.reshape(n * k, 3).T, bodies
+
+    def _walls(self, x0: np.ndarray, robot_radius: float) -> np.ndarray:
+        """``(3, M)`` half-planes ``n · p >= offset`` of the nearest wall segments, linearised at ``x0``.
+
+        Each segment's point nearest to the robot gives the normal (towards
+        the robot); the robot's centre keeps ``robot_radius + static_margin``
+        from the line through that point, normal to it. Unused rows hold
+        ``x >= x0 - 100 m``.
+        """
+        c, m = self.config, self._nlp.m
+        out = np.empty((m, 3))
+        out[:] = (1.0, 0.0, x0[0] - 100.0)
+        seg = self._segments
+        if m == 0 or len(seg) == 0:
+            return out.T
+        p = x0[:2]
+        a, ab = seg[:, :2], seg[:, 2:] - seg[:, :2]
+        length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / length2, 0.0, 1.0)
+        q = a + t[:, None] * ab
+        gap = np.hypot(p[0] - q[:, 0], p[1] - q[:, 1])
+        keep = np.flatnonzero(gap <= c.static_range)
+        keep = keep[np.argsort(gap[keep], kind="stable")][:m]
+        for row, i in enumerate(keep):
+            if gap[i] > 1e-6:
+                nrm = (p - q[i]) / gap[i]
+            else:  # on the wall: either side of the segment will do
+                nrm = np.array([-ab[i, 1], ab[i, 0]]) / math.sqrt(length2[i])
+            out[row] = (nrm[0], nrm[1], float(nrm @ q[i]) + robot_radius + c.static_margin)
+        return out.T
+
+    def _circles(self, x0: np.ndarray, robot_radius: float) -> np.ndarray:
+        """``(3, C)`` keep-out discs (centre, radius + robot radius + ``static_margin``) of the nearest pillars."""
+        c, nc = self.config, self._nlp.nc
+        out = np.empty((nc, 3))
+        out[:] = (x0[0] + _FAR, x0[1], 0.0)
+        circ = self._pillars
+        if nc == 0 or len(circ) == 0:
+            return out.T
+        gap = np.hypot(circ[:, 0] - x0[0], circ[:, 1] - x0[1]) - circ[:, 2]
+        keep = np.flatnonzero(gap <= c.static_range)
+        keep = keep[np.argsort(gap[keep], kind="stable")][:nc]
+        out[: len(keep), :2] = circ[keep, :2]
+        out[: len(keep), 2] = circ[keep, 2] + robot_radius + c.static_margin
+        return out.T
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        nlp, lim = self._nlp, self._limits
+        lbx = np.concatenate(
+            [np.tile([lim.v_min, -lim.w_max], nlp.n), np.full(3 * nlp.n, -np.inf), np.zeros(nlp.n_slacks)]
+        )
+        ubx = np.concatenate(
+            [np.tile([lim.v_max, lim.w_max], nlp.n), np.full(3 * nlp.n, np.inf), np.full(nlp.n_slacks, np.inf)]
+        )
+        return lbx, ubx
+
+    def _rollout(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """States 1..N ``(N, 3)`` from ``x0`` under controls ``u`` ``(N, 2)`` (the world's kinematics)."""
+        xs = np.empty((len(u), 3))
+        x, y, th = x0
+        for i, (v, w) in enumerate(u):
+            x, y, th = unicycle_step(x, y, th, v, w, self._dt)
+            xs[i] = x, y, th
+        return xs
+
+    def _initial(self, x0: np.ndarray, u: np.ndarray, slacks: np.ndarray) -> np.ndarray:
+        lim = self._limits
+        u = np.column_stack([np.clip(u[:, 0], lim.v_min, lim.v_max), np.clip(u[:, 1], -lim.w_max, lim.w_max)])
+        return np.concatenate([u.ravel(), self._rollout(x0, u).ravel(), np.maximum(slacks, 0.0).ravel()])
+
+    def _heuristic(self, x0: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """A cold-start guess: turn towards the target, drive when facing it."""
+        lim, n = self._limits, self._nlp.n
+        u = np.zeros((n, 2))
+        x, y, th = x0
+        for i in range(n):
+            dx, dy = target[0] - x, target[1] - y
+            if math.hypot(dx, dy) < 1e-3:
+                break
+            err = float(wrap_angle(math.atan2(dy, dx) - th))
+            w = float(np.clip(2.0 * err, -lim.w_max, lim.w_max))
+            v = lim.v_max * max(0.0, math.cos(err)) * min(1.0, math.hypot(dx, dy) / (lim.v_max * self._dt))
+            u[i] = v, w
+            x, y, th = unicycle_step(x, y, th, v, w, self._dt)
+        return u
+
+    def _collides(self, x0: np.ndarray, u: np.ndarray, discs: np.ndarray, bodies: np.ndarray) -> bool:
+        """Whether the command ``u`` drives the robot's body into a predicted pedestrian's body.
+
+        True when, after one step, the robot overlaps the pedestrian's
+        predicted body and is nearer to it than it would be without moving
+        (moving out of an overlap is an escape, not a collision).
+        """
+        x1 = unicycle_step(x0[0], x0[1], x0[2], float(u[0]), float(u[1]), self._dt)
+        k = self._nlp.k
+        cx, cy = discs[0, :k], discs[1, :k]  # step 1, every slot
+        d1 = np.hypot(cx - x1[0], cy - x1[1])
+        d0 = np.hypot(cx - x0[0], cy - x0[1])
+        return bool(np.any((bodies > 0) & (d1 < bodies) & (d1 < d0)))
+
+    def _fallback(self, x0: np.ndarray, discs: np.ndarray, bodies: np.ndarray, reason: str) -> np.ndarray:
+        """The previous plan shifted on when it is still clear (``fallback="shift"``), else a brake."""
+        plan = self._plan
+        if (
+            plan is not None
+            and self.config.fallback == "shift"
+            and reason != "collision"
+            and plan.index(self._dt) < self._nlp.n
+            and not self._collides(x0, plan.u[plan.index(self._dt)], discs, bodies)
+        ):
+            return plan.u[plan.index(self._dt)]
+        self._plan = None  # the next solve starts cold
+        return np.zeros(2)
+
+
+def _solve(solver: ca.Function, args: dict[str, Any]) -> tuple[Any, str, int, bool]:
+    """Call an ipopt solver; returns ``(solution or None, status, iterations, success)``, never raises."""
+    try:
+        sol = solver(**args)
+        st = solver.stats()
+        return sol, str(st["return_status"]), int(st["iter_count"]), bool(st["success"])
+    except Exception as err:  # casadi raises on evaluation errors; a failure is a fallback, never a crash
+        return None, f"exception: {type(err).__name__}", 0, False
+
+
+def _subset(t: TrackSet, idx: np.ndarray) -> TrackSet:
+    return TrackSet(**{f.name: getattr(t, f.name)[idx] for f in fields(t)})

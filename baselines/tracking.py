@@ -1,0 +1,449 @@
+"""Multi-pedestrian tracking: noisy detections and a constant-velocity Kalman tracker (filterpy).
+
+The MPC baseline does not see the world's true pedestrian velocities. It
+sees *detections*: the positions of the pedestrians in
+:attr:`Observation.humans <hybridnav.planners.Observation>`, with Gaussian
+noise, random dropouts and a limited range and field of view
+(:func:`detect`). A :class:`Tracker` turns these into tracks: one filterpy
+``KalmanFilter`` per pedestrian with the constant-velocity state
+``(x, y, vx, vy)``, Hungarian association (``scipy.optimize.linear_sum_assignment``)
+behind a Mahalanobis or Euclidean gate, track birth (at once or after a
+number of hits) and deletion after a number of missed frames. The semantic
+fields of a detection (radius, type, social state, safety distance) ride
+along with the track it is associated with; so does the world's id of the
+detected agent (``detection_id``), which the tracker never uses for
+association: it is there to check the tracker's identities.
+
+>>> tracker = Tracker(TrackerConfig(position_noise=0.05), dt=0.1, rng=np.random.default_rng(0))
+>>> tracker.step(obs)                     # doctest: +SKIP
+>>> pred = tracker.predict(horizon=15)    # doctest: +SKIP  # pred.mean (T, 15, 2), pred.cov (T, 15, 2, 2)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+from scipy.optimize import linear_sum_assignment
+
+from hybridnav.planners import Humans
+
+__all__ = ["GATES", "Detections", "Prediction", "Track", "TrackSet", "Tracker", "TrackerConfig", "detect"]
+
+GATES = ("mahalanobis", "euclidean")
+"""Association gates: squared Mahalanobis distance of the innovation, or centre distance [m]."""
+
+_NO_MATCH = 1e9  # cost of a gated-out pair in the assignment problem
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Detection model and tracker settings; validated at construction.
+
+    Attributes:
+        position_noise: [m] standard deviation of the Gaussian noise on each detected coordinate.
+        dropout: [-] probability that a pedestrian in view is not detected in a frame, in [0, 1).
+        detection_range: [m] pedestrians farther from the robot's centre are not detected.
+        fov_deg: [deg] field of view centred on the robot's heading, in (0, 360].
+        measurement_std: [m] the noise the filter assumes; ``None``: ``position_noise``
+            (at least 1 mm, so that noise-free detections keep the filter well conditioned).
+        accel_std: [m/s²] standard deviation of the white-noise acceleration of the
+            constant-velocity model (``Q_discrete_white_noise(var=accel_std**2)``).
+        initial_velocity_std: [m/s] velocity uncertainty of a new track (it starts at rest).
+        confirm_hits: [frames] detections a track needs before it is confirmed (1: at birth).
+        max_misses: [frames] a track missed in more consecutive frames than this is deleted.
+        gate: ``"mahalanobis"`` or ``"euclidean"`` (see :data:`GATES`).
+        mahalanobis_gate: [-] largest squared Mahalanobis distance of an association
+            (chi² with 2 degrees of freedom: 13.8 is the 99.9 % quantile).
+        euclidean_gate: [m] largest centre distance of an association.
+    """
+
+    position_noise: float = 0.05
+    dropout: float = 0.0
+    detection_range: float = 8.0
+    fov_deg: float = 360.0
+    measurement_std: float | None = None
+    accel_std: float = 0.25
+    initial_velocity_std: float = 0.5
+    confirm_hits: int = 1
+    max_misses: int = 5
+    gate: str = "mahalanobis"
+    mahalanobis_gate: float = 13.8
+    euclidean_gate: float = 1.0
+
+    def __post_init__(self) -> None:
+        def bad(name: str, allowed: str) -> ValueError:
+            return ValueError(f"TrackerConfig.{name}={getattr(self, name)!r} is invalid; allowed: {allowed}")
+
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("confirm_hits", "max_misses"):
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise bad(f.name, "an integer")
+            elif f.name == "gate":
+                if value not in GATES:
+                    raise bad(f.name, f"one of {list(GATES)}")
+            elif value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise bad(f.name, "a number")
+            elif value is not None and not math.isfinite(value) and f.name != "detection_range":
+                raise bad(f.name, "a finite number")
+        if not self.position_noise >= 0:
+            raise bad("position_noise", "a standard deviation >= 0 m")
+        if not 0 <= self.dropout < 1:
+            raise bad("dropout", "a probability in [0, 1)")
+        if not self.detection_range > 0:
+            raise bad("detection_range", "a range > 0 m (inf: unlimited)")
+        if not 0 < self.fov_deg <= 360:
+            raise bad("fov_deg", "an angle in (0, 360] degrees")
+        if self.measurement_std is not None and not self.measurement_std > 0:
+            raise bad("measurement_std", "a standard deviation > 0 m, or None")
+        if not self.accel_std > 0:
+            raise bad("accel_std", "a standard deviation > 0 m/s²")
+        if not self.initial_velocity_std > 0:
+            raise bad("initial_velocity_std", "a standard deviation > 0 m/s")
+        if self.confirm_hits < 1:
+            raise bad("confirm_hits", "an integer >= 1")
+        if self.max_misses < 0:
+            raise bad("max_misses", "an integer >= 0")
+        if not self.mahalanobis_gate > 0:
+            raise bad("mahalanobis_gate", "a squared distance > 0")
+        if not self.euclidean_gate > 0:
+            raise bad("euclidean_gate", "a distance > 0 m")
+
+    @property
+    def filter_std(self) -> float:
+        """[m] the measurement standard deviation the filter uses."""
+        return self.measurement_std if self.measurement_std is not None else max(self.position_noise, 1e-3)
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """One frame of detections, one row each (world frame).
+
+    ``id`` is the world's id of the detected agent: ground truth for
+    evaluation, never used for association.
+    """
+
+    pos: np.ndarray  # (M, 2) [m]
+    radius: np.ndarray  # (M,) [m]
+    kind: np.ndarray  # (M,) PedType values
+    state: np.ndarray  # (M,) SocialState values
+    safety_distance: np.ndarray  # (M,) [m]
+    id: np.ndarray  # (M,)
+
+    def __len__(self) -> int:
+        return len(self.pos)
+
+    @classmethod
+    def from_positions(
+        cls,
+        pos: np.ndarray,
+        radius: float | np.ndarray = 0.32,
+        kind: int | np.ndarray = 0,
+        state: int | np.ndarray = 0,
+        safety_distance: float | np.ndarray = 1.1,
+        id: np.ndarray | None = None,
+    ) -> Detections:
+        """Detections at ``pos`` ``(M, 2)`` [m] with the given (broadcast) semantic fields."""
+        pos = np.asarray(pos, dtype=float).reshape(-1, 2)
+        m = len(pos)
+        return cls(
+            pos=pos,
+            radius=np.broadcast_to(np.asarray(radius, dtype=float), (m,)).copy(),
+            kind=np.broadcast_to(np.asarray(kind, dtype=np.int64), (m,)).copy(),
+            state=np.broadcast_to(np.asarray(state, dtype=np.int64), (m,)).copy(),
+            safety_distance=np.broadcast_to(np.asarray(safety_distance, dtype=float), (m,)).copy(),
+            id=np.arange(m) if id is None else np.asarray(id).reshape(m),
+        )
+
+
+def _inv2(s: np.ndarray) -> np.ndarray:
+    """Inverse of a 2 × 2 matrix in closed form (filterpy's ``inv`` hook; 5× faster than ``np.linalg.inv``)."""
+    a, b, c, d = s[0, 0], s[0, 1], s[1, 0], s[1, 1]
+    return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
+
+
+def detect(humans: Humans, robot_pose: np.ndarray, config: TrackerConfig, rng: np.random.Generator) -> Detections:
+    """Noisy detections of the ``humans`` the robot at ``robot_pose`` ``(x, y, theta)`` can see.
+
+    A human is in view within ``detection_range`` of the robot and inside the
+    field of view; each in view is missed with probability ``dropout``; the
+    positions of the rest get Gaussian noise of ``position_noise`` per
+    coordinate. Velocities are not detected.
+    """
+    x, y, theta = (float(c) for c in robot_pose[:3])
+    rel = humans.pos - np.array([x, y])
+    visible = np.hypot(rel[:, 0], rel[:, 1]) <= config.detection_range
+    if config.fov_deg < 360:
+        bearing = np.arctan2(rel[:, 1], rel[:, 0]) - theta
+        bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+        visible &= np.abs(bearing) <= math.radians(config.fov_deg) / 2
+    # Draw for every human, not only the visible ones, so that the generator's
+    # stream does not depend on who happens to be in view.
+    n = len(humans)
+    missed = rng.random(n) < config.dropout if config.dropout > 0 else np.zeros(n, dtype=bool)
+    noise = rng.normal(0.0, config.position_noise, size=(n, 2)) if config.position_noise > 0 else np.zeros((n, 2))
+    keep = visible & ~missed
+    return Detections(
+        pos=humans.pos[keep] + noise[keep],
+        radius=np.asarray(humans.radius)[keep],
+        kind=np.asarray(humans.kind)[keep],
+        state=np.asarray(humans.state)[keep],
+        safety_distance=np.asarray(humans.safety_distance)[keep],
+        id=np.asarray(humans.id)[keep],
+    )
+
+
+@dataclass(eq=False)
+class Track:
+    """One tracked pedestrian: its Kalman filter and the semantics of its last detection.
+
+    Attributes:
+        id: the tracker's id, unique over the tracker's life.
+        kf: the filter; ``kf.x`` is the ``(4, 1)`` state ``(x, y, vx, vy)`` [m, m/s], ``kf.P`` its covariance.
+        hits: detections associated so far.
+        misses: consecutive frames without a detection.
+        confirmed: whether it has had ``confirm_hits`` detections.
+        radius, kind, state, safety_distance, detection_id: from the last associated detection.
+    """
+
+    id: int
+    kf: KalmanFilter
+    hits: int
+    misses: int
+    confirmed: bool
+    radius: float
+    kind: int
+    state: int
+    safety_distance: float
+    detection_id: int
+
+    @property
+    def position(self) -> np.ndarray:
+        """``(x, y)`` [m]."""
+        return self.kf.x[:2, 0].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """``(vx, vy)`` [m/s]."""
+        return self.kf.x[2:, 0].copy()
+
+
+@dataclass(frozen=True, eq=False)
+class TrackSet:
+    """The confirmed tracks as arrays, one row each."""
+
+    pos: np.ndarray  # (T, 2) [m]
+    vel: np.ndarray  # (T, 2) [m/s]
+    cov: np.ndarray  # (T, 4, 4) state covariance
+    radius: np.ndarray  # (T,) [m]
+    kind: np.ndarray  # (T,)
+    state: np.ndarray  # (T,)
+    safety_distance: np.ndarray  # (T,) [m]
+    id: np.ndarray  # (T,) track ids
+    detection_id: np.ndarray  # (T,) world ids of the last associated detections
+    misses: np.ndarray  # (T,) consecutive missed frames
+
+    def __len__(self) -> int:
+        return len(self.pos)
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """Constant-velocity predictions of tracks at ``times`` [s] from now.
+
+    ``mean`` ``(T, H, 2)`` [m] and ``cov`` ``(T, H, 2, 2)`` [m²] of the
+    position of each of ``T`` tracks at each of ``H`` times; ``tracks``
+    holds the tracks' other fields (row-aligned).
+    """
+
+    times: np.ndarray  # (H,) [s]
+    mean: np.ndarray
+    cov: np.ndarray
+    tracks: TrackSet
+
+
+class Tracker:
+    """Constant-velocity multi-pedestrian tracker on filterpy's ``KalmanFilter``.
+
+    Args:
+        config: detection model and tracker settings.
+        dt: [s] frame period (the time between two :meth:`update` calls).
+        rng: generator of the detection noise (:meth:`detect`, :meth:`step`).
+    """
+
+    def __init__(self, config: TrackerConfig | None = None, dt: float = 0.1, rng: np.random.Generator | None = None):
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"Tracker dt={dt!r} is invalid; allowed: a frame period > 0 s")
+        self.config = config or TrackerConfig()
+        self.dt = float(dt)
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        c = self.config
+        self._F = np.array([[1.0, 0, dt, 0], [0, 1.0, 0, dt], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+        self._H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+        self._Q = Q_discrete_white_noise(dim=2, dt=dt, var=c.accel_std**2, block_size=2, order_by_dim=False)
+        self._R = np.eye(2) * c.filter_std**2
+        self._P0 = np.diag([c.filter_std**2, c.filter_std**2, c.initial_velocity_std**2, c.initial_velocity_std**2])
+        self.tracks: list[Track] = []
+        self._next_id = 0
+        self.frames = 0
+        self._q_cache: dict[tuple[float, int], np.ndarray] = {}
+
+    def reset(self, rng: np.random.Generator | None = None) -> None:
+        """Forget every track (and take a new generator, if given)."""
+        self.tracks = []
+        self._next_id = 0
+        self.frames = 0
+        if rng is not None:
+            self.rng = rng
+
+    # ------------------------------------------------------------------ frames
+    def detect(self, humans: Humans, robot_pose: np.ndarray) -> Detections:
+        """Noisy detections with this tracker's settings and generator (see :func:`detect`)."""
+        return detect(humans, robot_pose, self.config, self.rng)
+
+    def step(self, obs) -> None:
+        """Detect the humans of ``obs`` (an :class:`~hybridnav.planners.Observation`) and update with them."""
+        self.update(self.detect(obs.humans, obs.robot_pose))
+
+    def update(self, detections: Detections) -> None:
+        """One frame: predict every track by ``dt``, associate, update, give birth, delete."""
+        self.frames += 1
+        for t in self.tracks:
+            t.kf.predict()
+        matches, unmatched = self._associate(detections)
+        for ti, di in matches:
+            t = self.tracks[ti]
+            t.kf.update(detections.pos[di].reshape(2, 1))
+            t.hits += 1
+            t.misses = 0
+            t.confirmed = t.confirmed or t.hits >= self.config.confirm_hits
+            self._take_semantics(t, detections, di)
+        matched = {ti for ti, _ in matches}
+        for ti, t in enumerate(self.tracks):
+            if ti not in matched:
+                t.misses += 1
+        self.tracks = [t for t in self.tracks if t.misses <= self.config.max_misses]
+        for di in unmatched:
+            self._birth(detections, di)
+
+    def _associate(self, det: Detections) -> tuple[list[tuple[int, int]], list[int]]:
+        """Hungarian assignment of detections to tracks behind the gate; returns matches and unmatched detections."""
+        n_t, n_d = len(self.tracks), len(det)
+        if n_t == 0 or n_d == 0:
+            return [], list(range(n_d))
+        x = np.array([t.kf.x[:2, 0] for t in self.tracks])  # (T, 2)
+        diff = det.pos[None, :, :] - x[:, None, :]  # (T, D, 2)
+        if self.config.gate == "mahalanobis":
+            s = np.array([t.kf.P[:2, :2] for t in self.tracks]) + self._R  # (T, 2, 2) innovation covariance
+            a, b, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
+            det_s = a * d - b * b
+            # d² = yᵀ S⁻¹ y with the closed-form 2 × 2 inverse.
+            cost = (
+                d[:, None] * diff[..., 0] ** 2
+                - 2 * b[:, None] * diff[..., 0] * diff[..., 1]
+                + a[:, None] * diff[..., 1] ** 2
+            ) / det_s[:, None]
+            limit = self.config.mahalanobis_gate
+        else:
+            cost = np.hypot(diff[..., 0], diff[..., 1])
+            limit = self.config.euclidean_gate
+        cost = np.where(cost <= limit, cost, _NO_MATCH)
+        rows, cols = linear_sum_assignment(cost)
+        matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if cost[r, c] < _NO_MATCH]
+        taken = {c for _, c in matches}
+        return matches, [j for j in range(n_d) if j not in taken]
+
+    def _birth(self, det: Detections, di: int) -> None:
+        kf = KalmanFilter(dim_x=4, dim_z=2)
+        kf.x = np.array([[det.pos[di, 0]], [det.pos[di, 1]], [0.0], [0.0]])
+        kf.F = self._F.copy()
+        kf.H = self._H.copy()
+        kf.Q = self._Q.copy()
+        kf.R = self._R.copy()
+        kf.P = self._P0.copy()
+        kf.inv = _inv2
+        t = Track(self._next_id, kf, 1, 0, self.config.confirm_hits <= 1, 0.0, 0, 0, 0.0, -1)
+        self._take_semantics(t, det, di)
+        self._next_id += 1
+        self.tracks.append(t)
+
+    @staticmethod
+    def _take_semantics(t: Track, det: Detections, di: int) -> None:
+        t.radius = float(det.radius[di])
+        t.kind = int(det.kind[di])
+        t.state = int(det.state[di])
+        t.safety_distance = float(det.safety_distance[di])
+        t.detection_id = int(det.id[di])
+
+    # ------------------------------------------------------------------ outputs
+    def confirmed(self) -> list[Track]:
+        """The confirmed tracks."""
+        return [t for t in self.tracks if t.confirmed]
+
+    def estimates(self) -> TrackSet:
+        """The confirmed tracks' current estimates as arrays."""
+        ts = self.confirmed()
+        if not ts:
+            return TrackSet(
+                np.zeros((0, 2)),
+                np.zeros((0, 2)),
+                np.zeros((0, 4, 4)),
+                np.zeros(0),
+                np.zeros(0, dtype=np.int64),
+                np.zeros(0, dtype=np.int64),
+                np.zeros(0),
+                np.zeros(0, dtype=np.int64),
+                np.zeros(0, dtype=np.int64),
+                np.zeros(0, dtype=np.int64),
+            )
+        xs = np.array([t.kf.x[:, 0] for t in ts])
+        return TrackSet(
+            pos=xs[:, :2].copy(),
+            vel=xs[:, 2:].copy(),
+            cov=np.array([t.kf.P for t in ts]),
+            radius=np.array([t.radius for t in ts]),
+            kind=np.array([t.kind for t in ts], dtype=np.int64),
+            state=np.array([t.state for t in ts], dtype=np.int64),
+            safety_distance=np.array([t.safety_distance for t in ts]),
+            id=np.array([t.id for t in ts], dtype=np.int64),
+            detection_id=np.array([t.detection_id for t in ts], dtype=np.int64),
+            misses=np.array([t.misses for t in ts], dtype=np.int64),
+        )
+
+    def predict(self, horizon: int, dt: float | None = None, tracks: TrackSet | None = None) -> Prediction:
+        """Constant-velocity predictions of the confirmed tracks ``k · dt`` ahead, ``k = 1..horizon``.
+
+        Means and position covariances (propagated with the filter's ``F``
+        and ``Q`` for steps of ``dt``; default: the frame period). Pass
+        ``tracks`` (from :meth:`estimates`) to predict a subset.
+        """
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"Tracker.predict horizon={horizon!r} is invalid; allowed: an integer >= 1")
+        dt = self.dt if dt is None else float(dt)
+        ts = self.estimates() if tracks is None else tracks
+        times = dt * np.arange(1, horizon + 1)
+        mean = ts.pos[:, None, :] + ts.vel[:, None, :] * times[None, :, None]
+        # Constant velocity: F^k = [[I, t I], [0, I]] with t = k dt, so the position block of
+        # F^k P F^kᵀ is Ppp + t (Ppv + Pvp) + t² Pvv, plus the position block of Σ_j F^j Q F^jᵀ.
+        p = ts.cov
+        ppp, cross, pvv = p[:, :2, :2], p[:, :2, 2:] + p[:, 2:, :2], p[:, 2:, 2:]
+        t = times[None, :, None, None]
+        cov = ppp[:, None] + t * cross[:, None] + t**2 * pvv[:, None] + self._process_cov(dt, horizon)[None]
+        return Prediction(times, mean, cov, ts)
+
+    def _process_cov(self, dt: float, horizon: int) -> np.ndarray:
+        """``(horizon, 2, 2)`` position block of the accumulated process noise after k = 1..horizon steps of ``dt``."""
+        key = (dt, horizon)
+        if key not in self._q_cache:
+            f = np.array([[1.0, 0, dt, 0], [0, 1.0, 0, dt], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+            q = Q_discrete_white_noise(dim=2, dt=dt, var=self.config.accel_std**2, block_size=2, order_by_dim=False)
+            acc, out = np.zeros((4, 4)), np.empty((horizon, 2, 2))
+            for k in range(horizon):
+                acc = f @ acc @ f.T + q
+                out[k] = acc[:2, :2]
+            self._q_cache[key] = out
+        return self._q_cache[key]

@@ -1,0 +1,108 @@
+"""PPO training throughput: the batched CrowdVecEnv against SB3's SubprocVecEnv, and policy inference time.
+
+Runs, in one process and one after the other, a short PPO training (the
+shipped agents' settings and network) on
+
+* ``CrowdVecEnv`` (all sub-environments stepped in this process), and
+* ``SubprocVecEnv`` of single ``CrowdEnv`` (one process per sub-environment),
+
+and reports end-to-end environment steps per second (rollouts + updates) and
+their ratio; then the time of one deterministic action for one observation
+with :class:`~hybridnav.agents.policy.SDRLPlanner`'s path and with SB3's
+``predict``.
+
+    python benchmarks/train_speed.py [--steps 16384] [--envs 16] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from functools import partial
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import SubprocVecEnv
+
+from hybridnav import scenarios
+from hybridnav.agents.env import CrowdEnv
+from hybridnav.agents.policy import SDRLPlanner, policy_kwargs
+from hybridnav.agents.train import TrainConfig
+from hybridnav.agents.vec_env import CrowdVecEnv
+from hybridnav.episode import Episode
+from hybridnav.tasks import TASKS
+
+ENV_KWARGS = {"scenario": "random", "task": TASKS, "observation": "complete", "scenario_params": {"n_pedestrians": 20}}
+
+
+def ppo_steps_per_second(env, steps: int, config: TrainConfig) -> float:
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        policy_kwargs=policy_kwargs(config.network),
+        seed=0,
+        device="cpu",
+    )
+    model.learn(config.n_steps * env.num_envs)  # warm-up: numba, torch
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def inference_ms(planner: SDRLPlanner, repeats: int = 500) -> tuple[float, float]:
+    """Median ms of one action: the planner's direct path, and SB3's ``predict`` on the same observation."""
+    episode = Episode(scenarios.make("crowd", seed=0))
+    planner.reset(episode.info)
+    obs = episode.observe()
+    x = planner.encoder.encode(obs)
+
+    def median(fn) -> float:
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+        return 1e3 * float(np.median(times))
+
+    return median(lambda: planner.act(obs)), median(lambda: planner.policy.predict(x, deterministic=True))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=16384, help="timed PPO steps per env kind")
+    parser.add_argument("--envs", type=int, default=16, help="sub-environments")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    config = TrainConfig(n_envs=args.envs)
+    batched = ppo_steps_per_second(CrowdVecEnv(args.envs, seed=0, **ENV_KWARGS), args.steps, config)
+    subproc = ppo_steps_per_second(
+        SubprocVecEnv([partial(CrowdEnv, **ENV_KWARGS) for _ in range(args.envs)]), args.steps, config
+    )
+    direct, sb3 = inference_ms(SDRLPlanner("sdrl-complete"))
+    result = {
+        "envs": args.envs,
+        "ppo_steps_per_s_crowdvecenv": round(batched),
+        "ppo_steps_per_s_subprocvecenv": round(subproc),
+        "ratio": round(batched / subproc, 2),
+        "inference_ms_planner": round(direct, 3),
+        "inference_ms_sb3_predict": round(sb3, 3),
+    }
+    print(f"| env ({args.envs} sub-envs) | PPO env steps/s |\n|---|---|")
+    print(f"| CrowdVecEnv | {batched:,.0f} |\n| SubprocVecEnv | {subproc:,.0f} |")
+    print(f"ratio CrowdVecEnv / SubprocVecEnv: {batched / subproc:.2f}")
+    print(f"one action, one observation: {direct:.3f} ms (SDRLPlanner), {sb3:.3f} ms (SB3 predict)")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
