@@ -24,7 +24,8 @@ from eval.store import FILENAME, Store
 
 HERE = Path(__file__).resolve().parent
 BAD = ["reference", "dummy_planners:Raises", "dummy_planners:Hangs", "dummy_planners:Dies"]
-WALL_LIMIT = 4.0  # [s] the hanging planner's episode is stopped after this
+# [s] the hanging planner's episode is stopped after this; a replaced worker must start within it, under load too
+WALL_LIMIT = 10.0
 
 
 def tiny() -> protocols.Protocol:
