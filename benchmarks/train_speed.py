@@ -23,13 +23,12 @@ from functools import partial
 
 import numpy as np
 import torch
-from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 from hybridnav import scenarios
 from hybridnav.agents.env import CrowdEnv
-from hybridnav.agents.policy import SDRLPlanner, policy_kwargs
-from hybridnav.agents.train import TrainConfig
+from hybridnav.agents.policy import SDRLPlanner
+from hybridnav.agents.train import TrainConfig, make_model
 from hybridnav.agents.vec_env import CrowdVecEnv
 from hybridnav.episode import Episode
 from hybridnav.tasks import TASKS
@@ -38,16 +37,7 @@ ENV_KWARGS = {"scenario": "random", "task": TASKS, "observation": "complete", "s
 
 
 def ppo_steps_per_second(env, steps: int, config: TrainConfig) -> float:
-    model = PPO(
-        "MlpPolicy",
-        env,
-        n_steps=config.n_steps,
-        batch_size=config.batch_size,
-        n_epochs=config.n_epochs,
-        policy_kwargs=policy_kwargs(config.network),
-        seed=0,
-        device="cpu",
-    )
+    model = make_model(config, env)
     model.learn(config.n_steps * env.num_envs)  # warm-up: numba, torch
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)

@@ -50,7 +50,6 @@ import numba
 import numpy as np
 
 from hybridnav.sim import maps
-from hybridnav.sim.lidar import cast_rays
 from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialState
 from hybridnav.sim.world import World, WorldConfig
 
@@ -181,24 +180,6 @@ def make_world(s: Scenario) -> World:
     return World(s.map, s.robot_pose, peds, np.random.default_rng(SEED + 1), WorldConfig(dt=DT))
 
 
-def scan_uncached(world: World) -> np.ndarray:
-    """The lidar kernel on the world's current state (``World.scan`` caches one scan per step)."""
-    lc, r = world.config.lidar, world.robot
-    return cast_rays(
-        r.x,
-        r.y,
-        r.theta,
-        math.radians(lc.angle_min_deg),
-        lc.increment,
-        lc.n_beams,
-        lc.range_max,
-        world.peds.pos,
-        world.peds.radius,
-        world.map.circles,
-        world.map.segments,
-    )
-
-
 def world_health(world: World, robot_collisions: int) -> dict[str, Any]:
     """Sanity checks after a run: pedestrians inside the room, finite, not overlapping."""
     pos, radius = world.peds.pos, world.peds.radius
@@ -229,7 +210,7 @@ def bench_hybridnav(n: int, seconds: float) -> dict[str, Any]:
     for _ in range(WARMUP_STEPS):  # numba: load or compile the kernels
         world.step(v, w)
         world.scan()
-        scan_uncached(world)
+        world.cast()
 
     world = make_world(scenario)
     collisions = 0
@@ -244,7 +225,7 @@ def bench_hybridnav(n: int, seconds: float) -> dict[str, Any]:
     lidar_world = world
     world = make_world(scenario)
     no_lidar = time_loop(lambda: world.step(v, w), seconds, chunks=CHUNKS)
-    scans = time_loop(lambda: scan_uncached(world), seconds, chunks=CHUNKS)
+    scans = time_loop(lambda: world.cast(), seconds, chunks=CHUNKS)
     peak = peak_rss_mb()  # before the O(N²) health check below
     return {
         "room": lidar_world.map.name,

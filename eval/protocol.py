@@ -38,7 +38,7 @@ import hashlib
 import json
 import math
 import re
-import sys
+import tomllib
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -46,11 +46,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # Python 3.10: the same parser as a package
-    import tomli as tomllib
 
 from eval.metrics import METRICS
 from hybridnav import scenarios

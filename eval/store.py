@@ -352,7 +352,7 @@ def _init_schema(conn: sqlite3.Connection, protocol: Mapping[str, Any], protocol
         "protocol_hash": protocol_hash,
         "code_version": version,
         "machine": machine_info(),
-        "created": _dt.datetime.now(_dt.timezone.utc).astimezone().isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).astimezone().isoformat(timespec="seconds"),
         "runs": [],
     }
     with conn:

@@ -34,7 +34,7 @@ from hybridnav.agents.vec_env import CrowdVecEnv
 from hybridnav.episode import run_episode
 from hybridnav.tasks import TASKS
 
-__all__ = ["STAGES", "CurriculumCallback", "Stage", "TrainConfig", "evaluate", "ship", "train"]
+__all__ = ["STAGES", "CurriculumCallback", "Stage", "TrainConfig", "evaluate", "make_model", "ship", "train"]
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,26 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         scenario_params={"n_pedestrians": stage.n_pedestrians},
     )
     return VecMonitor(env)
+
+
+def make_model(config: TrainConfig, env) -> PPO:
+    """A fresh PPO learner with the config's hyperparameters and network."""
+    return PPO(
+        "MlpPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        ent_coef=config.ent_coef,
+        vf_coef=config.vf_coef,
+        policy_kwargs=policy_kwargs(config.network),
+        seed=config.seed,
+        device="cpu",
+    )
 
 
 def evaluate(planner, episodes: int, seed0: int = EVAL_SEED_OFFSET, scenario: str = "random") -> dict[str, float]:
@@ -237,22 +257,7 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
         state = json.loads((out / "curriculum.json").read_text())
         callback.stage, callback.best, callback.next_eval = state["stage"], state["best"], state["next_eval"]
     else:
-        model = PPO(
-            "MlpPolicy",
-            env,
-            learning_rate=config.learning_rate,
-            n_steps=config.n_steps,
-            batch_size=config.batch_size,
-            n_epochs=config.n_epochs,
-            gamma=config.gamma,
-            gae_lambda=config.gae_lambda,
-            clip_range=config.clip_range,
-            ent_coef=config.ent_coef,
-            vf_coef=config.vf_coef,
-            policy_kwargs=policy_kwargs(config.network),
-            seed=config.seed,
-            device="cpu",
-        )
+        model = make_model(config, env)
     formats = ["csv"] + (["tensorboard"] if _has_tensorboard() else [])
     model.set_logger(configure(str(out / "logs"), formats))
     if callback.stage:

@@ -231,24 +231,28 @@ class World:
         self._new_waypoints(mask)
 
     # ---------------------------------------------------------------- sensing
+    def cast(self) -> np.ndarray:
+        """Noiseless lidar ranges [m] from the current state, computed afresh (no cache, no noise draw)."""
+        lc, r = self.config.lidar, self.robot
+        return cast_rays(
+            r.x,
+            r.y,
+            r.theta,
+            math.radians(lc.angle_min_deg),
+            lc.increment,
+            lc.n_beams,
+            lc.range_max,
+            self.peds.pos,
+            self._radius,
+            self.map.circles,
+            self.map.segments,
+        )
+
     def scan(self) -> np.ndarray:
-        """The robot's lidar ranges [m] at the current step (computed once per step)."""
+        """The robot's lidar ranges [m] at the current step (computed once per step, with the configured noise)."""
         if self._scan_step != self.steps or self._scan is None:
             lc = self.config.lidar
-            r = self.robot
-            ranges = cast_rays(
-                r.x,
-                r.y,
-                r.theta,
-                math.radians(lc.angle_min_deg),
-                lc.increment,
-                lc.n_beams,
-                lc.range_max,
-                self.peds.pos,
-                self.peds.radius,
-                self.map.circles,
-                self.map.segments,
-            )
+            ranges = self.cast()
             if lc.noise_std > 0:
                 ranges = np.clip(ranges + self._noise_rng.normal(0.0, lc.noise_std, lc.n_beams), 0.0, lc.range_max)
             self._scan, self._scan_step = ranges, self.steps
