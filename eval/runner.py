@@ -423,19 +423,30 @@ def _run_local(specs: Sequence[EpisodeSpec], workers: int, limit: float) -> Iter
 
 
 # ---------------------------------------------------------------------- ray backend
-def _ray_episode(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes]:
-    return run_spec(spec)
+class _RayWorker:
+    """One episode at a time in its own Ray worker process (an actor), warmed up before any clock runs."""
 
+    def __init__(self) -> None:
+        import eval.metrics  # noqa: F401
+        import hybridnav.episode  # noqa: F401
 
-def _ray_warm_up() -> None:
-    import eval.metrics  # noqa: F401
-    import hybridnav.episode  # noqa: F401
+        _init_worker()
 
-    _init_worker()
+    def ready(self) -> bool:
+        return True
+
+    def run(self, spec: EpisodeSpec) -> tuple[dict[str, Any], bytes]:
+        return run_spec(spec)
 
 
 def _run_ray(specs: Sequence[EpisodeSpec], workers: int, limit: float, address: str | None) -> Iterator[Result]:
-    """Run ``specs`` as Ray tasks; yield each result as it arrives."""
+    """Run ``specs`` on Ray actors, one episode per idle actor; yield each result as it arrives.
+
+    The wall-clock limit runs from the moment an idle, warmed-up actor gets
+    the episode, so a slow worker start (a replaced actor, a busy machine)
+    never counts against an episode. An actor over the limit is killed and
+    replaced, like a local worker.
+    """
     if not specs:
         return
     try:
@@ -452,36 +463,44 @@ def _run_ray(specs: Sequence[EpisodeSpec], workers: int, limit: float, address: 
         else:
             ray.init(address=address)
     try:
-        task = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)
-        slots = max(1, int(ray.cluster_resources().get("CPU", workers)))
-        # Start the workers and import the simulator before the clock of any episode runs.
-        ray.get([ray.remote(num_cpus=1)(_ray_warm_up).remote() for _ in range(min(slots, len(specs)))])
+        actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_RayWorker)
+        slots = max(1, min(len(specs), int(ray.cluster_resources().get("CPU", workers))))
+
+        def fresh() -> Any:
+            actor = actor_class.remote()
+            ray.get(actor.ready.remote())
+            return actor
+
+        idle = [fresh() for _ in range(slots)]
         pending = deque(specs)
-        running: dict[Any, tuple[EpisodeSpec, float]] = {}
+        running: dict[Any, tuple[EpisodeSpec, float, Any]] = {}
         while pending or running:
-            while pending and len(running) < slots:
-                spec = pending.popleft()
-                running[task.remote(spec)] = (spec, time.monotonic())
+            while pending and idle:
+                spec, actor = pending.popleft(), idle.pop()
+                running[actor.run.remote(spec)] = (spec, time.monotonic(), actor)
             now = time.monotonic()
-            timeout = max(0.0, min([_POLL, *(t + limit - now for _, t in running.values())]))
+            timeout = max(0.0, min([_POLL, *(t + limit - now for _, t, _ in running.values())]))
             ready, _ = ray.wait(list(running), num_returns=1, timeout=timeout)
             for ref in ready:
-                spec, t0 = running.pop(ref)
+                spec, t0, actor = running.pop(ref)
                 try:
                     row, blob = ray.get(ref)
-                except (rx.WorkerCrashedError, rx.TaskCancelledError) as err:
+                except rx.RayActorError as err:
                     reason = f"worker process died during the episode ({type(err).__name__})"
                     yield spec, _error_row(spec, reason, time.monotonic() - t0), None
+                    idle.append(fresh())
                     continue
                 except rx.RayTaskError as err:
                     raise HarnessError(f"the benchmark failed on episode {spec.key!r} in a Ray task:\n{err}") from None
+                idle.append(actor)
                 yield spec, row, blob
             now = time.monotonic()
-            for ref, (spec, t0) in list(running.items()):
+            for ref, (spec, t0, actor) in list(running.items()):
                 if now - t0 > limit:
-                    ray.cancel(ref, force=True)
+                    ray.kill(actor, no_restart=True)
                     del running[ref]
                     yield spec, _error_row(spec, _limit_reason(limit), now - t0), None
+                    idle.append(fresh())
     finally:
         if started_here:
             ray.shutdown()

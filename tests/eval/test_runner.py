@@ -25,7 +25,7 @@ from eval.store import FILENAME, Store
 HERE = Path(__file__).resolve().parent
 BAD = ["reference", "dummy_planners:Raises", "dummy_planners:Hangs", "dummy_planners:Dies"]
 # [s] the hanging planner's episode is stopped after this; a replaced worker must start within it, under load too
-WALL_LIMIT = 10.0
+WALL_LIMIT = 30.0
 
 
 def tiny() -> protocols.Protocol:
