@@ -703,6 +703,19 @@ def _keeps(route: _Route | None, path: np.ndarray, reason: str) -> bool:
 
 
 # ---------------------------------------------------------------------------------------------- ompl
+def _replan_reason(route, time: float, retry_at: float, pos: np.ndarray, sub: np.ndarray, cfg) -> str | None:
+    """Why a route must be planned again now (``None``: keep it); ``route.update`` runs only when reached."""
+    if route is None:
+        return "first" if time >= retry_at else None
+    if np.hypot(*(sub - route.goal)) > cfg.subgoal_tolerance:
+        return "subgoal_moved"
+    if time - route.time >= cfg.replan_period:
+        return "periodic"
+    if route.update(pos) > cfg.stray_distance:
+        return "strayed"
+    return None
+
+
 class OMPLPlanner:
     """The ``ompl`` baseline: an OMPL path to the subgoal, replanned around pedestrians, followed by pure pursuit.
 
@@ -764,16 +777,12 @@ class OMPLPlanner:
             return Command(0.0, 0.0)
         plan_discs, hard_discs = self._discs(obs, pos)
         route = self._route
-        reason = None
-        if route is None:
-            reason = "first" if obs.time >= self._retry_at else None
-        elif np.hypot(*(sub - route.goal)) > cfg.subgoal_tolerance:
-            reason = "subgoal_moved"
-        elif obs.time - route.time >= cfg.replan_period:
-            reason = "periodic"
-        elif route.update(pos) > cfg.stray_distance:
-            reason = "strayed"
-        elif obs.time - self._last_plan >= cfg.min_replan_interval and self._blocked(route, plan_discs):
+        reason = _replan_reason(route, obs.time, self._retry_at, pos, sub, cfg)
+        if (
+            reason is None
+            and obs.time - self._last_plan >= cfg.min_replan_interval
+            and self._blocked(route, plan_discs)
+        ):
             reason = "blocked"
         if reason is not None:
             self._replan(obs.time, pos, sub, plan_discs, reason)
@@ -929,15 +938,7 @@ class OMPLGlobalPlanner:
             self.stats["direct"] += 1
             return obs
         route = self._route
-        reason = None
-        if route is None:
-            reason = "first" if obs.time >= self._retry_at else None
-        elif np.hypot(*(sub - route.goal)) > cfg.subgoal_tolerance:
-            reason = "subgoal_moved"
-        elif obs.time - route.time >= cfg.replan_period:
-            reason = "periodic"
-        elif route.update(pos) > cfg.stray_distance:
-            reason = "strayed"
+        reason = _replan_reason(route, obs.time, self._retry_at, pos, sub, cfg)
         if reason is not None:
             self.stats["plans"] += 1
             if reason != "first":
