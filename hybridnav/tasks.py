@@ -133,6 +133,20 @@ class Task:
         acc[self.vip] = force
         return acc
 
+    def _begins(self, world: World, rho: float, requesting: SocialState, active: SocialState) -> bool:
+        """A requesting VIP holds its spot; it turns ``active`` (the task starts) once ρ ≤ start_distance.
+
+        Returns True on the step the task starts.
+        """
+        if world.peds.state[self.vip] != requesting:
+            return False
+        self._hold_spot(world)
+        if rho > self.config.start_distance:
+            return False
+        world.peds.state[self.vip] = active
+        self.started = True
+        return True
+
     def _lost(self, world: World) -> bool:
         if self.started and self.vip_distance(world) > self.config.lost_distance:
             self.vip_lost_events += 1
@@ -156,13 +170,9 @@ class GuidingTask(Task):
     def update(self, world: World) -> np.ndarray | None:
         p, c, i = world.peds, self.config, self.vip
         rho = self.vip_distance(world)
-        if p.state[i] == SocialState.REQUESTING_GUIDE:
-            self._hold_spot(world)
-            if rho <= c.start_distance:
-                p.state[i] = SocialState.FOLLOWING_GUIDE
-                self.started = True
-                self._base_speed = float(p.speed[i])
-                self._switch_at = world.time
+        if self._begins(world, rho, SocialState.REQUESTING_GUIDE, SocialState.FOLLOWING_GUIDE):
+            self._base_speed = float(p.speed[i])
+            self._switch_at = world.time
         if p.state[i] != SocialState.FOLLOWING_GUIDE:
             return None
         if world.time >= self._switch_at:
@@ -203,13 +213,9 @@ class FollowingTask(Task):
     def update(self, world: World) -> np.ndarray | None:
         p, c, i = world.peds, self.config, self.vip
         rho = self.vip_distance(world)
-        if p.state[i] == SocialState.REQUESTING_FOLLOWER:
-            self._hold_spot(world)
-            if rho <= c.start_distance:
-                p.state[i] = SocialState.GUIDE_TO_GOAL
-                p.speed[i] *= 2.0
-                self.started = True
-                self.route = [self._subgoal_near_goal(world), self.goal.copy()]
+        if self._begins(world, rho, SocialState.REQUESTING_FOLLOWER, SocialState.GUIDE_TO_GOAL):
+            p.speed[i] *= 2.0
+            self.route = [self._subgoal_near_goal(world), self.goal.copy()]
         if p.state[i] == SocialState.GUIDE_TO_GOAL:
             if np.linalg.norm(p.pos[i] - self.route[0]) < c.vip_goal_radius:
                 self.route.pop(0)
