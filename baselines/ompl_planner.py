@@ -2,11 +2,9 @@
 
 Three pieces, from the bottom up:
 
-* :class:`ClearanceGrid` — the distance [m] from the centre of every cell of
-  a regular grid over a map to its nearest solid (wall segment, bound,
-  pillar, solid polygon or grid cell), computed once per map; the same
-  notion of free space as :meth:`hybridnav.sim.maps.Map.is_free`, in a form
-  that a planner's validity check can look up in about a microsecond.
+* :class:`~hybridnav.sim.clearance.ClearanceGrid` (in the world package, shared with
+  the crowd's routing) — the distance from every cell of a grid over the map to
+  its nearest solid, looked up by the validity checks.
 * :class:`OMPLPathPlanner` — collision-free 2D paths ``(K, 2)`` on the
   static map with OMPL (a ``RealVectorStateSpace(2)``: a round robot needs no
   heading to plan), robot radius + margin as the clearance, optional
@@ -48,16 +46,14 @@ from numba import njit
 from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
-from scipy import ndimage
 
 from hybridnav.planners import Command, EpisodeInfo, Observation, Planner
-from hybridnav.sim.geometry import points_in_polygon
+from hybridnav.sim.clearance import ClearanceGrid, label_components, segment_in_mask
 from hybridnav.sim.maps import Map
 from hybridnav.sim.robot import RobotConfig, wrap_angle
 
 __all__ = [
     "ALGORITHMS",
-    "ClearanceGrid",
     "GlobalPlannerSettings",
     "OMPLGlobalPlanner",
     "OMPLPathPlanner",
@@ -76,7 +72,6 @@ ALGORITHMS: dict[str, Any] = {
 """OMPL geometric planners by setting name."""
 
 _MULTITHREADED = frozenset({"prm"})  # planners that run a second thread: no Python termination callback
-_SQRT_HALF = math.sqrt(0.5)
 
 
 def _invalid(owner: str, name: str, value: Any, allowed: str) -> ValueError:
@@ -265,154 +260,6 @@ def _build_settings(owner: str, cls: type, settings: Any, overrides: dict[str, A
     return dataclasses.replace(settings, path=dataclasses.replace(path, **flat) if flat else path, **mine)
 
 
-# ---------------------------------------------------------------------------------------------- clearance
-@dataclass(frozen=True, eq=False)
-class ClearanceGrid:
-    """Distance [m] from each cell centre of a grid over a map's bounds to the nearest solid, capped.
-
-    ``distance[i, j]`` belongs to the cell centred at ``origin + ((j + ½) res,
-    (i + ½) res)``. The distance is the one :meth:`Map.is_free` tests: to the
-    bounds, wall segments and circle rims; zero inside solid polygons and
-    solid grid cells; at most ``max_distance``. So a cell centre ``p`` is
-    free with clearance ``c <= max_distance`` exactly when
-    ``map.is_free(p, c)``.
-    """
-
-    distance: np.ndarray  # (ny, nx) [m]
-    origin: tuple[float, float]  # [m] lower-left corner of cell (0, 0)
-    resolution: float  # [m/cell]
-    max_distance: float  # [m]
-
-    @classmethod
-    def from_map(cls, the_map: Map, resolution: float, max_distance: float) -> ClearanceGrid:
-        """The grid of ``the_map`` at ``resolution`` [m], distances computed up to ``max_distance`` [m]."""
-        if not (resolution > 0 and max_distance > 0):
-            raise ValueError(
-                f"ClearanceGrid: resolution and max_distance must be > 0 m, got {resolution}, {max_distance}"
-            )
-        xmin, ymin, xmax, ymax = the_map.bounds
-        nx, ny = math.ceil((xmax - xmin) / resolution - 1e-9), math.ceil((ymax - ymin) / resolution - 1e-9)
-        xs = xmin + (np.arange(nx) + 0.5) * resolution
-        ys = ymin + (np.arange(ny) + 0.5) * resolution
-        dist = np.minimum.outer(np.minimum(ys - ymin, ymax - ys), np.minimum(xs - xmin, xmax - xs))
-        np.minimum(dist, max_distance, out=dist)
-
-        def window(x0: float, y0: float, x1: float, y1: float) -> tuple[slice, slice] | None:
-            """Rows and columns of the cells whose centres lie within max_distance of a box."""
-            j0 = max(0, math.floor((x0 - max_distance - xmin) / resolution))
-            j1 = min(nx, math.ceil((x1 + max_distance - xmin) / resolution) + 1)
-            i0 = max(0, math.floor((y0 - max_distance - ymin) / resolution))
-            i1 = min(ny, math.ceil((y1 + max_distance - ymin) / resolution) + 1)
-            return (slice(i0, i1), slice(j0, j1)) if i0 < i1 and j0 < j1 else None
-
-        for x0, y0, x1, y1 in the_map.segments:
-            win = window(min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1))
-            if win is None:
-                continue
-            px, py = xs[win[1]][None, :] - x0, ys[win[0]][:, None] - y0
-            ex, ey = x1 - x0, y1 - y0
-            ll = ex * ex + ey * ey
-            u = np.clip((px * ex + py * ey) / ll, 0.0, 1.0) if ll > 0 else np.zeros_like(px * py)
-            np.minimum(dist[win], np.hypot(px - u * ex, py - u * ey), out=dist[win])
-        for cx, cy, r in the_map.circles:
-            win = window(cx - r, cy - r, cx + r, cy + r)
-            if win is not None:
-                d = np.hypot(xs[win[1]][None, :] - cx, ys[win[0]][:, None] - cy) - r
-                np.minimum(dist[win], np.maximum(d, 0.0), out=dist[win])
-        for poly in the_map.polygons:
-            (x0, y0), (x1, y1) = poly.min(axis=0), poly.max(axis=0)
-            win = window(x0, y0, x1, y1)
-            if win is not None:
-                gx, gy = np.meshgrid(xs[win[1]], ys[win[0]])
-                inside = points_in_polygon(np.column_stack([gx.ravel(), gy.ravel()]), poly).reshape(gx.shape)
-                dist[win][inside] = 0.0
-        if the_map.grid is not None:
-            gx, gy = np.meshgrid(xs, ys)
-            solid = the_map.grid.contains_solid(np.column_stack([gx.ravel(), gy.ravel()])).reshape(ny, nx)
-            dist[solid] = 0.0
-        return cls(dist, (xmin, ymin), float(resolution), float(max_distance))
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """``(ny, nx)`` cells."""
-        return self.distance.shape
-
-    @property
-    def half_diagonal(self) -> float:
-        """Farthest distance of a cell's point from its centre [m]."""
-        return self.resolution * _SQRT_HALF
-
-    def free_mask(self, clearance: float) -> np.ndarray:
-        """Cells all of whose points are free with ``clearance`` [m] (the distance is 1-Lipschitz)."""
-        need = clearance + self.half_diagonal
-        if need > self.max_distance + 1e-12:
-            raise ValueError(
-                f"ClearanceGrid.free_mask: clearance {clearance} m + half a cell diagonal exceeds "
-                f"max_distance={self.max_distance} m of this grid"
-            )
-        return self.distance >= need
-
-    def cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Row and column indices ``(P,)`` of the cells holding ``points`` ``(P, 2)``, clipped to the grid."""
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
-        ny, nx = self.shape
-        j = np.clip(np.floor((p[:, 0] - self.origin[0]) / self.resolution).astype(np.int64), 0, nx - 1)
-        i = np.clip(np.floor((p[:, 1] - self.origin[1]) / self.resolution).astype(np.int64), 0, ny - 1)
-        return i, j
-
-    def centres(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """Cell centres ``(P, 2)`` [m] of rows ``i`` and columns ``j``."""
-        return np.column_stack(
-            [
-                self.origin[0] + (np.asarray(j) + 0.5) * self.resolution,
-                self.origin[1] + (np.asarray(i) + 0.5) * self.resolution,
-            ]
-        )
-
-    def line_free(self, mask: np.ndarray, a: np.ndarray, b: np.ndarray, skip: float = 0.0) -> bool:
-        """Whether the segment ``a``→``b`` runs through ``mask`` cells only, but for its first ``skip`` [m].
-
-        Checked every half cell.
-        """
-        res = self.resolution
-        return _segment_free(
-            mask, self.origin[0], self.origin[1], 1.0 / res, a[0], a[1], b[0], b[1], 0.5 * res, float(skip)
-        )
-
-    def stamp_discs(self, mask: np.ndarray, discs: np.ndarray) -> np.ndarray:
-        """A copy of ``mask`` without the cells that reach into any disc ``(x, y, r)`` ``(M, 3)`` [m]."""
-        out = mask.copy()
-        ny, nx = self.shape
-        res, (x0, y0), h = self.resolution, self.origin, self.half_diagonal
-        for cx, cy, r in np.asarray(discs, dtype=float).reshape(-1, 3):
-            reach = r + h
-            j0, j1 = max(0, math.floor((cx - reach - x0) / res)), min(nx, math.ceil((cx + reach - x0) / res) + 1)
-            i0, i1 = max(0, math.floor((cy - reach - y0) / res)), min(ny, math.ceil((cy + reach - y0) / res) + 1)
-            if i0 >= i1 or j0 >= j1:
-                continue
-            xs = x0 + (np.arange(j0, j1) + 0.5) * res
-            ys = y0 + (np.arange(i0, i1) + 0.5) * res
-            out[i0:i1, j0:j1] &= np.hypot(xs[None, :] - cx, ys[:, None] - cy) >= reach
-        return out
-
-
-@njit(cache=True)
-def _segment_free(mask, x0, y0, inv_res, ax, ay, bx, by, step, skip):  # pragma: no cover - compiled
-    """Whether the points of segment a→b, every ``step`` [m] or closer and farther than ``skip`` from a, lie in mask."""
-    ny, nx = mask.shape
-    length = math.hypot(bx - ax, by - ay)
-    n = int(length / step) + 1
-    for k in range(n + 1):
-        t = k / n
-        if t * length < skip:
-            continue
-        j = min(max(int((ax + t * (bx - ax) - x0) * inv_res), 0), nx - 1)
-        i = min(max(int((ay + t * (by - ay) - y0) * inv_res), 0), ny - 1)
-        if not mask[i, j]:
-            return False
-    return True
-
-
 # ---------------------------------------------------------------------------------------------- paths
 class _MaskMotionValidator(ob.MotionValidator):
     """OMPL motion check: one compiled call per motion instead of a Python callback per intermediate state."""
@@ -425,10 +272,9 @@ class _MaskMotionValidator(ob.MotionValidator):
     def checkMotion(self, s1: Any, s2: Any, *last_valid: Any) -> bool:  # OMPL names it
         if last_valid:
             return False  # the (s1, s2, lastValid) form: none of ALGORITHMS uses it; refuse conservatively
-        return _segment_free(*self._args, s1[0], s1[1], s2[0], s2[1], self._step, 0.0)
+        return segment_in_mask(*self._args, s1[0], s1[1], s2[0], s2[1], self._step, 0.0)
 
 
-_EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
 
 
 @contextlib.contextmanager
@@ -478,7 +324,7 @@ class OMPLPathPlanner:
         res = self.settings.resolution
         self.grid = ClearanceGrid.from_map(the_map, res, self.clearance + 2.0 * res)
         self.mask = self.grid.free_mask(self.clearance)  # (ny, nx) cells the robot centre may occupy
-        self._labels = ndimage.label(self.mask, structure=_EIGHT_CONNECTED)[0]
+        self._labels = label_components(self.mask)
         self.seed = int(seed)
         self.calls = 0
         self.times: list[float] = []  # [s] wall-clock time of each plan()
@@ -511,7 +357,7 @@ class OMPLPathPlanner:
             keep = (np.hypot(*(d[:, :2] - start).T) >= reach) & (np.hypot(*(d[:, :2] - goal).T) >= reach)
             if keep.any():
                 mask = grid.stamp_discs(mask, d[keep])
-                labels = ndimage.label(mask, structure=_EIGHT_CONNECTED)[0]
+                labels = label_components(mask)
         s = self._snap(start, mask, labels, None)
         if s is None:
             self.last_status = "start has no free cell within snap_distance"

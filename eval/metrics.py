@@ -25,6 +25,7 @@ Conventions:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -40,6 +41,7 @@ __all__ = [
     "VIP_BAND",
     "VIP_REARM",
     "clipped_count",
+    "collision_attribution",
     "episode_metrics",
     "frozen_time",
     "jerk",
@@ -105,6 +107,13 @@ METRICS: dict[str, str] = {
     f"each after having been back within {VIP_REARM} m inside it [-]",
     "vip_speed_corr": "VIP tasks: Pearson correlation of robot and VIP speed (from positions) over the task phase [-]",
     "task_success": "VIP tasks: 1 if the VIP task succeeded (VIP delivered and robot at goal), else 0 [-]",
+    "collision_robot_speed": "collisions: the robot's speed towards what it hit at the last step [m/s]; "
+    "nan without a collision",
+    "collision_agent_speed": "collisions with an agent: the agent's speed towards the robot at the last step "
+    "[m/s]; 0 for walls and obstacles, nan without a collision",
+    "collision_by_robot": "collisions: 1 if the robot drove into it (its speed towards the other at least the "
+    "other's towards it, and above 0.02 m/s; always for walls and obstacles), 0 if an agent walked into a "
+    "robot that (nearly) stood or backed off; nan without a collision",
 }
 """Every column :func:`episode_metrics` returns, in order, with its definition and unit."""
 
@@ -319,6 +328,41 @@ def vip_metrics(trajectory: Mapping[str, np.ndarray], task: str, dt: float) -> d
     return out
 
 
+def collision_attribution(
+    trajectory: Mapping[str, np.ndarray], robot_radius: float, dt: float, outcome: str | None
+) -> dict[str, float]:
+    """Who moved into whom at a collision: the ``collision_*`` columns of :data:`METRICS`.
+
+    At the last recorded step the robot moves at its applied command along
+    its heading; an agent at its position change over the step. Each one's
+    speed *towards* the other is the component of its velocity along the
+    line of centres (negative parts count as 0). What the robot hit is the
+    agent of least surface distance if that distance is below 0, else a wall
+    or obstacle.
+    """
+    nan = float("nan")
+    out = {"collision_robot_speed": nan, "collision_agent_speed": nan, "collision_by_robot": nan}
+    if outcome != "collision":
+        return out
+    robot = np.asarray(trajectory["robot"], dtype=float)
+    v = float(np.asarray(trajectory["command"], dtype=float)[-1, 0])
+    heading = np.array([math.cos(robot[-1, 2]), math.sin(robot[-1, 2])])
+    gaps = surface_distances(trajectory, robot_radius)[-1]
+    if gaps.size and gaps.min() < 0:
+        j = int(np.argmin(gaps))
+        peds = np.asarray(trajectory["peds"], dtype=float)
+        towards = peds[-1, j] - robot[-1, :2]
+        towards /= max(float(np.linalg.norm(towards)), 1e-9)
+        agent_v = (peds[-1, j] - peds[-2, j]) / dt if len(peds) > 1 else np.zeros(2)
+        robot_speed = max(0.0, v * float(heading @ towards))
+        agent_speed = max(0.0, -float(agent_v @ towards))
+    else:  # a wall or obstacle: whatever the robot did, it drove into it
+        robot_speed, agent_speed = abs(v), 0.0
+    by_robot = agent_speed == 0.0 or (robot_speed >= agent_speed and robot_speed > 0.02)
+    out.update(collision_robot_speed=robot_speed, collision_agent_speed=agent_speed, collision_by_robot=float(by_robot))
+    return out
+
+
 def episode_metrics(
     trajectory: Mapping[str, np.ndarray],
     *,
@@ -359,5 +403,6 @@ def episode_metrics(
         "clipped": clipped_count(trajectory),
         **vip_metrics(trajectory, task, dt),
         "task_success": float(ok) if task != "navigation" else float("nan"),
+        **collision_attribution(trajectory, robot_radius, dt, outcome),
     }
     return {name: out[name] for name in METRICS}

@@ -15,6 +15,7 @@ import numpy as np
 
 from hybridnav.planners import EpisodeInfo, Humans, Observation, Planner
 from hybridnav.scenarios import Scenario
+from hybridnav.sim.geometry import lines_of_sight
 
 __all__ = ["Episode", "EpisodeResult", "run_episode"]
 
@@ -28,7 +29,8 @@ class Episode:
         scenario: what to run (a fresh world and task are built from it).
         max_time: time limit [s]; the episode ends with ``timeout`` after it.
         perception_range: humans farther than this [m] are not observed
-            (``None``: the lidar's range).
+            (``None``: the lidar's range); nor are humans out of the robot's
+            line of sight (behind a wall or pillar; people do not hide each other).
     """
 
     def __init__(self, scenario: Scenario, max_time: float = MAX_TIME, perception_range: float | None = None):
@@ -84,6 +86,7 @@ class Episode:
         """The structured observation of the current step."""
         w, r, p = self.world, self.world.robot, self.world.peds
         near = np.flatnonzero(np.hypot(p.pos[:, 0] - r.x, p.pos[:, 1] - r.y) <= self.perception_range)
+        near = near[lines_of_sight(r.x, r.y, p.pos[near], w.map.segments, w.map.circles)]
         vip = self.task.vip
         humans = Humans(
             pos=p.pos[near],

@@ -96,7 +96,7 @@ class Observation:
         lidar_ranges: ``(B,)`` [m].
         lidar_angles: ``(B,)`` beam angles relative to the heading [rad].
         lidar_range_max: [m].
-        humans: the perceived agents within perception range.
+        humans: the perceived agents: within perception range and in line of sight (walls and pillars hide them).
         vip: row of the VIP in ``humans``, or ``None``.
     """
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from hybridnav.sim import maps
+from hybridnav.sim.awareness import CROWD_BEHAVIOURS
 from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialState
 from hybridnav.sim.world import World, WorldConfig
 from hybridnav.tasks import TASKS, VIP_REQUEST_STATE, Task, TaskConfig, make_task
@@ -44,7 +45,16 @@ class ScenarioParams:
 
     Attributes:
         task: ``navigation``, ``guiding`` or ``following`` (the VIP tasks pick a VIP among the pedestrians).
-        map: built-in map name (``"open"``, ``"station"``), a ROS ``.yaml`` path, or a :class:`~hybridnav.sim.maps.Map`.
+        map: built-in map name (``"open"``, ``"open WxH"``, ``"station"``, ``"indoor"`` — a new generated
+            indoor layout for every seed —, ``"indoor WxH"``), a ROS ``.yaml`` path, or a
+            :class:`~hybridnav.sim.maps.Map`.
+        crowd_behaviour: how pedestrians react to the robot: ``"aware"`` (by type and social state; default),
+            ``"attentive"`` (everyone gives way, the model before awareness) or ``"oblivious"``
+            (see :mod:`hybridnav.sim.awareness`).
+        distracted_share: ``"aware"`` crowds only: the share in [0, 1] of walking people (alone, and whole
+            walking groups) who talk while they walk (on the phone, with each other) and so notice the robot
+            late and barely give way (``TALKING_AND_WALKING``); the other presets have none, as before
+            awareness existed.
         n_pedestrians: crowd size, >= 0.
         speed: desired speed [m/s], > 0 (scenario default when ``None``).
         speed_spread: speeds are uniform in ``[speed * (1 - spread), speed]``, spread in [0, 1).
@@ -62,6 +72,8 @@ class ScenarioParams:
 
     task: str = "navigation"
     map: str | Path | maps.Map = "open"
+    crowd_behaviour: str = "aware"
+    distracted_share: float = 0.5
     n_pedestrians: int = 20
     speed: float | None = None
     speed_spread: float | None = None
@@ -82,6 +94,8 @@ class ScenarioParams:
 
         if self.task not in TASKS:
             raise bad("task", self.task, f"one of {list(TASKS)}")
+        if self.crowd_behaviour not in CROWD_BEHAVIOURS:
+            raise bad("crowd_behaviour", self.crowd_behaviour, f"one of {list(CROWD_BEHAVIOURS)}")
         if isinstance(self.n_pedestrians, bool) or not isinstance(self.n_pedestrians, (int, np.integer)):
             raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
         if self.n_pedestrians < 0:
@@ -104,6 +118,8 @@ class ScenarioParams:
         lo, hi = self.group_size
         if not 1 <= lo <= hi:
             raise bad("group_size", self.group_size, "(min, max) with 1 <= min <= max")
+        if not 0 <= self.distracted_share <= 1:
+            raise bad("distracted_share", self.distracted_share, "a fraction in [0, 1]")
         if not 0 <= self.standing_share <= 1:
             raise bad("standing_share", self.standing_share, "a fraction in [0, 1]")
         if not 0 < self.talk_time[0] <= self.talk_time[1]:
@@ -150,7 +166,9 @@ class Scenario:
     def build_world(self) -> World:
         """A new :class:`~hybridnav.sim.world.World` in this scenario's initial state."""
         rng = np.random.Generator(np.random.PCG64(self.world_seed))
-        return World(self.map, tuple(self.start), self.pedestrians.copy(), rng, self.params.world)
+        return World(
+            self.map, tuple(self.start), self.pedestrians.copy(), rng, self.params.world, self.params.crowd_behaviour
+        )
 
     def build_task(self) -> Task:
         """A new :class:`~hybridnav.tasks.Task` in its initial state (pair it with a new world)."""
@@ -176,8 +194,10 @@ def make(name: str, seed: int = 0, **params: Any) -> Scenario:
     speed, spread = _SPEEDS[name]
     speed = p.speed if p.speed is not None else speed
     spread = p.speed_spread if p.speed_spread is not None else spread
-    the_map = maps.get(p.map)
-    placement_seq, world_seq, task_seq = np.random.SeedSequence(int(seed)).spawn(3)
+    # The fourth and fifth streams draw generated maps' layouts and distracted walkers; the first three are
+    # as they were before those existed.
+    placement_seq, world_seq, task_seq, layout_seq, distraction_seq = np.random.SeedSequence(int(seed)).spawn(5)
+    the_map = maps.get(p.map, seed=int(layout_seq.generate_state(1)[0]))
     rng = np.random.Generator(np.random.PCG64(placement_seq))
 
     robot_r = p.world.robot.radius
@@ -187,6 +207,8 @@ def make(name: str, seed: int = 0, **params: Any) -> Scenario:
     pos = _place(keep_out, rng, BODY_RADIUS[kinds])
     speeds = rng.uniform(speed * (1.0 - spread), speed, size=len(kinds)) if spread > 0 else np.full(len(kinds), speed)
     peds = _behaviour(name, the_map, keep_out, p, rng, pos, kinds, speeds)
+    if p.crowd_behaviour == "aware":
+        _distract(peds, p.distracted_share, np.random.Generator(np.random.PCG64(distraction_seq)))
     vip = _choose_vip(p, rng, peds, start) if p.task != "navigation" else None
     return Scenario(name, int(seed), p, the_map, start, goal, peds, vip, world_seq, task_seq)
 
@@ -388,6 +410,17 @@ def _groups(
             state[members] = SocialState.GROUP_WALKING
             goal[members] = goal[members[0]]
     return pos, group, state, timer, goal
+
+
+def _distract(peds: Pedestrians, share: float, rng: np.random.Generator) -> None:
+    """Walking people (alone, or whole walking groups) talk while they walk, each with probability ``share``."""
+    person = ~np.isin(peds.kind, list(_MACHINE_TYPES))
+    solo = np.flatnonzero(person & (peds.state == SocialState.WALKING))
+    peds.state[solo[rng.random(len(solo)) < share]] = SocialState.TALKING_AND_WALKING
+    for g in range(peds.n_groups):
+        members = peds.group == g
+        if np.all(peds.state[members] == SocialState.GROUP_WALKING) and rng.random() < share:
+            peds.state[members] = SocialState.TALKING_AND_WALKING
 
 
 def _choose_vip(p: ScenarioParams, rng: np.random.Generator, peds: Pedestrians, start: np.ndarray) -> int:

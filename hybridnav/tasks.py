@@ -20,7 +20,11 @@ VIP state machine:
   counts as delivered if the robot is within ``start_distance +
   deliver_margin`` when it arrives (a stopping VIP drifts about v·tau = 0.3 m).
 
-Flags and the robot's current goal (DESIGN.md §5):
+The VIP is steered with :meth:`~hybridnav.sim.world.World.steer`, so that
+on maps with walls it walks around them (routed through doors) instead of
+getting pinned against a wall between it and its target.
+
+Flags and the robot's current goal:
 
 ====  ===========================================  ======================
 flag  VIP state                                    robot's current goal
@@ -102,7 +106,7 @@ class Task:
         """Keep a standing VIP on the spot where it began to stand: pushed off it (crowd, walls), it walks back."""
         if self._spot is None:
             self._spot = world.peds.pos[self.vip].copy()
-        world.peds.goal[self.vip] = self._spot
+        world.steer(self.vip, self._spot)
 
     def vip_distance(self, world: World) -> float:
         """ρ_vip [m], the robot–VIP centre distance (``nan`` without a VIP)."""
@@ -179,7 +183,7 @@ class GuidingTask(Task):
             factor = 2.0 if p.speed[i] <= self._base_speed else 1.0
             p.speed[i] = factor * self._base_speed
             self._switch_at = world.time + self.rng.exponential(c.speed_switch_time)
-        p.goal[i] = world.robot.position
+        world.steer(i, world.robot.position)
         away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
         magnitude = float(np.clip(-c.keep_gain * (rho - c.keep_distance), -c.keep_max, c.keep_max))
         return self._extra(world, magnitude * away)
@@ -223,7 +227,7 @@ class FollowingTask(Task):
                     self.delivered = rho <= c.start_distance + c.deliver_margin
                     p.state[i] = SocialState.CLEARING_GOAL
                     p.speed[i] /= 2.0
-                    p.goal[i] = world.map.sample_free(self.rng, 1, clearance=float(p.radius[i]))[0]
+                    world.steer(i, world.map.sample_free(self.rng, 1, clearance=float(p.radius[i]))[0])
             if self.route:
                 # The VIP waits for its follower when the robot falls out of reach
                 # (a 0.22 m/s robot cannot keep up with a VIP at 2 × 0.3 m/s otherwise).
@@ -231,7 +235,7 @@ class FollowingTask(Task):
                     self._hold_spot(world)
                 else:
                     self._spot = None  # walking on; a later wait holds the spot where it begins
-                    p.goal[i] = self.route[0]
+                    world.steer(i, self.route[0])
         if p.state[i] == SocialState.CLEARING_GOAL and rho < c.start_distance:
             away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
             return self._extra(world, c.pull_away_gain / max(rho, 0.1) * away)

@@ -93,7 +93,11 @@ def test_random_defaults_are_twenty_walkers_at_0_3():
     assert len(p) == 20
     np.testing.assert_array_equal(p.speed, np.full(20, 0.3))
     people = ~np.isin(p.kind, MACHINES)
-    assert np.all(p.state[people] == SocialState.WALKING)
+    # Aware crowds (the default): some walkers talk while they walk; the older presets have none.
+    assert set(p.state[people]) == {SocialState.WALKING, SocialState.TALKING_AND_WALKING}
+    attentive = scenarios.make("random", seed=0, crowd_behaviour="attentive").pedestrians
+    assert np.all(attentive.state[people] == SocialState.WALKING)
+    np.testing.assert_array_equal(attentive.pos, p.pos)  # the distraction draws nothing else
     assert np.all(p.state[~people] == SocialState.DRIVING)
     assert np.all(p.group == -1)
 

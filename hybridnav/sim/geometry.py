@@ -27,6 +27,8 @@ __all__ = [
     "polygon_segments",
     "ray_circle",
     "ray_segment",
+    "lines_of_sight",
+    "segment_clear",
     "segment_closest_point",
 ]
 
@@ -90,6 +92,60 @@ def segment_closest_point(px: float, py: float, x0: float, y0: float, x1: float,
     u = min(1.0, max(0.0, u))
     return x0 + u * ex, y0 + u * ey
 
+
+@njit(cache=True, inline="always")
+def _point_segment_distance(px: float, py: float, x0: float, y0: float, x1: float, y1: float) -> float:
+    qx, qy = segment_closest_point(px, py, x0, y0, x1, y1)
+    return np.sqrt((px - qx) ** 2 + (py - qy) ** 2)
+
+
+@njit(cache=True, inline="always")
+def _segments_distance(ax: float, ay: float, bx: float, by: float, cx: float, cy: float, dx: float, dy: float) -> float:
+    """Shortest distance between segments a–b and c–d (0 where they cross)."""
+    # Proper crossing: the end points of each lie on opposite sides of the other.
+    d1 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
+    d2 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
+    d3 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    d4 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
+    if ((d1 > 0.0) != (d2 > 0.0)) and ((d3 > 0.0) != (d4 > 0.0)):
+        return 0.0
+    return min(
+        _point_segment_distance(ax, ay, cx, cy, dx, dy),
+        _point_segment_distance(bx, by, cx, cy, dx, dy),
+        _point_segment_distance(cx, cy, ax, ay, bx, by),
+        _point_segment_distance(dx, dy, ax, ay, bx, by),
+    )
+
+
+@njit(cache=True)
+def segment_clear(
+    ax: float, ay: float, bx: float, by: float, clearance: float, segments: np.ndarray, circles: np.ndarray
+) -> bool:
+    """Whether the straight line a→b keeps at least ``clearance`` [m] from every wall segment and circle rim.
+
+    With ``clearance = 0`` this is line of sight: walls and pillars occlude,
+    people do not. A disc of radius ``clearance`` moving along a→b touches
+    nothing exactly when this holds.
+    """
+    for m in range(segments.shape[0]):
+        d = _segments_distance(ax, ay, bx, by, segments[m, 0], segments[m, 1], segments[m, 2], segments[m, 3])
+        if d < clearance or d <= 0.0:  # touching a wall blocks the view too
+            return False
+    for m in range(circles.shape[0]):
+        qx, qy = segment_closest_point(circles[m, 0], circles[m, 1], ax, ay, bx, by)
+        if np.sqrt((qx - circles[m, 0]) ** 2 + (qy - circles[m, 1]) ** 2) < circles[m, 2] + clearance:
+            return False
+    return True
+
+
+
+@njit(cache=True)
+def lines_of_sight(x: float, y: float, points: np.ndarray, segments: np.ndarray, circles: np.ndarray) -> np.ndarray:
+    """Which points ``(P, 2)`` are in line of sight of ``(x, y)`` (:func:`segment_clear` with no clearance)."""
+    out = np.empty(points.shape[0], dtype=np.bool_)
+    for k in range(points.shape[0]):
+        out[k] = segment_clear(x, y, points[k, 0], points[k, 1], 0.0, segments, circles)
+    return out
 
 def as_segments(segments: np.ndarray | list, name: str = "segments") -> np.ndarray:
     """Validate and return a float ``(M, 4)`` segment array."""

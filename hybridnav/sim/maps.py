@@ -64,6 +64,7 @@ class Map:
         circles: ``(K, 3)`` solid circles ``(x, y, r)`` [m].
         polygons: solid polygons, each ``(V, 2)`` [m]; their edges are in ``segments``.
         grid: occupancy grid of a loaded map, or ``None``.
+        cache: what is derived from the map once and reused (routing grids), by key.
     """
 
     name: str
@@ -72,6 +73,7 @@ class Map:
     circles: np.ndarray = field(default_factory=lambda: EMPTY_CIRCLES)
     polygons: tuple[np.ndarray, ...] = ()
     grid: OccupancyGrid | None = None
+    cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         xmin, ymin, xmax, ymax = self.bounds
@@ -186,18 +188,30 @@ MAPS: dict[str, Callable[[], Map]] = {"open": open_room, "station": station}
 """Built-in maps by name."""
 
 
-def get(name: str | Path | Map) -> Map:
-    """A built-in map by name (``"open"``, ``"open WxH"``, ``"station"``), a ROS ``.yaml`` path, or a :class:`Map`."""
+def get(name: str | Path | Map, seed: int = 0) -> Map:
+    """A map by name, a ROS ``.yaml`` path, or a :class:`Map` (returned as it is).
+
+    Names: ``"open"``, ``"open WxH"``, ``"station"``, and the generated
+    ``"indoor"`` / ``"indoor WxH"`` (:func:`hybridnav.sim.indoor.indoor`),
+    whose layout is drawn from ``seed``.
+    """
     if isinstance(name, Map):
         return name
     text = str(name)
     if text in MAPS:
         return MAPS[text]()
-    sized = re.fullmatch(r"open ([0-9.]+)x([0-9.]+)", text)
+    sized = re.fullmatch(r"(open|indoor) ([0-9.]+)x([0-9.]+)", text)
+    if text == "indoor" or sized and sized[1] == "indoor":
+        from hybridnav.sim.indoor import indoor
+
+        return indoor(seed, *((float(sized[2]), float(sized[3])) if sized else ()))
     if sized:  # the name an open_room(width, height) carries
-        return open_room(float(sized[1]), float(sized[2]))
+        return open_room(float(sized[2]), float(sized[3]))
     if text.endswith((".yaml", ".yml")):
         from hybridnav.sim.rosmap import load_ros_map
 
         return load_ros_map(text)
-    raise ValueError(f"map: unknown map {text!r}; allowed: {sorted(MAPS)} or a path to a ROS map .yaml file")
+    raise ValueError(
+        f"map: unknown map {text!r}; allowed: {sorted([*MAPS, 'indoor'])}, 'open WxH', 'indoor WxH' "
+        f"or a path to a ROS map .yaml file"
+    )

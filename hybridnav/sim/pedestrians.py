@@ -120,7 +120,7 @@ class SocialForceConfig:
     out_of_view_weight: float = 0.5  # [-] weight of interactions outside the view
     wall_strength: float = 3.0  # [m/s²] wall/pillar repulsion at contact
     wall_range: float = 0.2  # [m] decay length of wall repulsion
-    robot_factor: float = 16.0 / 7.0  # [-] robot repulsion relative to a pedestrian's
+    robot_factor: float = 16.0 / 7.0  # [-] robot repulsion relative to a pedestrian's (one who gives way fully)
     group_strength: float = 1.0  # [m/s²] pull towards the group centroid
     group_spacing: float = 0.5  # [m] per member beyond the first, slack before the pull acts (walking groups)
     arrival_radius: float = 0.5  # [m] inside it the desired speed falls linearly to zero
@@ -309,7 +309,8 @@ def social_force_step(
     out_of_view_weight,
     wall_strength,
     wall_range,
-    robot_factor,
+    robot_gain,
+    robot_brake,
     group_strength,
     group_spacing,
     arrival_radius,
@@ -322,7 +323,12 @@ def social_force_step(
 ):
     """Advance the crowd by ``dt`` in place; sets ``arrived[i]`` for waypoints reached.
 
-    ``robot`` is ``(x, y, vx, vy)``; ``reach`` ``(N,)`` [m] is the radius within
+    ``robot`` is ``(x, y, vx, vy)``; ``robot_gain`` ``(N,)`` [-] is each
+    pedestrian's robot force relative to a pedestrian's (0: it ignores the
+    robot; see :mod:`hybridnav.sim.awareness`); where ``robot_brake[i]`` is
+    True only the braking part of that force acts (its component against the
+    desired direction: machines slow down and stop for the robot but hold
+    their course); ``reach`` ``(N,)`` [m] is the radius within
     which each waypoint counts as reached; ``extra_acc`` ``(N, 2)`` is added to each
     pedestrian's acceleration (tasks use it for their VIP forces). Returns the
     number of pedestrians that reached their waypoint.
@@ -396,7 +402,7 @@ def social_force_step(
                     acc[i, 0] += fx
                     acc[i, 1] += fy
         # --- the robot
-        if robot_factor > 0.0:
+        if robot_gain[i] > 0.0:
             rx = pos[i, 0] - robot[0]
             ry = pos[i, 1] - robot[1]
             if rx * rx + ry * ry <= cutoff2:
@@ -406,9 +412,13 @@ def social_force_step(
                     robot[2] * dt_lookahead,
                     robot[3] * dt_lookahead,
                     radius[i] + robot_radius,
-                    ped_strength * robot_factor,
+                    ped_strength * robot_gain[i],
                     ped_range,
                 )
+                if robot_brake[i]:
+                    along = min(0.0, fx * ex[i] + fy * ey[i])
+                    fx = along * ex[i]
+                    fy = along * ey[i]
                 acc[i, 0] += fx
                 acc[i, 1] += fy
         # --- walls and pillars: exponential in the surface distance

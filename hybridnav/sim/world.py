@@ -1,11 +1,15 @@
 """The world: a map, a crowd, a robot and its lidar, advanced by :meth:`World.step`.
 
-The world owns one ``numpy.random.Generator`` (for new waypoints, and a
-jumped-ahead copy of it for lidar noise); with the same initial state and
-generator seed it replays bit for bit, whether or not it is scanned. It
-knows nothing of tasks, rewards or planners: tasks steer their VIP through
-:attr:`Pedestrians.controlled` and the ``extra_acc`` argument of
-:meth:`World.step`.
+The world owns one ``numpy.random.Generator`` (for new waypoints, and
+jumped-ahead copies of it for lidar noise and for the crowd's awareness
+draws); with the same initial state and generator seed it replays bit for
+bit, whether or not it is scanned. How the crowd reacts to the robot is its
+``crowd_behaviour`` (:mod:`hybridnav.sim.awareness`). Pedestrians whose
+destination lies behind a wall walk a route to it
+(:mod:`hybridnav.sim.routing`). It knows nothing of tasks, rewards or
+planners: tasks steer their VIP with :meth:`World.steer` (its
+:attr:`Pedestrians.controlled` flag keeps the world off it) and the
+``extra_acc`` argument of :meth:`World.step`.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from hybridnav.sim.awareness import AwarenessConfig, AwarenessState, check_behaviour
 from hybridnav.sim.geometry import segment_closest_point
 from hybridnav.sim.lidar import LidarConfig, cast_rays
 from hybridnav.sim.maps import Map
@@ -27,6 +32,7 @@ from hybridnav.sim.pedestrians import (
     social_force_step,
 )
 from hybridnav.sim.robot import Robot, RobotConfig
+from hybridnav.sim.routing import in_clear_view, router
 
 __all__ = ["Collision", "World", "WorldConfig", "robot_clearance"]
 
@@ -41,6 +47,7 @@ class WorldConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
+    awareness: AwarenessConfig = field(default_factory=AwarenessConfig)
 
     def __post_init__(self) -> None:
         if not self.dt > 0:
@@ -97,8 +104,10 @@ class World:
         map: the static map.
         robot_pose: initial ``(x, y, theta)`` [m, m, rad].
         pedestrians: the initial crowd (taken over, not copied).
-        rng: the world's generator (waypoints, lidar noise).
+        rng: the world's generator (waypoints, lidar noise, awareness draws).
         config: physics, robot, lidar settings.
+        crowd_behaviour: how the crowd reacts to the robot, one of
+            :data:`~hybridnav.sim.awareness.CROWD_BEHAVIOURS`.
     """
 
     def __init__(
@@ -108,8 +117,10 @@ class World:
         pedestrians: Pedestrians,
         rng: np.random.Generator,
         config: WorldConfig | None = None,
+        crowd_behaviour: str = "aware",
     ) -> None:
         pedestrians.validate()
+        self.crowd_behaviour = check_behaviour(crowd_behaviour)
         self.map = map
         self.config = config or WorldConfig()
         self.robot = Robot(self.config.robot, robot_pose)
@@ -139,6 +150,27 @@ class World:
         self._reach = np.full(len(pedestrians), sf.goal_radius)
         self._reach[grouped] += sf.group_spacing * sizes[pedestrians.group[grouped]]
         self._no_force = np.zeros((len(pedestrians), 2))
+        n = len(pedestrians)
+        # Each pedestrian's robot force relative to a pedestrian's: fixed for the
+        # attentive and oblivious presets, updated every step for the aware one.
+        self._robot_gain = np.full(n, sf.robot_factor if crowd_behaviour == "attentive" else 0.0)
+        self._robot_brake = np.zeros(n, dtype=np.bool_)
+        self.awareness: AwarenessState | None = None
+        if crowd_behaviour == "aware":
+            aware_rng = np.random.Generator(bits.jumped(2)) if hasattr(bits, "jumped") else rng
+            heading = pedestrians.goal - pedestrians.pos
+            norm = np.linalg.norm(heading, axis=1)
+            angle = aware_rng.uniform(-math.pi, math.pi, size=n)  # standing pedestrians look anywhere
+            facing = np.column_stack([np.cos(angle), np.sin(angle)])
+            walking = norm > 1e-9
+            facing[walking] = heading[walking] / norm[walking, None]
+            self.awareness = AwarenessState(self.config.awareness, pedestrians.kind, facing, aware_rng)
+            self._robot_brake = np.asarray(self.config.awareness.type_brakes, dtype=np.bool_)[pedestrians.kind]
+        # Routes: waypoints still to walk after the current one (None: the current one is the destination).
+        self._route: list[np.ndarray | None] = [None] * n
+        self._steer_target: list[np.ndarray | None] = [None] * n
+        for i in np.flatnonzero(~pedestrians.controlled):
+            self._walk_to(int(i), pedestrians.goal[i].copy())
         self._scan: np.ndarray | None = None
         self._scan_step = -1
         self._check_collision()
@@ -163,6 +195,11 @@ class World:
         if len(p) == 0:
             return
         walking = ~p.controlled & ~_IS_STANDING[p.state]
+        if self.awareness is not None:
+            self.awareness.update(
+                p.pos, p.vel, p.state, (r.x, r.y), self.map.segments, self.map.circles, dt, sf.robot_factor,
+                self._robot_gain,
+            )
         n_arrived = social_force_step(
             p.pos,
             p.vel,
@@ -187,7 +224,8 @@ class World:
             sf.out_of_view_weight,
             sf.wall_strength,
             sf.wall_range,
-            sf.robot_factor,
+            self._robot_gain,
+            self._robot_brake,
             sf.group_strength,
             sf.group_spacing,
             sf.arrival_radius,
@@ -203,7 +241,9 @@ class World:
         slow = np.einsum("ij,ij->i", p.vel, p.vel) < (0.2 * p.speed) ** 2
         self._stuck = np.where(slow & walking, self._stuck + dt, 0.0)
         stuck = self._stuck > sf.stuck_time
-        if n_arrived or stuck.any():
+        if n_arrived:
+            self._arrived &= ~self._advance_routes(self._arrived)
+        if self._arrived.any() or stuck.any():
             self._new_waypoints(walking & (self._arrived | stuck))
             self._stuck[stuck] = 0.0
         finite = np.isfinite(p.timer) & ~p.controlled
@@ -218,10 +258,63 @@ class World:
         p = self.peds
         for g in np.unique(p.group[mask & (p.group >= 0)]):
             members = p.group == g
-            p.goal[members] = self.map.sample_free(self.rng, 1, clearance=float(p.radius[members].max()))[0]
+            destination = self.map.sample_free(self.rng, 1, clearance=float(p.radius[members].max()))[0]
+            for i in np.flatnonzero(members):
+                self._walk_to(int(i), destination)
         loners = np.flatnonzero(mask & (p.group < 0))
         for i in loners:
-            p.goal[i] = self.map.sample_free(self.rng, 1, clearance=float(p.radius[i]))[0]
+            self._walk_to(int(i), self.map.sample_free(self.rng, 1, clearance=float(p.radius[i]))[0])
+
+    def _walk_to(self, i: int, destination: np.ndarray) -> None:
+        """Pedestrian ``i`` heads for ``destination``: straight where it is in clear view, else along a route.
+
+        Without a route (no way there for its body) it heads straight and,
+        blocked, gives up after ``stuck_time`` like any stuck walker.
+        """
+        p = self.peds
+        self._route[i] = None
+        if in_clear_view(self.map, p.pos[i], destination, self._radius[i]):
+            p.goal[i] = destination
+            return
+        route = router(self.map, self._radius[i]).route(p.pos[i], destination)
+        if route is None:
+            p.goal[i] = destination
+            return
+        p.goal[i] = route[0]
+        self._route[i] = route[1:] if len(route) > 1 else None
+
+    def _advance_routes(self, arrived: np.ndarray) -> np.ndarray:
+        """Pedestrians that reached a route's corner head for the next one; returns which did."""
+        p = self.peds
+        advanced = np.zeros(len(p), dtype=bool)
+        for i in np.flatnonzero(arrived):
+            route = self._route[i]
+            if route is not None:
+                p.goal[i] = route[0]
+                self._route[i] = route[1:] if len(route) > 1 else None
+                advanced[i] = True
+        return advanced
+
+    def steer(self, i: int, target: np.ndarray) -> None:
+        """Send a controlled pedestrian (a task's VIP) towards ``target`` [m], routed around walls.
+
+        Straight where the target is in clear view; otherwise along a route,
+        planned again when the target has moved by more than a metre or the
+        current corner is reached.
+        """
+        p = self.peds
+        target = np.asarray(target, dtype=float)
+        if in_clear_view(self.map, p.pos[i], target, self._radius[i]):
+            self._steer_target[i], self._route[i] = None, None
+            p.goal[i] = target
+            return
+        last = self._steer_target[i]
+        at_corner = math.dist(p.pos[i], p.goal[i]) < self.config.social_force.goal_radius
+        if last is None or math.dist(last, target) > 1.0 or (at_corner and self._route[i] is None):
+            self._steer_target[i] = target.copy()
+            self._walk_to(i, target)
+        elif at_corner:
+            self._advance_routes(np.arange(len(p)) == i)
 
     def _end_standing(self, mask: np.ndarray) -> None:
         """Timed standing states end: the pedestrians (and groups) walk on to new waypoints."""

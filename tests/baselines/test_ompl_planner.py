@@ -10,7 +10,6 @@ import pytest
 
 from baselines.ompl_planner import (
     ALGORITHMS,
-    ClearanceGrid,
     GlobalPlannerSettings,
     OMPLGlobalPlanner,
     OMPLPathPlanner,
@@ -22,6 +21,7 @@ from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
 from hybridnav.planners import Humans, ReferencePlanner, make_planner
 from hybridnav.sim import maps
+from hybridnav.sim.clearance import ClearanceGrid
 from hybridnav.sim.geometry import polygon_segments
 from hybridnav.sim.rosmap import write_ros_map
 from hybridnav.tasks import TASKS
@@ -82,22 +82,7 @@ def test_flat_settings_reach_the_path_settings():
     assert isinstance(make_planner("ompl"), OMPLPlanner)
 
 
-# ------------------------------------------------------------------ clearance grid
-def test_clearance_grid_agrees_with_map_is_free(station):
-    grid = ClearanceGrid.from_map(station, 0.05, 1.0)
-    rng = np.random.default_rng(0)
-    i = rng.integers(0, grid.shape[0], 5000)
-    j = rng.integers(0, grid.shape[1], 5000)
-    centres = grid.centres(i, j)
-    for clearance in (0.05, 0.3, 0.45, 0.9):
-        np.testing.assert_array_equal(grid.distance[i, j] >= clearance, station.is_free(centres, clearance))
-    # The mask is conservative: any point of a free cell is free with the clearance.
-    mask = grid.free_mask(0.45)
-    points = rng.uniform((0, 0), (30, 20), size=(20000, 2))
-    pi, pj = grid.cells(points)
-    assert station.is_free(points[mask[pi, pj]], 0.45).all()
-
-
+# ------------------------------------------------------------------ grid maps
 def test_ros_grid_maps_plan_through_their_gaps(tmp_path):
     """A 10 x 6 m occupancy grid with a wall at x = 5 m and a 1.2 m gap at y in [4, 5.2] m."""
     solid = np.zeros((60, 100), dtype=bool)

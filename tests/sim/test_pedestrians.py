@@ -29,8 +29,12 @@ ROOM = maps.open_room(20.0, 10.0)
 FAR = (19.0, 1.0, 0.0)  # a robot pose out of everyone's way
 
 
-def make_world(peds: Pedestrians, the_map: maps.Map = ROOM, robot=FAR, seed: int = 0, **sf) -> World:
-    return World(the_map, robot, peds, np.random.default_rng(seed), WorldConfig(social_force=SocialForceConfig(**sf)))
+def make_world(
+    peds: Pedestrians, the_map: maps.Map = ROOM, robot=FAR, seed: int = 0, behaviour: str = "attentive", **sf
+) -> World:
+    """A world with the crowd model's forces as such: everyone reacts to the robot (awareness: test_awareness.py)."""
+    config = WorldConfig(social_force=SocialForceConfig(**sf))
+    return World(the_map, robot, peds, np.random.default_rng(seed), config, crowd_behaviour=behaviour)
 
 
 # ------------------------------------------------------------------ tables (DESIGN §4)

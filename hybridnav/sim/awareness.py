@@ -1,0 +1,292 @@
+"""Robot awareness: which pedestrians notice the robot, and how much each one gives way to it.
+
+A crowd behaviour preset (:data:`CROWD_BEHAVIOURS`) decides how the crowd
+reacts to the robot:
+
+* ``"aware"`` (default) — per pedestrian, by its type and social state. A
+  pedestrian *notices* the robot only while the robot is inside its view
+  cone (half-angle around its walking direction) and range, in line of
+  sight (walls and pillars occlude, people do not), for longer than its
+  reaction delay; it keeps it in mind for ``forget_time`` after losing
+  sight. Only one who has noticed the robot gives way, with the social
+  force of the ``attentive`` model scaled by its *yield* factor.
+* ``"attentive"`` — every pedestrian, whatever its type and state, gives way
+  to a robot within the interaction cutoff with the full robot force
+  (:attr:`~hybridnav.sim.pedestrians.SocialForceConfig.robot_factor`): the
+  model before awareness existed, kept so that old results replay bit for bit.
+* ``"oblivious"`` — nobody reacts to the robot.
+
+The numbers (:class:`AwarenessConfig`, one row per state and per type):
+
+==========================  =====  =========  =========  ========
+state                       yield  range [m]  delay [s]  FOV [°]
+==========================  =====  =========  =========  ========
+walking                     1.0    4.0        0.8        160
+group walking               0.7    5.0        1.0        160
+talking (standing)          0.4    3.0        1.5        120
+running                     0.3    8.0        0.5        140
+waiting                     0.8    6.0        1.0        180
+driving (machines)          1.0    8.0        0.5        180
+listening                   0.4    3.0        1.5        120
+telling a story             0.2    2.5        2.0        90
+group talking               0.4    3.0        1.5        120
+talking and walking         0.2    3.0        2.0        90
+VIP states (5)              1.0    8.0        0.0        360
+==========================  =====  =========  =========  ========
+
+==============  =====  ============  =======  ===========
+type            yield  yield spread  delay ×  brakes only
+==============  =====  ============  =======  ===========
+adult           1.0    0.0           1.0      no
+child           1.0    0.8           1.8      no
+elder           0.6    0.0           1.6      no
+forklift        1.0    0.0           1.0      yes
+service robot   1.0    0.0           1.0      yes
+random robot    1.0    0.0           1.0      yes
+==============  =====  ============  =======  ===========
+
+A pedestrian's yield is ``state yield × type yield × u`` with ``u`` uniform
+in ``[1 - spread, 1]`` (children: anything from a full reaction to almost
+none), drawn once per pedestrian. Machines hold their course: of the force
+only the part against their direction of travel acts, so they slow down and
+stop for a robot in their way but never swerve. A pedestrian's delay is ``state delay × type delay ×
+e^z`` with ``z ~ N(0, delay_spread²)``, also drawn once. Where the numbers
+come from, and what is a modelling choice, is written in ``docs/crowd.md``:
+in short, the walking reaction delay is the order of a human
+perception–reaction time (about 1 s), the 160° cone is the attended part of
+the human horizontal visual field (the social force's own 200° field of
+view, less the far periphery), distraction by conversation narrows attention and delays and
+weakens reactions (the pedestrian-distraction literature), children and
+elders react later, and machines hold their course and brake (as a
+forklift's or service robot's safety field does). The yields are
+calibrated so that the benchmark separates planners (``docs/crowd.md``).
+
+Draws come from the world's own generator (a jumped-ahead copy of it, so
+that the crowd's waypoints are the same whichever preset runs); the
+per-step update is one numba kernel, :func:`notice_robot`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numba import njit
+
+from hybridnav.sim.geometry import segment_clear
+from hybridnav.sim.pedestrians import PedType, SocialState
+
+__all__ = ["CROWD_BEHAVIOURS", "AwarenessConfig", "AwarenessState", "notice_robot"]
+
+CROWD_BEHAVIOURS = ("aware", "attentive", "oblivious")
+"""Crowd behaviour presets, see the module docstring; ``aware`` is the default."""
+
+_N_STATES = len(SocialState)
+_N_TYPES = len(PedType)
+_VIP = (1.0, 8.0, 0.0, 360.0)
+# Rows of the state table: (yield, range [m], delay [s], field of view [deg]), by SocialState.
+_STATE_TABLE = (
+    (1.0, 4.0, 0.8, 160.0),  # walking
+    (0.7, 5.0, 1.0, 160.0),  # group walking
+    (0.4, 3.0, 1.5, 120.0),  # talking
+    (0.3, 8.0, 0.5, 140.0),  # running
+    (0.8, 6.0, 1.0, 180.0),  # waiting
+    (1.0, 8.0, 0.5, 180.0),  # driving (the machine's type yield of 0 holds its course)
+    (0.4, 3.0, 1.5, 120.0),  # listening
+    (0.2, 2.5, 2.0, 90.0),  # telling a story
+    (0.4, 3.0, 1.5, 120.0),  # group talking
+    (0.2, 3.0, 2.0, 90.0),  # talking and walking
+    _VIP,  # requesting guide
+    _VIP,  # following guide
+    _VIP,  # requesting follower
+    _VIP,  # guide to goal
+    _VIP,  # clearing goal
+)
+# Rows of the type table: (yield, yield spread, delay factor, brakes only), by PedType.
+_TYPE_TABLE = (
+    (1.0, 0.0, 1.0, False),  # adult
+    (1.0, 0.8, 1.8, False),  # child: late and erratic
+    (0.6, 0.0, 1.6, False),  # elder: late and slow to give way
+    (1.0, 0.0, 1.0, True),  # forklift: holds its course, brakes for the robot
+    (1.0, 0.0, 1.0, True),  # service robot
+    (1.0, 0.0, 1.0, True),  # random robot
+)
+
+
+def _column(table: tuple[tuple[float, ...], ...], k: int) -> tuple[float, ...]:
+    return tuple(row[k] for row in table)
+
+
+@dataclass(frozen=True)
+class AwarenessConfig:
+    """The ``aware`` preset's numbers: per :class:`SocialState` and per :class:`PedType` (see the module tables).
+
+    Every per-state field holds one value per social state (15), every
+    per-type field one per pedestrian type (6), in enum order.
+    """
+
+    state_yield: tuple[float, ...] = _column(_STATE_TABLE, 0)  # [-] in [0, 1], share of the robot force
+    state_range: tuple[float, ...] = _column(_STATE_TABLE, 1)  # [m] > 0, how far the robot is noticed
+    state_delay: tuple[float, ...] = _column(_STATE_TABLE, 2)  # [s] >= 0, reaction delay
+    state_fov_deg: tuple[float, ...] = _column(_STATE_TABLE, 3)  # [deg] in (0, 360], view cone
+    type_yield: tuple[float, ...] = _column(_TYPE_TABLE, 0)  # [-] in [0, 1]
+    type_yield_spread: tuple[float, ...] = _column(_TYPE_TABLE, 1)  # [-] in [0, 1], yield × U[1 - spread, 1]
+    type_delay: tuple[float, ...] = _column(_TYPE_TABLE, 2)  # [-] >= 0, delay factor
+    type_brakes: tuple[bool, ...] = _column(_TYPE_TABLE, 3)  # holds its course: only brakes for the robot
+    delay_spread: float = 0.3  # [-] >= 0, sigma of the log-normal factor of each pedestrian's delay
+    forget_time: float = 3.0  # [s] >= 0, how long a noticed robot is kept in mind out of sight
+
+    def __post_init__(self) -> None:
+        rules = {
+            "state_yield": (_N_STATES, 0.0, 1.0, "in [0, 1]"),
+            "state_range": (_N_STATES, 1e-9, math.inf, "> 0 m"),
+            "state_delay": (_N_STATES, 0.0, math.inf, ">= 0 s"),
+            "state_fov_deg": (_N_STATES, 1e-9, 360.0, "in (0, 360] degrees"),
+            "type_yield": (_N_TYPES, 0.0, 1.0, "in [0, 1]"),
+            "type_yield_spread": (_N_TYPES, 0.0, 1.0, "in [0, 1]"),
+            "type_delay": (_N_TYPES, 0.0, math.inf, ">= 0"),
+        }
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in rules:
+                n, lo, hi, allowed = rules[f.name]
+                arr = np.asarray(value, dtype=float)
+                if arr.shape != (n,):
+                    raise ValueError(
+                        f"AwarenessConfig.{f.name}={value!r} is invalid; allowed: {n} values "
+                        f"(one per {'SocialState' if n == _N_STATES else 'PedType'}), each {allowed}"
+                    )
+                bad = ~((arr >= lo) & (arr <= hi))
+                if bad.any():
+                    k = int(np.flatnonzero(bad)[0])
+                    names = list(SocialState) if n == _N_STATES else list(PedType)
+                    raise ValueError(
+                        f"AwarenessConfig.{f.name}[{names[k].name.lower()}]={arr[k]!r} is invalid; allowed: {allowed}"
+                    )
+            elif f.name == "type_brakes":
+                if len(value) != _N_TYPES or not all(isinstance(b, (bool, np.bool_)) for b in value):
+                    raise ValueError(
+                        f"AwarenessConfig.type_brakes={value!r} is invalid; allowed: {_N_TYPES} booleans (one per PedType)"
+                    )
+            elif not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"AwarenessConfig.{f.name}={value!r} is invalid; allowed: a finite number >= 0")
+
+
+def check_behaviour(value: object, owner: str = "crowd_behaviour") -> str:
+    """``value`` if it names a preset, else ``ValueError`` naming the field and the presets."""
+    if value not in CROWD_BEHAVIOURS:
+        raise ValueError(f"{owner}={value!r} is invalid; allowed: one of {list(CROWD_BEHAVIOURS)}")
+    return str(value)
+
+
+class AwarenessState:
+    """Per-pedestrian awareness of the robot for one world (the ``aware`` preset), updated every step.
+
+    Args:
+        config: the tables.
+        kind: ``(N,)`` pedestrian types.
+        facing: ``(N, 2)`` initial unit directions the pedestrians look in.
+        rng: the generator of the per-pedestrian draws (yield and delay factors).
+    """
+
+    def __init__(self, config: AwarenessConfig, kind: np.ndarray, facing: np.ndarray, rng: np.random.Generator):
+        n = len(kind)
+        spread = np.asarray(config.type_yield_spread)[kind]
+        self.yield_factor = np.asarray(config.type_yield)[kind] * rng.uniform(1.0 - spread, 1.0, size=n)
+        self.delay_factor = np.asarray(config.type_delay)[kind] * np.exp(rng.normal(0.0, config.delay_spread, size=n))
+        self.facing = np.array(facing, dtype=float).reshape(n, 2)
+        self.seen = np.zeros(n)  # [s] how long the robot has been in sight without a break
+        self.memory = np.zeros(n)  # [s] left before a noticed robot is forgotten; > 0: noticed
+        self.state_yield = np.asarray(config.state_yield, dtype=float)
+        self.state_range = np.asarray(config.state_range, dtype=float)
+        self.state_delay = np.asarray(config.state_delay, dtype=float)
+        self.state_cos_half_fov = np.cos(np.radians(np.asarray(config.state_fov_deg, dtype=float) / 2.0))
+        self.forget_time = float(config.forget_time)
+
+    @property
+    def noticed(self) -> np.ndarray:
+        """``(N,)`` which pedestrians have the robot in mind now."""
+        return self.memory > 0.0
+
+    def update(self, pos, vel, state, robot_xy, segments, circles, dt: float, robot_factor: float, gain) -> None:
+        """One step of noticing; writes each pedestrian's robot-force factor into ``gain`` ``(N,)``."""
+        notice_robot(
+            pos,
+            vel,
+            state,
+            robot_xy[0],
+            robot_xy[1],
+            self.facing,
+            self.seen,
+            self.memory,
+            self.delay_factor,
+            self.yield_factor,
+            self.state_yield,
+            self.state_range,
+            self.state_delay,
+            self.state_cos_half_fov,
+            segments,
+            circles,
+            dt,
+            self.forget_time,
+            robot_factor,
+            gain,
+        )
+
+
+@njit(cache=True)
+def notice_robot(
+    pos,
+    vel,
+    state,
+    rx,
+    ry,
+    facing,
+    seen,
+    memory,
+    delay_factor,
+    yield_factor,
+    state_yield,
+    state_range,
+    state_delay,
+    state_cos_half_fov,
+    segments,
+    circles,
+    dt,
+    forget_time,
+    robot_factor,
+    gain,
+):
+    """Update who has noticed the robot at ``(rx, ry)`` and write the robot-force factors into ``gain``.
+
+    A pedestrian looks where it walks (``facing`` follows its velocity above
+    5 cm/s and stays put while it stands); it sees the robot inside its
+    state's range and view cone when no wall or pillar is in between;
+    ``seen`` accumulates uninterrupted sight; after its delay it notices
+    (``memory`` = ``forget_time``), and ``memory`` runs down out of sight.
+    ``gain[i] = robot_factor × yield`` while noticed, else 0.
+    """
+    n = pos.shape[0]
+    for i in range(n):
+        speed = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
+        if speed > 0.05:
+            facing[i, 0] = vel[i, 0] / speed
+            facing[i, 1] = vel[i, 1] / speed
+        s = state[i]
+        dx = rx - pos[i, 0]
+        dy = ry - pos[i, 1]
+        d = math.sqrt(dx * dx + dy * dy)
+        visible = d <= state_range[s]
+        if visible and d > 1e-9:
+            visible = facing[i, 0] * dx + facing[i, 1] * dy >= state_cos_half_fov[s] * d
+        if visible:
+            visible = segment_clear(pos[i, 0], pos[i, 1], rx, ry, 0.0, segments, circles)
+        if visible:
+            seen[i] += dt
+            if seen[i] >= state_delay[s] * delay_factor[i] - 1e-9:
+                memory[i] = forget_time if forget_time > 0.0 else dt
+        else:
+            seen[i] = 0.0
+            memory[i] = max(0.0, memory[i] - dt)
+        gain[i] = robot_factor * state_yield[s] * yield_factor[i] if memory[i] > 0.0 else 0.0

@@ -1,0 +1,118 @@
+"""Routes for pedestrians around walls: grid A* on the map's clearance grid, pulled taut into a few waypoints.
+
+A pedestrian whose next destination is not in clear view (a straight walk
+to it would brush a wall or pillar) walks a *route* instead: the shortest
+8-connected path over the cells where its body fits (the map's
+:class:`~hybridnav.sim.clearance.ClearanceGrid` free mask for its radius
+plus a margin), string-pulled to the corners it must turn at. On an open
+room every destination is in clear view and nothing is routed.
+
+>>> from hybridnav.sim import maps
+>>> from hybridnav.sim.routing import router
+>>> route = router(maps.station(), 0.32).route((5.0, 5.0), (20.0, 17.0))  # (K, 2), through a door
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from hybridnav.sim.clearance import ClearanceGrid, grid_path
+from hybridnav.sim.geometry import segment_clear
+from hybridnav.sim.maps import Map
+
+__all__ = ["DIRECT_SHARE", "MARGIN", "RESOLUTION", "Router", "in_clear_view", "router"]
+
+RESOLUTION = 0.2  # [m] cell size of the routing grid
+MARGIN = 0.1  # [m] routes keep this much more than the body radius from walls
+DIRECT_SHARE = 0.5  # [-] a destination is in clear view if the straight walk keeps this share of the radius
+
+
+def in_clear_view(the_map: Map, a: np.ndarray, b: np.ndarray, radius: float) -> bool:
+    """Whether a body of ``radius`` [m] can walk straight from ``a`` to ``b`` (keeping ``DIRECT_SHARE`` of it).
+
+    Walls then only nudge it (their repulsion acts on the surface distance);
+    in a convex room this always holds for bodies that are inside it.
+    """
+    return bool(segment_clear(a[0], a[1], b[0], b[1], DIRECT_SHARE * radius, the_map.segments, the_map.circles))
+
+
+class Router:
+    """Routes on one map for bodies of one radius.
+
+    Args:
+        the_map: the static map.
+        radius: body radius [m]; routes keep ``radius + MARGIN`` from walls.
+    """
+
+    def __init__(self, the_map: Map, radius: float):
+        self.map = the_map
+        self.radius = float(radius)
+        clearance = self.radius + MARGIN
+        self.grid = ClearanceGrid.from_map(the_map, RESOLUTION, clearance + RESOLUTION)
+        self.mask = self.grid.free_mask(clearance)
+        self._free_cells = np.argwhere(self.mask)
+
+    def _nearest_cell(self, p: np.ndarray) -> tuple[int, int] | None:
+        i, j = self.grid.cells(p)
+        if self.mask[i[0], j[0]]:
+            return int(i[0]), int(j[0])
+        if not len(self._free_cells):
+            return None
+        centres = self.grid.centres(self._free_cells[:, 0], self._free_cells[:, 1])
+        k = int(np.argmin(np.sum((centres - p) ** 2, axis=1)))
+        return int(self._free_cells[k, 0]), int(self._free_cells[k, 1])
+
+    def route(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """Waypoints ``(K, 2)`` [m] from ``a`` (excluded) to ``b`` (the last row); ``None`` when unreachable.
+
+        ``b`` alone when it is in clear view from ``a``.
+        """
+        a = np.asarray(a, dtype=float).reshape(2)
+        b = np.asarray(b, dtype=float).reshape(2)
+        if in_clear_view(self.map, a, b, self.radius):
+            return b[None].copy()
+        start, goal = self._nearest_cell(a), self._nearest_cell(b)
+        if start is None or goal is None:
+            return None
+        cells = grid_path(self.mask, start[0], start[1], goal[0], goal[1])
+        if not len(cells):
+            return None
+        points = self.grid.centres(cells[:, 0], cells[:, 1])
+        points[-1] = b
+        keep = _pull_taut(points, a[0], a[1], self.radius, self.map.segments, self.map.circles)
+        return points[keep]
+
+
+@njit(cache=True)
+def _pull_taut(points, ax, ay, radius, segments, circles):
+    """Indices of the waypoints of a taut path from ``a`` along ``points`` (the last always kept).
+
+    Greedy: from the current anchor, skip ahead while the next point is in
+    clear view with the radius; keep the last one in view as a corner.
+    """
+    n = points.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[n - 1] = True
+    px, py = ax, ay
+    k = -1  # the anchor's index (-1: a itself)
+    while True:
+        j = k + 1
+        while j + 1 < n and segment_clear(px, py, points[j + 1, 0], points[j + 1, 1], radius, segments, circles):
+            j += 1
+        if j == n - 1:
+            break
+        keep[j] = True
+        px, py = points[j, 0], points[j, 1]
+        k = j
+    return np.flatnonzero(keep)
+
+
+def router(the_map: Map, radius: float) -> Router:
+    """The map's router for bodies of ``radius`` [m], built once per map and radius (cached on the map)."""
+    key = ("router", round(float(radius), 6))
+    cache = the_map.cache
+    if key not in cache:
+        cache[key] = Router(the_map, radius)
+    return cache[key]
+
