@@ -184,7 +184,11 @@ class GuidingTask(Task):
             p.speed[i] = factor * self._base_speed
             self._switch_at = world.time + self.rng.exponential(c.speed_switch_time)
         world.steer(i, world.robot.position)
-        away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
+        if world.is_routed(i):  # the robot is behind a wall: the keep-distance force acts along the route
+            away = p.pos[i] - p.goal[i]
+            away /= max(float(np.hypot(*away)), 1e-9)
+        else:
+            away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
         magnitude = float(np.clip(-c.keep_gain * (rho - c.keep_distance), -c.keep_max, c.keep_max))
         return self._extra(world, magnitude * away)
 

@@ -13,7 +13,8 @@ reacts to the robot:
 * ``"attentive"`` — every pedestrian, whatever its type and state, gives way
   to a robot within the interaction cutoff with the full robot force
   (:attr:`~hybridnav.sim.pedestrians.SocialForceConfig.robot_factor`): the
-  model before awareness existed, kept so that old results replay bit for bit.
+  model before awareness existed, kept so that old results replay bit for bit
+  (with its walls too: ``SocialForceConfig.attentive_wall_range``).
 * ``"oblivious"`` — nobody reacts to the robot.
 
 The numbers (:class:`AwarenessConfig`, one row per state and per type):
@@ -162,7 +163,7 @@ class AwarenessConfig:
                     k = int(np.flatnonzero(bad)[0])
                     names = list(SocialState) if n == _N_STATES else list(PedType)
                     raise ValueError(
-                        f"AwarenessConfig.{f.name}[{names[k].name.lower()}]={arr[k]!r} is invalid; allowed: {allowed}"
+                        f"AwarenessConfig.{f.name}[{names[k].name.lower()}]={float(arr[k])!r} is invalid; allowed: {allowed}"
                     )
             elif f.name == "type_brakes":
                 if len(value) != _N_TYPES or not all(isinstance(b, (bool, np.bool_)) for b in value):

@@ -28,6 +28,7 @@ __all__ = [
     "ray_circle",
     "ray_segment",
     "lines_of_sight",
+    "point_clearance",
     "segment_clear",
     "segment_closest_point",
 ]
@@ -138,6 +139,17 @@ def segment_clear(
     return True
 
 
+
+
+@njit(cache=True)
+def point_clearance(x: float, y: float, segments: np.ndarray, circles: np.ndarray) -> float:
+    """Distance [m] from ``(x, y)`` to the nearest wall segment or circle rim (negative inside a circle)."""
+    best = np.inf
+    for m in range(segments.shape[0]):
+        best = min(best, _point_segment_distance(x, y, segments[m, 0], segments[m, 1], segments[m, 2], segments[m, 3]))
+    for m in range(circles.shape[0]):
+        best = min(best, np.sqrt((x - circles[m, 0]) ** 2 + (y - circles[m, 1]) ** 2) - circles[m, 2])
+    return best
 
 @njit(cache=True)
 def lines_of_sight(x: float, y: float, points: np.ndarray, segments: np.ndarray, circles: np.ndarray) -> np.ndarray:

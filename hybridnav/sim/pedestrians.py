@@ -108,8 +108,12 @@ class SocialForceConfig:
     a 200° field of view with weight 0.5 outside; v_max = 1.3 v0). The wall
     strength is lower than HM's U0/R = 50 m/s² because it acts on the
     *surface* distance and the paper's pedestrians walk at 0.3 m/s, not
-    1.34 m/s: with HM's value they cannot pass a 1.6 m door. The robot
-    factor is pedsim's robot/social force ratio, 16/7.
+    1.34 m/s: with HM's value they cannot pass a 1.6 m door. Its decay
+    length is 0.1 m: with 0.2 m the frames of a 1 m door push a walker at
+    0.3 m/s back harder than its own drive (0.6 m/s²) and it never passes;
+    the ``attentive`` crowd preset, kept to replay results of the model
+    before generated indoor maps, uses ``attentive_wall_range`` (0.2 m, the
+    old value). The robot factor is pedsim's robot/social force ratio, 16/7.
     """
 
     tau: float = 0.5  # [s] relaxation time of the desired force
@@ -119,7 +123,8 @@ class SocialForceConfig:
     fov_deg: float = 200.0  # [deg] field of view
     out_of_view_weight: float = 0.5  # [-] weight of interactions outside the view
     wall_strength: float = 3.0  # [m/s²] wall/pillar repulsion at contact
-    wall_range: float = 0.2  # [m] decay length of wall repulsion
+    wall_range: float = 0.1  # [m] decay length of wall repulsion (short enough for a person to pass a 1 m door)
+    attentive_wall_range: float = 0.2  # [m] the same under the attentive preset: the model before indoor maps
     robot_factor: float = 16.0 / 7.0  # [-] robot repulsion relative to a pedestrian's (one who gives way fully)
     group_strength: float = 1.0  # [m/s²] pull towards the group centroid
     group_spacing: float = 0.5  # [m] per member beyond the first, slack before the pull acts (walking groups)

@@ -2,9 +2,9 @@
 
 A pedestrian whose next destination is not in clear view (a straight walk
 to it would brush a wall or pillar) walks a *route* instead: the shortest
-8-connected path over the cells where its body fits (the map's
-:class:`~hybridnav.sim.clearance.ClearanceGrid` free mask for its radius
-plus a margin), string-pulled to the corners it must turn at. On an open
+8-connected path over the cells whose centre keeps its radius plus a margin
+from every wall (on the map's :class:`~hybridnav.sim.clearance.ClearanceGrid`),
+string-pulled to the corners it must turn at. On an open
 room every destination is in clear view and nothing is routed.
 
 >>> from hybridnav.sim import maps
@@ -18,23 +18,27 @@ import numpy as np
 from numba import njit
 
 from hybridnav.sim.clearance import ClearanceGrid, grid_path
-from hybridnav.sim.geometry import segment_clear
+from hybridnav.sim.geometry import point_clearance, segment_clear
 from hybridnav.sim.maps import Map
 
-__all__ = ["DIRECT_SHARE", "MARGIN", "RESOLUTION", "Router", "in_clear_view", "router"]
+__all__ = ["MARGIN", "RESOLUTION", "Router", "in_clear_view", "router"]
 
-RESOLUTION = 0.2  # [m] cell size of the routing grid
+RESOLUTION = 0.1  # [m] cell size of the routing grid
 MARGIN = 0.1  # [m] routes keep this much more than the body radius from walls
-DIRECT_SHARE = 0.5  # [-] a destination is in clear view if the straight walk keeps this share of the radius
 
 
 def in_clear_view(the_map: Map, a: np.ndarray, b: np.ndarray, radius: float) -> bool:
-    """Whether a body of ``radius`` [m] can walk straight from ``a`` to ``b`` (keeping ``DIRECT_SHARE`` of it).
+    """Whether a body of ``radius`` [m] can walk straight from ``a`` to ``b``.
 
-    Walls then only nudge it (their repulsion acts on the surface distance);
-    in a convex room this always holds for bodies that are inside it.
+    It can where the straight line keeps ``radius + MARGIN`` from every wall
+    and pillar, or at least as much as its two ends already keep (a body
+    standing by a wall may walk along it). In a convex room the line is
+    never closer to a wall than its ends, so this always holds there.
     """
-    return bool(segment_clear(a[0], a[1], b[0], b[1], DIRECT_SHARE * radius, the_map.segments, the_map.circles))
+    segs, circ = the_map.segments, the_map.circles
+    ends = min(point_clearance(a[0], a[1], segs, circ), point_clearance(b[0], b[1], segs, circ))
+    clearance = min(radius + MARGIN, ends) - 1e-9
+    return clearance > 0 and bool(segment_clear(a[0], a[1], b[0], b[1], clearance, segs, circ))
 
 
 class Router:
@@ -50,7 +54,9 @@ class Router:
         self.radius = float(radius)
         clearance = self.radius + MARGIN
         self.grid = ClearanceGrid.from_map(the_map, RESOLUTION, clearance + RESOLUTION)
-        self.mask = self.grid.free_mask(clearance)
+        # Cells whose centre keeps the clearance (not the stricter whole-cell mask): a 1 m door
+        # takes a person's route, as it takes the person.
+        self.mask = self.grid.distance >= clearance
         self._free_cells = np.argwhere(self.mask)
 
     def _nearest_cell(self, p: np.ndarray) -> tuple[int, int] | None:
@@ -80,16 +86,16 @@ class Router:
             return None
         points = self.grid.centres(cells[:, 0], cells[:, 1])
         points[-1] = b
-        keep = _pull_taut(points, a[0], a[1], self.radius, self.map.segments, self.map.circles)
+        keep = _pull_taut(points, a[0], a[1], self.radius + MARGIN, self.map.segments, self.map.circles)
         return points[keep]
 
 
 @njit(cache=True)
-def _pull_taut(points, ax, ay, radius, segments, circles):
+def _pull_taut(points, ax, ay, clearance, segments, circles):
     """Indices of the waypoints of a taut path from ``a`` along ``points`` (the last always kept).
 
     Greedy: from the current anchor, skip ahead while the next point is in
-    clear view with the radius; keep the last one in view as a corner.
+    clear view with ``clearance``; keep the last one in view as a corner.
     """
     n = points.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
@@ -98,7 +104,7 @@ def _pull_taut(points, ax, ay, radius, segments, circles):
     k = -1  # the anchor's index (-1: a itself)
     while True:
         j = k + 1
-        while j + 1 < n and segment_clear(px, py, points[j + 1, 0], points[j + 1, 1], radius, segments, circles):
+        while j + 1 < n and segment_clear(px, py, points[j + 1, 0], points[j + 1, 1], clearance, segments, circles):
             j += 1
         if j == n - 1:
             break

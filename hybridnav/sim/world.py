@@ -223,7 +223,7 @@ class World:
             self._cos_half_fov,
             sf.out_of_view_weight,
             sf.wall_strength,
-            sf.wall_range,
+            sf.attentive_wall_range if self.crowd_behaviour == "attentive" else sf.wall_range,
             self._robot_gain,
             self._robot_brake,
             sf.group_strength,
@@ -241,7 +241,7 @@ class World:
         slow = np.einsum("ij,ij->i", p.vel, p.vel) < (0.2 * p.speed) ** 2
         self._stuck = np.where(slow & walking, self._stuck + dt, 0.0)
         stuck = self._stuck > sf.stuck_time
-        if n_arrived:
+        if n_arrived or self._routed:
             self._arrived &= ~self._advance_routes(self._arrived)
         if self._arrived.any() or stuck.any():
             self._new_waypoints(walking & (self._arrived | stuck))
@@ -272,49 +272,55 @@ class World:
         blocked, gives up after ``stuck_time`` like any stuck walker.
         """
         p = self.peds
-        self._route[i] = None
-        if in_clear_view(self.map, p.pos[i], destination, self._radius[i]):
-            p.goal[i] = destination
-            return
-        route = router(self.map, self._radius[i]).route(p.pos[i], destination)
-        if route is None:
-            p.goal[i] = destination
-            return
-        p.goal[i] = route[0]
+        route = None
+        if not in_clear_view(self.map, p.pos[i], destination, self._radius[i]):
+            route = router(self.map, self._radius[i]).route(p.pos[i], destination)
+        self._set_route(i, destination[None] if route is None else route)
+
+    def _set_route(self, i: int, route: np.ndarray) -> None:
+        """Pedestrian ``i`` heads for ``route[0]``, then the rest of ``route`` ``(K, 2)``, the last its destination."""
+        self.peds.goal[i] = route[0]
         self._route[i] = route[1:] if len(route) > 1 else None
 
+    def is_routed(self, i: int) -> bool:
+        """Whether pedestrian ``i`` walks a route (its current waypoint is a corner, not its destination)."""
+        return self._route[i] is not None
+
+    @property
+    def _routed(self) -> bool:
+        return any(r is not None for r in self._route)
+
     def _advance_routes(self, arrived: np.ndarray) -> np.ndarray:
-        """Pedestrians that reached a route's corner head for the next one; returns which did."""
+        """Routed pedestrians head for their next waypoint once it is in clear view or they reached the corner.
+
+        Returns which pedestrians advanced.
+        """
         p = self.peds
         advanced = np.zeros(len(p), dtype=bool)
-        for i in np.flatnonzero(arrived):
-            route = self._route[i]
-            if route is not None:
-                p.goal[i] = route[0]
-                self._route[i] = route[1:] if len(route) > 1 else None
+        for i, route in enumerate(self._route):
+            if route is not None and (arrived[i] or in_clear_view(self.map, p.pos[i], route[0], self._radius[i])):
+                self._set_route(i, route)
                 advanced[i] = True
         return advanced
 
     def steer(self, i: int, target: np.ndarray) -> None:
         """Send a controlled pedestrian (a task's VIP) towards ``target`` [m], routed around walls.
 
-        Straight where the target is in clear view; otherwise along a route,
-        planned again when the target has moved by more than a metre or the
-        current corner is reached.
+        Straight where the target is in clear view; otherwise along a route
+        (advanced by the world like any other), planned again when the target
+        has moved by more than a metre or the route's last corner is reached.
         """
         p = self.peds
         target = np.asarray(target, dtype=float)
         if in_clear_view(self.map, p.pos[i], target, self._radius[i]):
-            self._steer_target[i], self._route[i] = None, None
-            p.goal[i] = target
+            self._steer_target[i] = None
+            self._set_route(i, target[None])
             return
         last = self._steer_target[i]
-        at_corner = math.dist(p.pos[i], p.goal[i]) < self.config.social_force.goal_radius
+        at_corner = math.dist(p.pos[i], p.goal[i]) < self._reach[i]
         if last is None or math.dist(last, target) > 1.0 or (at_corner and self._route[i] is None):
             self._steer_target[i] = target.copy()
             self._walk_to(i, target)
-        elif at_corner:
-            self._advance_routes(np.arange(len(p)) == i)
 
     def _end_standing(self, mask: np.ndarray) -> None:
         """Timed standing states end: the pedestrians (and groups) walk on to new waypoints."""
