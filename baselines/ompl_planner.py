@@ -42,7 +42,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
 from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
@@ -273,8 +272,6 @@ class _MaskMotionValidator(ob.MotionValidator):
         if last_valid:
             return False  # the (s1, s2, lastValid) form: none of ALGORITHMS uses it; refuse conservatively
         return segment_in_mask(*self._args, s1[0], s1[1], s2[0], s2[1], self._step, 0.0)
-
-
 
 
 @contextlib.contextmanager

@@ -38,7 +38,7 @@ from matplotlib.patches import Patch
 
 from eval.metrics import VIP_BAND, task_phase
 from eval.stats import group_rows, summarize
-from hybridnav.sim import maps
+from hybridnav import scenarios
 from hybridnav.sim.render import draw_map
 from hybridnav.tasks import TaskConfig
 
@@ -141,17 +141,12 @@ def _episode_order(episode: Any) -> tuple[int, float, str]:
         return 1, 0.0, str(episode)
 
 
-def _map(name: Any) -> maps.Map:
-    """``maps.get(name)``, also for an open room's own name ``"open WxH"`` (which ``maps.get`` does not take)."""
-    room = re.fullmatch(r"open ([0-9.]+)x([0-9.]+)", str(name))
-    return maps.open_room(float(room[1]), float(room[2])) if room else maps.get(name)
-
-
-def _draw_map(ax: Axes, name: Any) -> None:
+def _draw_map(ax: Axes, row: Row) -> None:
+    """The map of a stored episode (a generated floor is rebuilt from the episode's seed)."""
     try:
-        draw_map(ax, _map(name), show_grid=True)
+        draw_map(ax, scenarios.scenario_map(row.get("map", "open"), int(row.get("seed") or 0)), show_grid=True)
     except Exception as err:  # a map that cannot be loaded leaves the paths on a blank axes
-        log.warning("map %r not drawn: %s", name, err)
+        log.warning("map %r not drawn: %s", row.get("map"), err)
         ax.set_aspect("equal")
 
 
@@ -190,7 +185,7 @@ def _trajectories_figure(cell: Any, group: Sequence[Row], trajectory: Trajectory
     fig = _figure(7.0, 6.2)
     ax = fig.add_subplot()
     first_row = next(iter(examples.values()))[0]
-    _draw_map(ax, first_row.get("map"))
+    _draw_map(ax, first_row)
     peds_traj = next(iter(examples.values()))[1]
     peds, t0 = np.asarray(peds_traj["peds"]), np.asarray(peds_traj["t"])
     for i in range(peds.shape[1]):
@@ -274,7 +269,7 @@ def _vip_figure(cell: Any, group: Sequence[Row], trajectory: TrajectoryFn, color
         return None
     fig = _figure(13.0, 4.2)
     ax_path, ax_dist, ax_speed = fig.subplots(1, 3, width_ratios=(1.1, 1, 1))
-    _draw_map(ax_path, next(iter(examples.values()))[0].get("map"))
+    _draw_map(ax_path, next(iter(examples.values()))[0])
     for planner, (row, traj) in examples.items():
         c = colors[planner]
         t = np.asarray(traj["t"])

@@ -28,6 +28,7 @@ from hybridnav import scenarios
 from hybridnav.episode import Episode
 from hybridnav.planners import available_planners, make_planner
 from hybridnav.sim import maps
+from hybridnav.sim.awareness import CROWD_BEHAVIOURS
 from hybridnav.tasks import TASKS
 
 __all__ = ["build_parser", "main"]
@@ -60,11 +61,13 @@ def _positive_float(text: str) -> float:
 
 
 def _map_name(text: str) -> str:
-    if text in maps.MAPS or text.endswith((".yaml", ".yml")):
-        return text
-    raise argparse.ArgumentTypeError(
-        f"unknown map {text!r}; allowed: {', '.join(sorted(maps.MAPS))} or a path to a ROS map .yaml file"
-    )
+    if text.endswith((".yaml", ".yml")):
+        return text  # loaded (and its errors named) when the scenario is made
+    try:
+        maps.get(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
 
 
 # ------------------------------------------------------------------ render
@@ -91,6 +94,7 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     params: dict[str, object] = {"task": args.task}
     if args.map is not None:
         params["map"] = args.map
+    params["crowd_behaviour"] = args.crowd_behaviour
     if args.pedestrians is not None:
         params["n_pedestrians"] = args.pedestrians
     try:
@@ -150,7 +154,15 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
         "--map",
         type=_map_name,
         default=None,
-        help=f"map: {', '.join(sorted(maps.MAPS))} or a ROS map .yaml (default: the scenario's, open)",
+        help=f"map: {', '.join(sorted(maps.MAPS))}, 'open WxH', indoor (a generated floor, new for every seed), "
+        "'indoor WxH' or a ROS map .yaml (default: the scenario's, open)",
+    )
+    p.add_argument(
+        "--crowd-behaviour",
+        choices=CROWD_BEHAVIOURS,
+        default=scenarios.ScenarioParams.crowd_behaviour,
+        help="how the crowd reacts to the robot: aware (by type and social state), attentive (everyone gives way) "
+        "or oblivious (default: aware)",
     )
     p.add_argument(
         "--pedestrians", type=_int_at_least(0), default=None, help="crowd size (default: the scenario's, 20)"

@@ -27,7 +27,7 @@ from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialS
 from hybridnav.sim.world import World, WorldConfig
 from hybridnav.tasks import TASKS, VIP_REQUEST_STATE, Task, TaskConfig, make_task
 
-__all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "make"]
+__all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "make", "scenario_map"]
 
 SCENARIOS = ("random", "crowd", "running")
 """Scenario names (paper Sec. IV)."""
@@ -194,10 +194,8 @@ def make(name: str, seed: int = 0, **params: Any) -> Scenario:
     speed, spread = _SPEEDS[name]
     speed = p.speed if p.speed is not None else speed
     spread = p.speed_spread if p.speed_spread is not None else spread
-    # The fourth and fifth streams draw generated maps' layouts and distracted walkers; the first three are
-    # as they were before those existed.
-    placement_seq, world_seq, task_seq, layout_seq, distraction_seq = np.random.SeedSequence(int(seed)).spawn(5)
-    the_map = maps.get(p.map, seed=int(layout_seq.generate_state(1)[0]))
+    placement_seq, world_seq, task_seq, _, distraction_seq = _streams(seed)
+    the_map = scenario_map(p.map, seed)
     rng = np.random.Generator(np.random.PCG64(placement_seq))
 
     robot_r = p.world.robot.radius
@@ -211,6 +209,23 @@ def make(name: str, seed: int = 0, **params: Any) -> Scenario:
         _distract(peds, p.distracted_share, np.random.Generator(np.random.PCG64(distraction_seq)))
     vip = _choose_vip(p, rng, peds, start) if p.task != "navigation" else None
     return Scenario(name, int(seed), p, the_map, start, goal, peds, vip, world_seq, task_seq)
+
+
+def _streams(seed: int) -> list[np.random.SeedSequence]:
+    """A scenario's random streams: placement, world, task, map layout, distracted walkers.
+
+    The last two came later; spawned after the first three, they leave those as they were.
+    """
+    return np.random.SeedSequence(int(seed)).spawn(5)
+
+
+def scenario_map(the_map: str | Path | maps.Map, seed: int) -> maps.Map:
+    """The map a scenario of ``seed`` runs on: ``the_map`` as :func:`hybridnav.sim.maps.get` makes it.
+
+    A generated map (``"indoor"``) draws its layout from the scenario's own
+    layout stream, so the same seed always gives the same floor.
+    """
+    return maps.get(the_map, seed=int(_streams(seed)[3].generate_state(1)[0]))
 
 
 # ------------------------------------------------------------------ placement

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 
@@ -12,6 +13,8 @@ from hybridnav import run_episode, scenarios
 from hybridnav.episode import MAX_TIME, Episode, EpisodeResult
 from hybridnav.planners import Command, make_planner
 from hybridnav.scenarios import SCENARIOS
+from hybridnav.sim import maps
+from hybridnav.sim.pedestrians import Pedestrians, SocialState
 from hybridnav.tasks import OUTCOMES, TASKS
 
 SEEDS = (0, 1, 2)
@@ -85,9 +88,7 @@ def test_every_scenario_and_task_finishes(results):
 def test_reference_planner_succeeds_where_the_crowd_gives_way():
     """In the attentive crowd (everyone gives way to the robot) the reference planner reaches its goals."""
     outcomes = Counter(
-        run_episode(
-            scenarios.make(name, seed=seed, crowd_behaviour="attentive"), make_planner("reference")
-        ).outcome
+        run_episode(scenarios.make(name, seed=seed, crowd_behaviour="attentive"), make_planner("reference")).outcome
         for name in SCENARIOS
         for seed in SEEDS
     )
@@ -289,3 +290,19 @@ def test_perception_range():
     assert len(full.humans) == 20
     default = Episode(sc)
     assert default.perception_range == sc.params.world.lidar.range_max
+
+
+def test_observed_humans_are_those_in_line_of_sight():
+    """A person behind a wall is not observed; the same person without the wall is."""
+    room = maps.open_room(20.0, 10.0)
+    wall = maps.Map("wall", room.bounds, np.vstack([room.segments, [[10.0, 0.0, 10.0, 8.0]]]))
+    seen = {}
+    for the_map in (room, wall):
+        sc = scenarios.make("random", seed=0, map=the_map, n_pedestrians=0, start=(8.0, 5.0, 0.0), goal=(3.0, 5.0))
+        # Two standing people: one behind the wall (12, 5), one on the robot's side (6, 5).
+        peds = Pedestrians.create([[12.0, 5.0], [6.0, 5.0]], [0.3, 0.3], [0, 0], [SocialState.WAITING] * 2)
+        sc = dataclasses.replace(sc, pedestrians=peds)
+        obs = Episode(sc).observe()
+        seen[the_map.name] = obs.humans.id.tolist()
+    assert seen[room.name] == [0, 1]
+    assert seen["wall"] == [1]

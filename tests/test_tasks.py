@@ -201,7 +201,7 @@ def test_guiding_flags_and_subgoals():
     flag, sub = t.flag_and_subgoal(world)
     assert flag == 1
     np.testing.assert_array_equal(sub, vip_pos(world, t))
-    robot_near_vip(world, t, REACH)
+    robot_near_vip(world, t, REACH - 1e-9)  # at the band edge (exactly 4 m can round either way)
     assert t.flag_and_subgoal(world)[0] == 2
 
 

@@ -23,7 +23,7 @@ The numbers (:class:`AwarenessConfig`, one row per state and per type):
 state                       yield  range [m]  delay [s]  FOV [°]
 ==========================  =====  =========  =========  ========
 walking                     1.0    4.0        0.8        160
-group walking               0.7    5.0        1.0        160
+group walking               0.5    5.0        1.0        160
 talking (standing)          0.4    3.0        1.5        120
 running                     0.3    8.0        0.5        140
 waiting                     0.8    6.0        1.0        180
@@ -89,7 +89,7 @@ _VIP = (1.0, 8.0, 0.0, 360.0)
 # Rows of the state table: (yield, range [m], delay [s], field of view [deg]), by SocialState.
 _STATE_TABLE = (
     (1.0, 4.0, 0.8, 160.0),  # walking
-    (0.7, 5.0, 1.0, 160.0),  # group walking
+    (0.5, 5.0, 1.0, 160.0),  # group walking
     (0.4, 3.0, 1.5, 120.0),  # talking
     (0.3, 8.0, 0.5, 140.0),  # running
     (0.8, 6.0, 1.0, 180.0),  # waiting
@@ -162,13 +162,13 @@ class AwarenessConfig:
                 if bad.any():
                     k = int(np.flatnonzero(bad)[0])
                     names = list(SocialState) if n == _N_STATES else list(PedType)
-                    raise ValueError(
-                        f"AwarenessConfig.{f.name}[{names[k].name.lower()}]={float(arr[k])!r} is invalid; allowed: {allowed}"
-                    )
+                    where = f"{f.name}[{names[k].name.lower()}]"
+                    raise ValueError(f"AwarenessConfig.{where}={float(arr[k])!r} is invalid; allowed: {allowed}")
             elif f.name == "type_brakes":
                 if len(value) != _N_TYPES or not all(isinstance(b, (bool, np.bool_)) for b in value):
                     raise ValueError(
-                        f"AwarenessConfig.type_brakes={value!r} is invalid; allowed: {_N_TYPES} booleans (one per PedType)"
+                        f"AwarenessConfig.type_brakes={value!r} is invalid; allowed: {_N_TYPES} booleans "
+                        "(one per PedType)"
                     )
             elif not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"AwarenessConfig.{f.name}={value!r} is invalid; allowed: a finite number >= 0")

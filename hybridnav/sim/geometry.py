@@ -22,13 +22,13 @@ __all__ = [
     "EMPTY_SEGMENTS",
     "as_circles",
     "as_segments",
+    "lines_of_sight",
+    "point_clearance",
     "point_segment_distances",
     "points_in_polygon",
     "polygon_segments",
     "ray_circle",
     "ray_segment",
-    "lines_of_sight",
-    "point_clearance",
     "segment_clear",
     "segment_closest_point",
 ]
@@ -139,8 +139,6 @@ def segment_clear(
     return True
 
 
-
-
 @njit(cache=True)
 def point_clearance(x: float, y: float, segments: np.ndarray, circles: np.ndarray) -> float:
     """Distance [m] from ``(x, y)`` to the nearest wall segment or circle rim (negative inside a circle)."""
@@ -151,6 +149,7 @@ def point_clearance(x: float, y: float, segments: np.ndarray, circles: np.ndarra
         best = min(best, np.sqrt((x - circles[m, 0]) ** 2 + (y - circles[m, 1]) ** 2) - circles[m, 2])
     return best
 
+
 @njit(cache=True)
 def lines_of_sight(x: float, y: float, points: np.ndarray, segments: np.ndarray, circles: np.ndarray) -> np.ndarray:
     """Which points ``(P, 2)`` are in line of sight of ``(x, y)`` (:func:`segment_clear` with no clearance)."""
@@ -158,6 +157,7 @@ def lines_of_sight(x: float, y: float, points: np.ndarray, segments: np.ndarray,
     for k in range(points.shape[0]):
         out[k] = segment_clear(x, y, points[k, 0], points[k, 1], 0.0, segments, circles)
     return out
+
 
 def as_segments(segments: np.ndarray | list, name: str = "segments") -> np.ndarray:
     """Validate and return a float ``(M, 4)`` segment array."""

@@ -146,7 +146,9 @@ def indoor(seed: int = 0, width: float = 20.0, height: float = 20.0) -> Map:
         c = circles + ([circle] if circle is not None else [])
         p = polygons + ([box] if box is not None else [])
         extra = polygon_segments(box) if box is not None else np.zeros((0, 4))
-        if _connected(np.vstack([segs, *[polygon_segments(q) for q in polygons], extra]), np.array(c).reshape(-1, 3), p, bounds):
+        if _connected(
+            np.vstack([segs, *[polygon_segments(q) for q in polygons], extra]), np.array(c).reshape(-1, 3), p, bounds
+        ):
             circles[:], polygons[:] = c, p
 
     # Pillars: rooms over 25 m², and a wide corridor.

@@ -201,7 +201,7 @@ def get(name: str | Path | Map, seed: int = 0) -> Map:
     if text in MAPS:
         return MAPS[text]()
     sized = re.fullmatch(r"(open|indoor) ([0-9.]+)x([0-9.]+)", text)
-    if text == "indoor" or sized and sized[1] == "indoor":
+    if text == "indoor" or (sized and sized[1] == "indoor"):
         from hybridnav.sim.indoor import indoor
 
         return indoor(seed, *((float(sized[2]), float(sized[3])) if sized else ()))

@@ -121,4 +121,3 @@ def router(the_map: Map, radius: float) -> Router:
     if key not in cache:
         cache[key] = Router(the_map, radius)
     return cache[key]
-

@@ -197,7 +197,14 @@ class World:
         walking = ~p.controlled & ~_IS_STANDING[p.state]
         if self.awareness is not None:
             self.awareness.update(
-                p.pos, p.vel, p.state, (r.x, r.y), self.map.segments, self.map.circles, dt, sf.robot_factor,
+                p.pos,
+                p.vel,
+                p.state,
+                (r.x, r.y),
+                self.map.segments,
+                self.map.circles,
+                dt,
+                sf.robot_factor,
                 self._robot_gain,
             )
         n_arrived = social_force_step(

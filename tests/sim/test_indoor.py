@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -43,7 +45,7 @@ def test_doors_are_one_to_two_metres_wide():
             for level in np.unique(np.round(rows[:, a], 9)):
                 on = rows[np.isclose(rows[:, a], level)]
                 spans = sorted((min(s[b], s[b + 2]), max(s[b], s[b + 2])) for s in on)
-                for (_, end), (start, _) in zip(spans, spans[1:]):
+                for (_, end), (start, _) in itertools.pairwise(spans):
                     if start - end > 1e-6:
                         widths.append(start - end)
     widths = np.array(widths)
@@ -87,7 +89,7 @@ def test_routes_go_through_doors_and_keep_the_body_clear_of_walls():
     route = r.route(a, b)
     assert route is not None and np.allclose(route[-1], b)
     points = np.vstack([a, route])
-    dense = np.vstack([p + np.linspace(0, 1, 2000)[:, None] * (q - p) for p, q in zip(points[:-1], points[1:])])
+    dense = np.vstack([p + np.linspace(0, 1, 2000)[:, None] * (q - p) for p, q in itertools.pairwise(points)])
     assert np.min(point_segment_distances(dense, m.segments)) >= 0.32 - 1e-9
     crossing = dense[np.abs(dense[:, 1] - 14.0) < 0.05]
     assert len(crossing) and np.all(np.min(np.abs(crossing[:, :1] - [5.0, 15.0, 25.0]), axis=1) < 0.8)
