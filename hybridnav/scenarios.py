@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,10 +27,12 @@ from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialS
 from hybridnav.sim.world import World, WorldConfig
 from hybridnav.tasks import TASKS, VIP_REQUEST_STATE, Task, TaskConfig, make_task
 
-__all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "make"]
+__all__ = ["MAX_PEDESTRIANS", "SCENARIOS", "Scenario", "ScenarioParams", "make"]
 
 SCENARIOS = ("random", "crowd", "running")
 """Scenario names (paper Sec. IV)."""
+MAX_PEDESTRIANS = 10_000
+"""The largest crowd :func:`make` accepts (checked before anything is allocated; the paper uses 20)."""
 
 _MACHINE_TYPES = frozenset({PedType.FORKLIFT, PedType.SERVICEROBOT, PedType.RANDOMROBOT})
 _DEFAULT_MIX = {"adult": 0.5, "child": 0.2, "elder": 0.2, "forklift": 0.05, "servicerobot": 0.05}
@@ -45,7 +48,7 @@ class ScenarioParams:
     Attributes:
         task: ``navigation``, ``guiding`` or ``following`` (the VIP tasks pick a VIP among the pedestrians).
         map: built-in map name (``"open"``, ``"station"``), a ROS ``.yaml`` path, or a :class:`~hybridnav.sim.maps.Map`.
-        n_pedestrians: crowd size, >= 0.
+        n_pedestrians: crowd size, 0..:data:`MAX_PEDESTRIANS`.
         speed: desired speed [m/s], > 0 (scenario default when ``None``).
         speed_spread: speeds are uniform in ``[speed * (1 - spread), speed]``, spread in [0, 1).
         type_mix: relative weights of pedestrian types by name (``adult``, ``child``, ...).
@@ -80,38 +83,51 @@ class ScenarioParams:
         def bad(name: str, value: Any, allowed: str) -> ValueError:
             return ValueError(f"scenario parameter {name}={value!r} is invalid; allowed: {allowed}")
 
+        def real(value: Any) -> bool:
+            return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+        def reals(value: Any, n: int) -> bool:
+            try:
+                return not isinstance(value, str) and len(value) == n and all(real(v) for v in value)
+            except TypeError:  # not a sequence
+                return False
+
         if self.task not in TASKS:
             raise bad("task", self.task, f"one of {list(TASKS)}")
         if isinstance(self.n_pedestrians, bool) or not isinstance(self.n_pedestrians, (int, np.integer)):
             raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
         if self.n_pedestrians < 0:
             raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
+        if self.n_pedestrians > MAX_PEDESTRIANS:  # before anything of that size is allocated
+            raise bad("n_pedestrians", self.n_pedestrians, f"an integer <= {MAX_PEDESTRIANS} (MAX_PEDESTRIANS)")
         if self.task != "navigation" and self.n_pedestrians < 1:
             raise bad("n_pedestrians", self.n_pedestrians, f"an integer >= 1 for task {self.task!r} (one is the VIP)")
-        if self.speed is not None and not (math.isfinite(self.speed) and self.speed > 0):
+        if self.speed is not None and not (real(self.speed) and self.speed > 0):
             raise bad("speed", self.speed, "a speed > 0 m/s")
-        if self.speed_spread is not None and not 0 <= self.speed_spread < 1:
+        if self.speed_spread is not None and not (real(self.speed_spread) and 0 <= self.speed_spread < 1):
             raise bad("speed_spread", self.speed_spread, "a fraction in [0, 1)")
         names = {t.name.lower() for t in PedType}
+        if not isinstance(self.type_mix, Mapping):
+            raise bad("type_mix", self.type_mix, f"a table of weights for the types {sorted(names)}")
         unknown = set(self.type_mix) - names
         if unknown:
             raise bad("type_mix", dict(self.type_mix), f"weights for the types {sorted(names)}")
         weights = list(self.type_mix.values())
-        if not weights or any(not (w >= 0) for w in weights) or sum(weights) <= 0:
-            raise bad("type_mix", dict(self.type_mix), "non-negative weights with a positive sum")
-        if not self.min_goal_distance >= 0:
+        if not weights or any(not (real(w) and w >= 0) for w in weights) or not 0 < sum(weights) < math.inf:
+            raise bad("type_mix", dict(self.type_mix), "finite non-negative weights with a positive sum")
+        if not (real(self.min_goal_distance) and self.min_goal_distance >= 0):
             raise bad("min_goal_distance", self.min_goal_distance, "a distance >= 0 m")
-        lo, hi = self.group_size
-        if not 1 <= lo <= hi:
-            raise bad("group_size", self.group_size, "(min, max) with 1 <= min <= max")
-        if not 0 <= self.standing_share <= 1:
+        size = self.group_size
+        if not (reals(size, 2) and all(isinstance(v, numbers.Integral) for v in size) and 1 <= size[0] <= size[1]):
+            raise bad("group_size", self.group_size, "(min, max) integers with 1 <= min <= max")
+        if not (real(self.standing_share) and 0 <= self.standing_share <= 1):
             raise bad("standing_share", self.standing_share, "a fraction in [0, 1]")
-        if not 0 < self.talk_time[0] <= self.talk_time[1]:
+        if not (reals(self.talk_time, 2) and 0 < self.talk_time[0] <= self.talk_time[1]):
             raise bad("talk_time", self.talk_time, "(min, max) seconds with 0 < min <= max")
-        if self.start is not None and len(self.start) != 3:
-            raise bad("start", self.start, "(x, y, theta)")
-        if self.goal is not None and len(self.goal) != 2:
-            raise bad("goal", self.goal, "(x, y)")
+        if self.start is not None and not reals(self.start, 3):
+            raise bad("start", self.start, "(x, y, theta), finite numbers [m, m, rad]")
+        if self.goal is not None and not reals(self.goal, 2):
+            raise bad("goal", self.goal, "(x, y), finite numbers [m]")
 
 
 @dataclass(frozen=True, eq=False)

@@ -294,13 +294,24 @@ class CrowdEnv(gym.Env):
     def command(self, action: Any) -> tuple[float, float]:
         """The ``(v [m/s], w [rad/s])`` of an action (before the world clips it to the robot's limits)."""
         if self.action_kind == "discrete":
-            a = int(action)
-            if not 0 <= a < len(_COMMANDS):
-                raise ValueError(f"CrowdEnv action {action!r} is invalid; allowed: 0..{len(_COMMANDS) - 1}")
-            return _COMMANDS[a]
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"CrowdEnv action {action!r} is invalid; allowed: (v, w), shape (2,)")
+            a = np.asarray(action).reshape(-1)  # an int, a NumPy integer, or a one-element array (SB3)
+            if (
+                a.shape != (1,)
+                or a.dtype.kind not in "iuf"
+                or not float(a[0]).is_integer()
+                or not 0 <= a[0] < len(_COMMANDS)
+            ):
+                raise ValueError(
+                    f"CrowdEnv action {action!r} is invalid; allowed: an integer 0..{len(_COMMANDS) - 1} "
+                    f"(a non-integral value is refused, never rounded)"
+                )
+            return _COMMANDS[int(a[0])]
+        try:
+            a = np.asarray(action, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            a = np.full(0, np.nan)
+        if a.shape != (2,) or not np.isfinite(a).all():
+            raise ValueError(f"CrowdEnv action {action!r} is invalid; allowed: (v, w), shape (2,), finite numbers")
         return float(a[0]), float(a[1])
 
     def render(self) -> np.ndarray | None:

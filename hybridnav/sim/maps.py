@@ -193,11 +193,14 @@ def get(name: str | Path | Map) -> Map:
     text = str(name)
     if text in MAPS:
         return MAPS[text]()
-    sized = re.fullmatch(r"open ([0-9.]+)x([0-9.]+)", text)
+    number = r"((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"  # what f"{x:g}" writes: 20, 12.5, 1e+06
+    sized = re.fullmatch(f"open {number}x{number}", text)
     if sized:  # the name an open_room(width, height) carries
         return open_room(float(sized[1]), float(sized[2]))
     if text.endswith((".yaml", ".yml")):
         from hybridnav.sim.rosmap import load_ros_map
 
         return load_ros_map(text)
-    raise ValueError(f"map: unknown map {text!r}; allowed: {sorted(MAPS)} or a path to a ROS map .yaml file")
+    raise ValueError(
+        f"map: unknown map {text!r}; allowed: {sorted(MAPS)}, 'open WxH' (W, H in m) or a path to a ROS map .yaml file"
+    )

@@ -117,12 +117,23 @@ def _read_image(image: Path, yaml_path: Path) -> tuple[np.ndarray, int]:
 
 
 def _number(doc: dict, key: str, where: Path, default: float | None = None) -> float:
+    """Field ``key`` of a map yaml as a finite float; a numeric string counts as its number.
+
+    PyYAML reads YAML 1.1, where ``5e-2`` (an exponent without a dot) is a
+    string, not a float; map files written for other parsers use it.
+    """
     value = doc.get(key, default)
     if value is None:
         raise ValueError(f"{where}: field {key!r} is missing")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    number = value
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            pass
+    if isinstance(number, bool) or not isinstance(number, (int, float)) or not math.isfinite(number):
         raise ValueError(f"{where}: field {key!r} must be a finite number, got {value!r}")
-    return float(value)
+    return float(number)
 
 
 def grid_segments(solid: np.ndarray, resolution: float, origin: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
