@@ -25,7 +25,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from hybridnav import scenarios
-from hybridnav.episode import Episode
+from hybridnav.episode import Episode, run_episode
 from hybridnav.planners import available_planners, make_planner
 from hybridnav.sim import maps
 from hybridnav.tasks import TASKS
@@ -100,24 +100,21 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
     try:
         planner = make_planner(args.planner)
-    except (ValueError, FileNotFoundError, ImportError) as e:
-        parser.error(f"argument --planner: {e}")
+    except Exception as e:  # whatever a planner's constructor raises (a corrupt weights file, ...)
+        parser.error(f"argument --planner: {e}" if isinstance(e, ValueError) else f"argument --planner: {e!r}")
     t0 = time.perf_counter()
-    episode = Episode(scenario, max_time=args.steps * scenario.params.world.dt)
-    planner.reset(episode.info)
+    frames: list[render.Frame] = []
 
-    def frame() -> render.Frame:
-        return render.Frame.from_world(episode.world, goal=scenario.goal, subgoal=episode.subgoal, vip=scenario.vip)
+    def draw(episode: Episode) -> None:
+        frames.append(
+            render.Frame.from_world(episode.world, goal=scenario.goal, subgoal=episode.subgoal, vip=scenario.vip)
+        )
+        bar.update(len(frames) - 1 - bar.n)
 
-    frames = [frame()]
     with tqdm(total=args.steps, desc="simulate", unit="step", leave=False) as bar:
-        while not episode.done:
-            cmd = planner.act(episode.observe())
-            episode.step(cmd.v, cmd.w)
-            frames.append(frame())
-            bar.update()
-    world = episode.world
-    outcome = f"{episode.outcome} ({episode.reason})"
+        # run_episode guards the planner: an exception or a non-finite command ends the episode as "error".
+        result = run_episode(scenario, planner, args.steps * scenario.params.world.dt, on_step=draw)
+    outcome = f"{result.outcome} ({result.reason.splitlines()[0] if result.reason else ''})"
     if fmt == "png":
         render.save_png(scenario.map, frames[-1], out, trails=frames[-args.trail - 1 :] if args.trail else None)
     else:
@@ -125,9 +122,12 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             scenario.map, frames, out, fps=args.fps, trail=args.trail, stride=args.stride, progress=True
         )
     print(
-        f"{args.scenario} seed {args.seed} on {scenario.map.name!r}: {world.steps} steps ({world.time:.1f} s), "
+        f"{args.scenario} seed {args.seed} on {scenario.map.name!r}: {result.steps} steps ({result.time:.1f} s), "
         f"{outcome}; wrote {out} in {time.perf_counter() - t0:.1f} s"
     )
+    if result.outcome == "error":
+        print(f"error: planner {args.planner!r} failed: {result.reason.splitlines()[0]}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -183,15 +184,23 @@ class _Recorder:
         return out
 
 
-def run_episode(scenario: Scenario, planner: Planner, max_time: float = MAX_TIME) -> EpisodeResult:
+def run_episode(
+    scenario: Scenario,
+    planner: Planner,
+    max_time: float = MAX_TIME,
+    on_step: Callable[[Episode], None] | None = None,
+) -> EpisodeResult:
     """Run ``planner`` on ``scenario`` until success, collision, VIP loss, timeout or a planner error.
 
     A planner that raises, or returns a non-finite command, ends its episode
     with outcome ``error`` and the message in ``reason``; it never ends the
-    process.
+    process. ``on_step(episode)``, if given, sees the episode at its start and
+    after every step (``hybridnav render`` draws its frames so).
     """
     episode = Episode(scenario, max_time)
     recorder = _Recorder(episode)
+    if on_step is not None:
+        on_step(episode)
     try:
         planner.reset(episode.info)
     except Exception as err:  # a planner's failure is a result, not a crash
@@ -209,6 +218,8 @@ def run_episode(scenario: Scenario, planner: Planner, max_time: float = MAX_TIME
         episode.step(v, w)
         robot = episode.world.robot
         recorder.record(np.array([robot.v, robot.w]), episode.world.last_clipped)
+        if on_step is not None:
+            on_step(episode)
     traj = recorder.arrays()
     path = float(np.sum(np.linalg.norm(np.diff(traj["robot"][:, :2], axis=0), axis=1)))
     return EpisodeResult(

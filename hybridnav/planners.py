@@ -8,6 +8,11 @@ packages (hybridnav's ``baselines``, or a user's own) declare in the
 ``"<global>+<local>"`` names a global planner that hands a local planner its
 subgoals (e.g. ``"ompl+mpc"``): the global part is looked up as
 ``"<global>+"`` and called with the local planner.
+
+A ``"package.module:Name"`` must be a class with ``reset`` and ``act``
+methods, or a factory registered as a planner; anything else (``os:abort``,
+``sys:exit``) is refused before it is called. Importing the module runs its
+code: a planner name, like a protocol file that lists it, is trusted code.
 """
 
 from __future__ import annotations
@@ -207,9 +212,19 @@ def _factory(name: str) -> Callable[..., Planner]:
     if ":" in name:
         module, _, attr = name.partition(":")
         try:
-            return getattr(importlib.import_module(module), attr)
+            found = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as err:
             raise ValueError(f"planner {name!r}: cannot load {attr!r} from module {module!r}: {err}") from err
+        # Checked before anything is called: a name must not run an arbitrary callable (os:abort, sys:exit).
+        registered = found in _REGISTRY.values() or any(ep.value == name for ep in eps.values())
+        is_class = isinstance(found, type) and all(callable(getattr(found, m, None)) for m in ("reset", "act"))
+        if not (registered or is_class):
+            what = "a class without reset and act methods" if isinstance(found, type) else f"a {type(found).__name__}"
+            raise ValueError(
+                f"planner {name!r} is {what}, not a planner; allowed: a class with reset(info) and act(obs) "
+                f"methods, or a factory registered as a planner (register_planner, entry points)"
+            )
+        return found
     raise ValueError(f"planner {name!r} is unknown; allowed: {available_planners()} or 'package.module:ClassName'")
 
 

@@ -2,7 +2,8 @@
 
 An agent is two files side by side: ``<name>.pt``, the policy's state dict
 (tensors only; loaded with ``torch.load(weights_only=True)``, which never
-unpickles code), and ``<name>.json``, its metadata (observation variant,
+unpickles code; a file that cannot be read, does not fit its network or
+holds a non-finite value is refused, naming it), and ``<name>.json``, its metadata (observation variant,
 network settings, training run, evaluation numbers). :class:`SDRLPlanner`
 runs such an agent behind the :class:`~hybridnav.planners.Planner` interface.
 """
@@ -59,16 +60,44 @@ def save_policy(policy: ActorCriticPolicy, path: Path, metadata: dict[str, Any])
 
 
 def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
-    """Read an agent written by :func:`save_policy`; returns the policy (eval mode) and its metadata."""
+    """Read an agent written by :func:`save_policy`; returns the policy (eval mode) and its metadata.
+
+    Raises:
+        FileNotFoundError: the ``.json`` or the ``.pt`` file is missing.
+        ValueError: naming the file: metadata that is not valid JSON or lacks or misstates ``variant``,
+            ``history`` or ``network``; weights that cannot be read (truncated, not a state dict) or do not
+            fit the network the metadata describes; a weight that is not finite (NaN or infinite).
+    """
     path = Path(path)
     meta_file, weights_file = path.with_suffix(".json"), path.with_suffix(".pt")
     for f in (meta_file, weights_file):
         if not f.exists():
             raise FileNotFoundError(f"agent {path}: missing {f.name} (train one with `hybridnav train`)")
-    meta = json.loads(meta_file.read_text())
-    size = ObservationEncoder(meta["variant"], meta["history"]).size
-    policy = make_policy(size, meta["network"])
-    policy.load_state_dict(torch.load(weights_file, weights_only=True))
+    try:
+        meta = json.loads(meta_file.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"agent metadata {meta_file}: not valid JSON ({err})") from None
+    needed = {"variant", "history", "network"}
+    if not isinstance(meta, dict) or not needed <= set(meta):
+        missing = sorted(needed - set(meta)) if isinstance(meta, dict) else sorted(needed)
+        raise ValueError(f"agent metadata {meta_file}: lacks {missing}; allowed: a JSON object with {sorted(needed)}")
+    try:
+        size = ObservationEncoder(meta["variant"], meta["history"]).size
+        policy = make_policy(size, meta["network"])
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"agent metadata {meta_file}: {err}") from None
+    try:
+        state = torch.load(weights_file, weights_only=True)
+        policy.load_state_dict(state)
+    except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a bad file
+        detail = " ".join(str(err).split())[:300]  # torch's messages run over many lines
+        raise ValueError(
+            f"agent weights {weights_file}: cannot be loaded into the {meta['network']!r} network that "
+            f"{meta_file} describes ({type(err).__name__}: {detail}); the file may be truncated or of another agent"
+        ) from None
+    bad = [name for name, tensor in state.items() if not torch.isfinite(tensor).all()]
+    if bad:
+        raise ValueError(f"agent weights {weights_file}: non-finite values (NaN or inf) in {bad}; refusing to load")
     policy.set_training_mode(False)
     return policy, meta
 
