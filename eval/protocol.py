@@ -5,7 +5,7 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
     name = "quick"                  # what the protocol is called (report, store)
     description = "..."             # optional, free text
     base_seed = 2021                # integer >= 0; every episode's seed derives from it
-    timeout = 180.0                 # [s] an episode's time limit (simulated time)
+    timeout = 180.0                 # [s] an episode's time limit (simulated time), in TIMEOUT_RANGE
     planners = ["mpc", "ompl"]      # planner names (see hybridnav.planners.make_planner)
     metrics = "all"                 # or a list of eval.metrics.METRICS names
 
@@ -13,7 +13,7 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
     label = "random"                # unique; names the cell in rows, keys and figures
     scenario = "random"             # hybridnav.scenarios.SCENARIOS
     task = "navigation"             # hybridnav.tasks.TASKS
-    episodes = 500                  # integer >= 1
+    episodes = 500                  # integer in 1..MAX_EPISODES
     fixed = false                   # the map's fixed start and goal (qualitative figures)
     planners = ["ompl+mpc"]         # optional: this cell's planners instead of the protocol's
     description = "..."             # optional
@@ -22,11 +22,12 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
 
 :func:`load` reads and validates a file (or a built-in protocol by name) and
 raises ``ValueError`` naming the file, the key and the allowed values for
-anything wrong, before anything runs. :func:`expand` turns a protocol into
-the deterministic list of :class:`EpisodeSpec`. An episode's seed depends
-only on ``(base_seed, cell label, episode index)`` (:func:`episode_seed`),
-never on the planner, the worker count or the backend: every planner faces
-the identical situation, and the first ``n`` episodes of a cell are the same
+anything wrong, before anything runs. :func:`select` turns a protocol into
+its deterministic sequence of :class:`EpisodeSpec`, generated lazily
+(:func:`expand`: the same as a list). An episode's seed depends only on
+``(base_seed, cell label, episode index)`` (:func:`episode_seed`), never on
+the planner, the worker count or the backend: every planner faces the
+identical situation, and the first ``n`` episodes of a cell are the same
 whatever its episode count.
 """
 
@@ -36,11 +37,10 @@ import copy
 import dataclasses
 import hashlib
 import json
-import math
 import re
 import tomllib
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,29 +50,38 @@ import numpy as np
 from eval.metrics import METRICS
 from hybridnav import scenarios
 from hybridnav.planners import available_planners
+from hybridnav.sim.rosmap import map_digest
 from hybridnav.tasks import TASKS
 
 __all__ = [
     "BUILTIN_PROTOCOLS",
+    "MAX_EPISODES",
+    "TIMEOUT_RANGE",
     "Cell",
     "EpisodeSpec",
+    "Episodes",
     "Protocol",
     "builtin_path",
     "episode_seed",
     "expand",
     "load",
     "parse",
+    "select",
     "validate_planner_name",
 ]
 
 BUILTIN_PROTOCOLS = ("quick", "paper", "agents")
 """Protocols shipped in ``eval/protocols/`` (load them by name)."""
+TIMEOUT_RANGE = (1.0, 3600.0)
+"""[s] the allowed range of a protocol's ``timeout``: at least ten control steps, at most an hour of simulated time."""
+MAX_EPISODES = 100_000
+"""The most episodes a cell may have (the paper's cells have 500)."""
 
 _TOP_KEYS = {
     "name": "the protocol's name (text)",
     "description": "free text (optional)",
     "base_seed": "an integer >= 0",
-    "timeout": "an episode's time limit in seconds, > 0",
+    "timeout": f"an episode's time limit in seconds, {TIMEOUT_RANGE[0]:g}..{TIMEOUT_RANGE[1]:g}",
     "planners": "a non-empty list of planner names",
     "metrics": '"all" or a list of metric names',
     "cells": "an array of [[cells]] tables",
@@ -81,7 +90,7 @@ _CELL_KEYS = {
     "label": "a unique name (letters, digits, '_', '-', '.')",
     "scenario": "a scenario name",
     "task": "a task name",
-    "episodes": "an integer >= 1",
+    "episodes": f"an integer in 1..{MAX_EPISODES}",
     "fixed": "true or false",
     "params": "a table of scenario parameters",
     "planners": "a non-empty list of planner names (optional)",
@@ -112,6 +121,9 @@ class Cell:
         params: further keyword arguments of :func:`hybridnav.scenarios.make`.
         planners: this cell's planners; ``None``: the protocol's.
         description: free text.
+        map_sha256: for a ROS map, SHA-256 of its yaml and image files when the cell was made
+            (:func:`hybridnav.sim.rosmap.map_digest`; part of :attr:`Protocol.hash`); ``None`` for a
+            built-in map, whose contents are code.
     """
 
     label: str
@@ -122,11 +134,16 @@ class Cell:
     params: Mapping[str, Any] = field(default_factory=dict)
     planners: tuple[str, ...] | None = None
     description: str = ""
+    map_sha256: str | None = None
 
     @property
     def map(self) -> str:
         """The map's name or path as given (``"open"`` by default)."""
         return str(self.params.get("map", "open"))
+
+    def __post_init__(self) -> None:
+        if self.map_sha256 is None and self.map.endswith((".yaml", ".yml")):
+            object.__setattr__(self, "map_sha256", map_digest(self.map))
 
     def scenario_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :func:`hybridnav.scenarios.make` besides the seed."""
@@ -141,6 +158,8 @@ class Cell:
             "fixed": self.fixed,
             "params": copy.deepcopy(dict(self.params)),
         }
+        if self.map_sha256 is not None:
+            out["map_sha256"] = self.map_sha256
         if self.planners is not None:
             out["planners"] = list(self.planners)
         if self.description:
@@ -199,19 +218,24 @@ class Protocol:
         """SHA-256 (hex, 16 digits) of what decides an episode's result.
 
         That is the name, base seed, timeout, metric list, and each cell's
-        label, scenario, task, ``fixed`` and params: not the episode counts
-        or planner lists, so that a run may grow in the same store (more
-        episodes, more planners) and stay comparable.
+        label, scenario, task, ``fixed``, params and, for a ROS map, the
+        contents of its yaml and image files (``Cell.map_sha256``, read when
+        the protocol was loaded): not the episode counts or planner lists, so that a run may grow
+        in the same store (more episodes, more planners) and stay comparable.
         """
+        cells = []
+        for c in self.cells:
+            cell: dict[str, Any] = {"label": c.label, "scenario": c.scenario, "task": c.task, "fixed": c.fixed}
+            cell["params"] = dict(c.params)
+            if c.map_sha256 is not None:  # only then: the hash of a protocol on built-in maps stays what it was
+                cell["map_sha256"] = c.map_sha256
+            cells.append(cell)
         situations = {
             "name": self.name,
             "base_seed": self.base_seed,
             "timeout": self.timeout,
             "metrics": list(self.metrics),
-            "cells": [
-                {"label": c.label, "scenario": c.scenario, "task": c.task, "fixed": c.fixed, "params": dict(c.params)}
-                for c in self.cells
-            ],
+            "cells": cells,
         }
         text = json.dumps(situations, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -306,9 +330,9 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
             if key not in table:
                 raise ValueError(f"{where}: key {prefix + key!r} is missing; it must be set")
 
-    def integer(key: str, value: Any, low: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise bad(key, value, f"an integer >= {low}")
+    def integer(key: str, value: Any, low: int, high: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < low or (high is not None and value > high):
+            raise bad(key, value, f"an integer >= {low}" if high is None else f"an integer in {low}..{high}")
         return value
 
     def text(key: str, value: Any) -> str:
@@ -340,9 +364,11 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
     if (
         isinstance(timeout, bool)
         or not isinstance(timeout, (int, float))
-        or not (math.isfinite(timeout) and timeout > 0)
+        or not TIMEOUT_RANGE[0] <= timeout <= TIMEOUT_RANGE[1]
     ):
-        raise bad("timeout", timeout, "a time limit in seconds, > 0")
+        raise bad(
+            "timeout", timeout, f"a time limit in seconds, {TIMEOUT_RANGE[0]:g} <= timeout <= {TIMEOUT_RANGE[1]:g}"
+        )
     planners = planner_list("planners", data["planners"])
     metrics_value = data.get("metrics", "all")
     if metrics_value == "all":
@@ -376,7 +402,7 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
         task = raw["task"]
         if task not in TASKS:
             raise bad(at + "task", task, list(TASKS))
-        episodes = integer(at + "episodes", raw["episodes"], 1)
+        episodes = integer(at + "episodes", raw["episodes"], 1, MAX_EPISODES)
         fixed = raw.get("fixed", False)
         if not isinstance(fixed, bool):
             raise bad(at + "fixed", fixed, "true or false")
@@ -391,8 +417,8 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
         if isinstance(map_path, str) and map_path.endswith((".yaml", ".yml")) and Path(where).is_file():
             # A ROS map named in a protocol file is relative to that file.
             params["map"] = str((Path(where).parent / map_path).resolve())
-        cell = Cell(label, scenario, task, episodes, fixed, params, cell_planners, description)
-        try:  # the parameters' own checks, once per cell, before anything runs
+        try:  # the parameters' own checks, once per cell, before anything runs (a ROS map's files are read)
+            cell = Cell(label, scenario, task, episodes, fixed, params, cell_planners, description)
             scenarios.make(scenario, seed=episode_seed(base_seed, label, 0), **cell.scenario_kwargs())
         except (ValueError, TypeError, FileNotFoundError) as err:
             raise ValueError(f"{where}: key {at + 'params'!r}: {err}") from None
@@ -429,10 +455,59 @@ def validate_planner_name(name: str) -> None:
     raise ValueError(f"planner {name!r} is unknown; allowed: {allowed}")
 
 
-def expand(
-    protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None
-) -> list[EpisodeSpec]:
-    """The protocol's episodes, in a fixed order: cell by cell, episode by episode, planner by planner.
+class Episodes:
+    """The episodes :func:`select` chose, generated one at a time: nothing is built before it is asked for.
+
+    ``len`` counts them and ``key in episodes`` tells whether a key
+    (``"<planner>|<cell>|<episode>"``) is one of them, both without building
+    any; iterating yields the :class:`EpisodeSpec` in a fixed order: cell by
+    cell, episode by episode, planner by planner.
+    """
+
+    def __init__(self, protocol: Protocol, plan: Sequence[tuple[Cell, tuple[str, ...], int]]):
+        self.protocol = protocol
+        self._plan = tuple(plan)  # (cell, its selected planners, its episode count)
+        self._by_label = {cell.label: (set(names), count) for cell, names, count in self._plan}
+
+    def __len__(self) -> int:
+        return sum(len(names) * count for _, names, count in self._plan)
+
+    def __contains__(self, key: object) -> bool:
+        parts = str(key).rsplit("|", 2)
+        if len(parts) != 3:
+            return False
+        planner, cell, index = parts
+        names, count = self._by_label.get(cell, (set(), 0))
+        return planner in names and index.isdigit() and int(index) < count
+
+    def __iter__(self) -> Iterator[EpisodeSpec]:
+        p = self.protocol
+        for cell, names, count in self._plan:
+            for index in range(count):
+                seed = episode_seed(p.base_seed, cell.label, index)
+                for planner in names:
+                    yield EpisodeSpec(
+                        key=f"{planner}|{cell.label}|{index}",
+                        planner=planner,
+                        cell=cell.label,
+                        scenario=cell.scenario,
+                        task=cell.task,
+                        fixed=cell.fixed,
+                        params=cell.params,
+                        episode=index,
+                        seed=seed,
+                        timeout=p.timeout,
+                        metrics=p.metrics,
+                    )
+
+    @property
+    def planners(self) -> list[str]:
+        """The planners of these episodes, in first-use order."""
+        return list(dict.fromkeys(name for _, names, count in self._plan if count for name in names))
+
+
+def select(protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None) -> Episodes:
+    """The protocol's episodes (or a selection of them), generated lazily; see :class:`Episodes`.
 
     Args:
         episodes: at most this many episodes per cell (the first ones: same seeds as the full protocol).
@@ -444,31 +519,24 @@ def expand(
         raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1 or None")
     chosen = None if planners is None else list(dict.fromkeys(planners))
     extra = [] if chosen is None else [p for p in chosen if p not in protocol.all_planners]
-    specs = []
+    plan = []
     for cell in protocol.cells:
         names = [p for p in protocol.cell_planners(cell) if chosen is None or p in chosen]
         if cell.planners is None:
             names += extra
-        count = cell.episodes if episodes is None else min(episodes, cell.episodes)
-        for index in range(count):
-            seed = episode_seed(protocol.base_seed, cell.label, index)
-            for planner in names:
-                specs.append(
-                    EpisodeSpec(
-                        key=f"{planner}|{cell.label}|{index}",
-                        planner=planner,
-                        cell=cell.label,
-                        scenario=cell.scenario,
-                        task=cell.task,
-                        fixed=cell.fixed,
-                        params=cell.params,
-                        episode=index,
-                        seed=seed,
-                        timeout=protocol.timeout,
-                        metrics=protocol.metrics,
-                    )
-                )
-    return specs
+        plan.append((cell, tuple(names), cell.episodes if episodes is None else min(episodes, cell.episodes)))
+    return Episodes(protocol, plan)
+
+
+def expand(
+    protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None
+) -> list[EpisodeSpec]:
+    """The protocol's episodes as a list: ``list(select(...))`` (arguments as :func:`select`).
+
+    Builds every spec at once; :func:`eval.runner.run_protocol` iterates
+    :func:`select` instead, so that a large protocol never is in memory whole.
+    """
+    return list(select(protocol, episodes=episodes, planners=planners))
 
 
 def _tuples(params: Mapping[str, Any]) -> dict[str, Any]:

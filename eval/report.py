@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from eval.metrics import METRICS
+from eval.runner import HARNESS_ERROR
 from eval.stats import group_rows, pairwise_success, summarize, wilson
 from hybridnav.tasks import OUTCOMES, TASKS
 
@@ -170,7 +171,12 @@ def write_report(
     source = protocol.get("path", name) if isinstance(protocol, Mapping) else name
     lines = [f"# hybridnav benchmark: {name}", "", *_meta_lines(meta)]
     errors = sum(r.get("outcome") == "error" for r in rows)
-    lines += [f"- Episodes: {len(rows)} ({errors} ended with a planner error)", ""]
+    harness = sum(r.get("outcome") == "error" and str(r.get("reason", "")).startswith(HARNESS_ERROR) for r in rows)
+    lines += [
+        f"- Episodes: {len(rows)} ({errors} ended with an error: {errors - harness} of the planner or its worker, "
+        f"{harness} of the harness, whose scenario could not be made; see the `reason` column)",
+        "",
+    ]
     if not rows:
         lines += ["No episodes in the store.", ""]
     tasks = [t for t in TASKS if any(r.get("task") == t for r in rows)]

@@ -4,7 +4,7 @@
 >>> summary = run_protocol("quick", "runs/quick", workers=2)          # doctest: +SKIP
 >>> summary = run_protocol("paper", "runs/paper", backend="ray", address="auto")  # doctest: +SKIP
 
-The parent process expands the protocol (:func:`eval.protocol.expand`),
+The parent process selects the protocol's episodes (:func:`eval.protocol.select`, generated lazily),
 checks once that each planner can be made, opens the run folder's store
 (:class:`eval.store.Store`; a rerun skips the episodes already there) and
 hands the remaining :class:`~eval.protocol.EpisodeSpec` to a backend:
@@ -23,15 +23,18 @@ Both backends run the same function, :func:`run_spec`, in their workers: it
 builds the scenario from the spec's seed, runs
 :func:`hybridnav.run_episode`, computes :func:`eval.metrics.episode_metrics`
 and returns the row and the encoded trajectory. A planner's failure is a
-result (``run_episode`` records it as ``error``); a failure of the harness
-itself (scenario, metrics) stops the run with its traceback, and a rerun
-resumes once it is fixed. The stored numbers do not depend on the backend
+result (``run_episode`` records it as ``error``); so is an episode whose
+scenario cannot be made for its seed (an ``error`` row whose reason starts
+with :data:`HARNESS_ERROR`, see :func:`run_spec`). Any other failure of the
+harness itself (metrics, a bug) stops the run with its traceback, and a
+rerun resumes once it is fixed. The stored numbers do not depend on the backend
 or the worker count (only ``wall_s`` does).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import datetime as _dt
 import functools
 import math
@@ -39,10 +42,10 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
-from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
@@ -56,6 +59,7 @@ from eval.store import Store, encode_trajectory
 
 __all__ = [
     "BACKENDS",
+    "HARNESS_ERROR",
     "WALL_LIMIT_FACTOR",
     "HarnessError",
     "RunSummary",
@@ -69,6 +73,11 @@ BACKENDS = ("local", "ray")
 WALL_LIMIT_FACTOR = 10.0
 """Default wall-clock limit of an episode: this many times the protocol's (simulated) timeout."""
 _POLL = 0.5  # [s] longest wait between checks of the wall-clock limits
+_PARENT_POLL = 1.0  # [s] how often a local worker checks that the benchmark process is alive
+_PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h): the signal a process gets when its parent dies
+_ORPHAN_EXIT = 70  # exit code of a worker whose benchmark process died
+HARNESS_ERROR = "harness error:"
+"""How the reason of an ``error`` row begins when the benchmark (not the planner) could not run the episode."""
 
 Result = tuple[EpisodeSpec, dict[str, Any], bytes | None]
 
@@ -160,17 +169,19 @@ def run_protocol(
     chosen, skipped = usable_planners(proto, planners)
     for name, why in skipped.items():
         log(f"note: skipping planner {name!r}: {why}")
-    specs = protocols.expand(proto, episodes=episodes, planners=chosen)
-    if not specs:
+    specs = protocols.select(proto, episodes=episodes, planners=chosen)  # generated as they are handed out
+    total = len(specs)
+    if not total:
         raise ValueError(f"nothing to run: no cell of protocol {proto.name!r} has any of the planners {chosen}")
 
     store = Store.create(out_dir, protocol=proto.to_dict(), protocol_hash=proto.hash, force=force)
     try:
         done = store.done_keys()
-        todo = [s for s in specs if s.key not in done]
-        done_before = len(specs) - len(todo)
+        done_before = sum(key in specs for key in done)
+        todo = (s for s in specs if s.key not in done)
+        to_run = total - done_before
         if done_before:
-            log(f"resuming {store.path}: {done_before} of {len(specs)} episodes already stored, {len(todo)} to run")
+            log(f"resuming {store.path}: {done_before} of {total} episodes already stored, {to_run} to run")
         store.add_run(
             {
                 "started": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
@@ -178,17 +189,18 @@ def run_protocol(
                 "address": address,
                 "workers": workers,
                 "episodes": episodes,
-                "planners": list(dict.fromkeys(s.planner for s in specs)),
+                "planners": specs.planners,
                 "skipped": skipped,
                 "episode_wall_limit": limit,
-                "to_run": len(todo),
+                "to_run": to_run,
             }
         )
-        run = _run_local(todo, workers, limit) if backend == "local" else _run_ray(todo, workers, limit, address)
+        if backend == "local":
+            run = _run_local(todo, to_run, workers, limit)
+        else:
+            run = _run_ray(todo, to_run, workers, limit, address)
         ran = errors = 0
-        bar = tqdm(
-            total=len(specs), initial=done_before, disable=not progress, unit="ep", desc=proto.name, smoothing=0.05
-        )
+        bar = tqdm(total=total, initial=done_before, disable=not progress, unit="ep", desc=proto.name, smoothing=0.05)
         with contextlib.closing(run), bar:  # closing: the workers stop at once on an error or Ctrl-C
             for _, row, blob in run:
                 store.add(row, blob)
@@ -199,19 +211,17 @@ def run_protocol(
                     bar.set_postfix(errors=errors, refresh=False)
     finally:
         store.close()
-    planner_names = list(dict.fromkeys(s.planner for s in specs))
-    return RunSummary(
-        Path(out_dir), len(specs), done_before, ran, errors, planner_names, skipped, time.perf_counter() - t0
-    )
+    return RunSummary(Path(out_dir), total, done_before, ran, errors, specs.planners, skipped, time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------------- planners
 def usable_planners(proto: Protocol, planners: Sequence[str] | None) -> tuple[list[str], dict[str, str]]:
     """The planners to run and the ones skipped, with why: each is made once here to find out.
 
-    ``planners=None`` means every planner of the protocol, skipping those that
-    raise ``ImportError`` or ``FileNotFoundError`` (missing dependencies or
-    weights); an explicit list raises ``ValueError`` for such a planner instead.
+    ``planners=None`` means every planner of the protocol, skipping with a
+    note those that cannot be made (missing dependencies or weights, a
+    corrupt weights file, a constructor that raises, a name that is not a
+    planner); an explicit list raises ``ValueError`` for such a planner instead.
     """
     from hybridnav.planners import make_planner
 
@@ -225,10 +235,11 @@ def usable_planners(proto: Protocol, planners: Sequence[str] | None) -> tuple[li
     for name in names:
         try:
             make_planner(name)
-        except (ImportError, FileNotFoundError) as err:
+        except Exception as err:  # whatever a planner's constructor raises: that planner cannot run here
+            why = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
             if explicit:
-                raise ValueError(f"planner {name!r} cannot be made here: {type(err).__name__}: {err}") from None
-            skipped[name] = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+                raise ValueError(f"planner {name!r} cannot be made here: {why}") from None
+            skipped[name] = why
             continue
         chosen.append(name)
     return chosen, skipped
@@ -260,13 +271,24 @@ def _init_worker() -> None:
 
 
 # ---------------------------------------------------------------------- one episode
-def run_spec(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes]:
-    """Run one episode in this process: its row (base columns and metrics) and its encoded trajectory."""
+def run_spec(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes | None]:
+    """Run one episode in this process: its row (base columns and metrics) and its encoded trajectory.
+
+    An episode whose scenario cannot be made (``scenarios.make`` raises ``ValueError``: no start and goal
+    ``min_goal_distance`` apart, no room for the crowd, for this episode's seed) is a result too: outcome
+    ``error``, a reason starting with :data:`HARNESS_ERROR`, no trajectory. Being a function of the seed,
+    it fails the same way on every rerun; recording it lets the rest of the protocol run.
+    """
     from eval.metrics import episode_metrics
     from hybridnav.episode import run_episode
 
     _init_worker()
-    scenario = spec.make_scenario()
+    tried = time.perf_counter()
+    try:
+        scenario = spec.make_scenario()
+    except ValueError as err:
+        reason = f"{HARNESS_ERROR} the scenario of episode {spec.key!r} (seed {spec.seed}) cannot be made: {err}"
+        return _error_row(spec, reason, time.perf_counter() - tried), None
     # The parent made this planner once already: failing here is the worker's environment, not a result.
     planner = _planner(spec.planner)
     t0 = time.perf_counter()
@@ -320,9 +342,53 @@ def _limit_reason(limit: float) -> str:
     return f"wall-clock limit: the episode ran longer than {limit:g} s of wall-clock time and was stopped"
 
 
+# ---------------------------------------------------------------------- backends
+class _Pending:
+    """The specs not handed out yet, drawn from an iterator one at a time (a protocol is never built whole)."""
+
+    def __init__(self, specs: Iterable[EpisodeSpec]):
+        self._specs = iter(specs)
+        self._next = next(self._specs, None)
+
+    def __bool__(self) -> bool:
+        return self._next is not None
+
+    def popleft(self) -> EpisodeSpec:
+        spec, self._next = self._next, next(self._specs, None)
+        if spec is None:
+            raise IndexError("no spec left")
+        return spec
+
+
 # ---------------------------------------------------------------------- local backend
-def _worker_main(conn: Connection) -> None:
-    """A local worker: receive a spec, send back ``("ok", row, blob)`` or ``("fail", traceback)``; ``None`` ends."""
+def _exit_with_parent(parent: int) -> None:
+    """End this worker process as soon as the benchmark process ``parent`` dies, whatever the worker is doing.
+
+    A parent killed with ``kill -9`` stops no worker itself, and a worker stuck in a hung planner never
+    reads its closed pipe. On Linux the kernel kills the worker with the parent (``prctl(PR_SET_PDEATHSIG,
+    SIGKILL)``); everywhere a daemon thread checks every :data:`_PARENT_POLL` seconds that the worker's
+    parent is still ``parent`` (an orphan is given to another process) and ends the process when it is not.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(_PARENT_POLL)
+        os._exit(_ORPHAN_EXIT)
+
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(_ORPHAN_EXIT)
+    threading.Thread(target=watch, daemon=True, name="hybridnav-parent-watchdog").start()
+
+
+def _worker_main(conn: Connection, parent: int) -> None:
+    """A local worker: receive a spec, send back ``("ok", row, blob)`` or ``("fail", traceback)``; ``None`` ends.
+
+    ``parent`` is the benchmark process's id: the worker ends when that process dies (:func:`_exit_with_parent`).
+    """
+    _exit_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
     _init_worker()
     conn.send(("ready",))
@@ -347,7 +413,9 @@ def _worker_main(conn: Connection) -> None:
 class _Worker:
     def __init__(self, ctx: Any):
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True, name="hybridnav-benchmark")
+        self.process = ctx.Process(
+            target=_worker_main, args=(child, os.getpid()), daemon=True, name="hybridnav-benchmark"
+        )
         self.process.start()
         child.close()
         self.ready = False
@@ -371,13 +439,13 @@ class _Worker:
         self.conn.close()
 
 
-def _run_local(specs: Sequence[EpisodeSpec], workers: int, limit: float) -> Iterator[Result]:
-    """Run ``specs`` on a pool of worker processes; yield each result as it arrives."""
-    if not specs:
+def _run_local(specs: Iterable[EpisodeSpec], count: int, workers: int, limit: float) -> Iterator[Result]:
+    """Run the ``count`` ``specs`` on a pool of worker processes; yield each result as it arrives."""
+    if not count:
         return
     ctx = mp.get_context("spawn")
-    pending = deque(specs)
-    pool = [_Worker(ctx) for _ in range(min(workers, len(specs)))]
+    pending = _Pending(specs)
+    pool = [_Worker(ctx) for _ in range(min(workers, count))]
     try:
         while pending or any(w.spec is not None for w in pool):
             for w in pool:
@@ -435,19 +503,21 @@ class _RayWorker:
     def ready(self) -> bool:
         return True
 
-    def run(self, spec: EpisodeSpec) -> tuple[dict[str, Any], bytes]:
+    def run(self, spec: EpisodeSpec) -> tuple[dict[str, Any], bytes | None]:
         return run_spec(spec)
 
 
-def _run_ray(specs: Sequence[EpisodeSpec], workers: int, limit: float, address: str | None) -> Iterator[Result]:
-    """Run ``specs`` on Ray actors, one episode per idle actor; yield each result as it arrives.
+def _run_ray(
+    specs: Iterable[EpisodeSpec], count: int, workers: int, limit: float, address: str | None
+) -> Iterator[Result]:
+    """Run the ``count`` ``specs`` on Ray actors, one episode per idle actor; yield each result as it arrives.
 
     The wall-clock limit runs from the moment an idle, warmed-up actor gets
     the episode, so a slow worker start (a replaced actor, a busy machine)
     never counts against an episode. An actor over the limit is killed and
     replaced, like a local worker.
     """
-    if not specs:
+    if not count:
         return
     try:
         import ray
@@ -464,7 +534,7 @@ def _run_ray(specs: Sequence[EpisodeSpec], workers: int, limit: float, address: 
             ray.init(address=address)
     try:
         actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_RayWorker)
-        slots = max(1, min(len(specs), int(ray.cluster_resources().get("CPU", workers))))
+        slots = max(1, min(count, int(ray.cluster_resources().get("CPU", workers))))
 
         def fresh() -> Any:
             actor = actor_class.remote()
@@ -472,7 +542,7 @@ def _run_ray(specs: Sequence[EpisodeSpec], workers: int, limit: float, address: 
             return actor
 
         idle = [fresh() for _ in range(slots)]
-        pending = deque(specs)
+        pending = _Pending(specs)
         running: dict[Any, tuple[EpisodeSpec, float, Any]] = {}
         while pending or running:
             while pending and idle:

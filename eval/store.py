@@ -28,6 +28,8 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import fcntl
+import hashlib
+import importlib.util
 import io
 import json
 import math
@@ -36,7 +38,7 @@ import platform
 import re
 import sqlite3
 import subprocess
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,12 +47,14 @@ import numpy as np
 __all__ = [
     "BASE_COLUMNS",
     "FILENAME",
+    "SOURCE_PACKAGES",
     "Store",
     "StoreError",
     "code_version",
     "decode_trajectory",
     "encode_trajectory",
     "machine_info",
+    "source_digest",
 ]
 
 FILENAME = "results.sqlite"
@@ -82,19 +86,56 @@ class StoreError(RuntimeError):
     """The folder's store cannot be used for this run (foreign, corrupt, other protocol or code, locked)."""
 
 
+SOURCE_PACKAGES = ("hybridnav", "baselines", "eval")
+"""The packages whose files decide a benchmark's numbers (:func:`source_digest` hashes them)."""
+_SOURCE_SUFFIXES = (".py", ".pt", ".json")  # code, and the shipped agents' weights and metadata
+
+
+def source_digest(folders: Sequence[Path]) -> str:
+    """SHA-256 (hex, 12 digits) of the code and weights files in ``folders``: names and contents.
+
+    Covers every ``.py``, ``.pt`` and ``.json`` file below the folders (not
+    ``__pycache__``): any edit of the code or of a shipped agent, committed
+    or not, changes it; documentation and protocol files do not.
+    """
+    digest = hashlib.sha256()
+    for folder in folders:
+        for f in sorted(folder.rglob("*")):
+            if f.suffix in _SOURCE_SUFFIXES and "__pycache__" not in f.parts and f.is_file():
+                digest.update(f"{folder.name}/{f.relative_to(folder).as_posix()}".encode() + b"\0")
+                digest.update(hashlib.sha256(f.read_bytes()).digest())
+    return digest.hexdigest()[:12]
+
+
 def code_version() -> str:
-    """``hybridnav <version>``, plus ``(git <commit>)`` when the package lives in a git checkout."""
+    """``hybridnav <version> ([git <commit>[+dirty], ]sources <digest>)``: what code runs.
+
+    ``sources`` is :func:`source_digest` of the installed :data:`SOURCE_PACKAGES`, so that results of
+    code changed without a commit are never mixed with others; ``git <commit>`` (with ``+dirty`` when
+    those packages differ from the commit) is added when they live in a git checkout.
+    """
     import hybridnav
 
-    text = f"hybridnav {hybridnav.__version__}"
+    folders = []
+    for name in SOURCE_PACKAGES:
+        spec = importlib.util.find_spec(name)  # found, not imported
+        if spec is not None and spec.submodule_search_locations:
+            folders += [Path(p).resolve() for p in spec.submodule_search_locations]
+    sources = f"sources {source_digest(folders)}"
     root = Path(hybridnav.__file__).resolve().parent.parent
     try:
-        commit = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
+        commit = _git(root, "rev-parse", "HEAD")
+        dirty = _git(root, "status", "--porcelain", "--", *(str(f) for f in folders))
     except (OSError, subprocess.SubprocessError):
-        return text
-    return f"{text} (git {commit[:12]})" if commit else text
+        commit = dirty = ""
+    git = f"git {commit[:12]}{'+dirty' if dirty else ''}, " if commit else ""
+    return f"hybridnav {hybridnav.__version__} ({git}{sources})"
+
+
+def _git(root: Path, *args: str) -> str:
+    """The output of ``git -C root <args>``, stripped (raises ``SubprocessError`` when git fails)."""
+    command = ["git", "-C", str(root), *args]
+    return subprocess.run(command, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
 
 
 def machine_info() -> dict[str, Any]:
@@ -404,7 +445,7 @@ def _mismatch(
         return (
             f"{path} holds results of protocol {stored.get('name')!r} with hash {meta.get('protocol_hash')!r}, "
             f"not of this protocol {protocol.get('name')!r} with hash {protocol_hash!r} (its name, cells, seeds, "
-            f"timeout or metrics differ)"
+            f"timeout, metrics or the contents of a map file differ)"
         )
     if meta.get("code_version") != version:
         return (

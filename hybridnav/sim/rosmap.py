@@ -21,6 +21,7 @@ YAML fields (ROS ``map_server`` / Nav2 spec):
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from pathlib import Path
@@ -30,7 +31,7 @@ import yaml
 
 from hybridnav.sim.maps import Map, OccupancyGrid
 
-__all__ = ["grid_segments", "load_ros_map", "read_pgm", "write_ros_map"]
+__all__ = ["grid_segments", "load_ros_map", "map_digest", "read_pgm", "write_ros_map"]
 
 _MODES = ("trinary", "scale", "raw")
 _WS = b" \t\n\r\v\f"
@@ -136,6 +137,49 @@ def _number(doc: dict, key: str, where: Path, default: float | None = None) -> f
     return float(number)
 
 
+def _read_yaml(path: Path) -> dict:
+    """A map yaml file's fields (a mapping), or the error saying what is wrong with it."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: ROS map yaml file not found")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: must be a YAML mapping with fields image, resolution, origin, ...")
+    return doc
+
+
+def _image_path(doc: dict, path: Path) -> Path:
+    """The image file named by field ``image`` of the yaml ``path``: absolute, or relative to the yaml's folder."""
+    image = doc.get("image")
+    if not isinstance(image, str) or not image.strip():
+        raise ValueError(f"{path}: field 'image' must be a non-empty path to a PGM/PNG file, got {image!r}")
+    image_path = Path(image).expanduser()
+    return image_path if image_path.is_absolute() else path.parent / image_path
+
+
+def map_digest(path: str | Path) -> str:
+    """SHA-256 (hex) of a ROS map's contents: its yaml file and the image file it names, byte for byte.
+
+    Two maps with equal digests load to the same :class:`Map`; the benchmark's
+    protocol hash includes it, so that a rewritten map is a different protocol.
+
+    Raises:
+        FileNotFoundError: the yaml or the image file does not exist.
+        ValueError: the yaml is not a mapping with an ``image`` field.
+    """
+    path = Path(path)
+    files = (path, _image_path(_read_yaml(path), path))
+    digest = hashlib.sha256()
+    for f in files:
+        if not f.is_file():
+            raise FileNotFoundError(f"{path}: field 'image': image file {str(f)!r} not found")
+        data = f.read_bytes()
+        digest.update(len(data).to_bytes(8, "little") + data)  # the length: no two file pairs hash alike
+    return digest.hexdigest()
+
+
 def grid_segments(solid: np.ndarray, resolution: float, origin: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """The solid/free boundary of a grid as merged axis-aligned segments ``(M, 4)`` [m].
 
@@ -180,18 +224,8 @@ def load_ros_map(path: str | Path) -> Map:
         ValueError: a field is missing or invalid, or the image is malformed.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: ROS map yaml file not found")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML: {e}") from None
-    if not isinstance(doc, dict):
-        raise ValueError(f"{path}: must be a YAML mapping with fields image, resolution, origin, ...")
-
-    image = doc.get("image")
-    if not isinstance(image, str) or not image.strip():
-        raise ValueError(f"{path}: field 'image' must be a non-empty path to a PGM/PNG file, got {image!r}")
+    doc = _read_yaml(path)
+    image_path = _image_path(doc, path)
     resolution = _number(doc, "resolution", path)
     if resolution <= 0:
         raise ValueError(f"{path}: field 'resolution' must be > 0 [m/pixel], got {resolution}")
@@ -215,9 +249,6 @@ def load_ros_map(path: str | Path) -> Map:
     if mode not in _MODES:
         raise ValueError(f"{path}: field 'mode' must be one of {list(_MODES)}, got {mode!r}")
 
-    image_path = Path(image).expanduser()
-    if not image_path.is_absolute():
-        image_path = path.parent / image_path
     pixels, maxval = _read_image(image_path, path)
     if mode == "raw":
         p = np.where(pixels <= 100, pixels / 100.0, np.nan)  # > 100: unknown

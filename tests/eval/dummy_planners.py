@@ -50,3 +50,21 @@ class NeedsWeights(ReferencePlanner):
 
     def __init__(self) -> None:
         raise FileNotFoundError("dummy planner: no weights installed")
+
+
+class ReturnsNaN(ReferencePlanner):
+    """Drives like the reference planner, then returns a NaN command after a few steps."""
+
+    def act(self, obs: Observation) -> Command:
+        if obs.step >= 3:
+            return Command(float("nan"), 0.0)
+        return super().act(obs)
+
+
+class TellsAndHangs(Hangs):
+    """Writes its process id to the file named by ``$HYBRIDNAV_TEST_PIDFILE`` at reset, then hangs in ``act``."""
+
+    def reset(self, info: EpisodeInfo) -> None:
+        super().reset(info)
+        with open(os.environ["HYBRIDNAV_TEST_PIDFILE"], "w") as f:
+            f.write(str(os.getpid()))
