@@ -13,7 +13,8 @@ hands the remaining :class:`~eval.protocol.EpisodeSpec` to a backend:
   over a pipe. An episode that runs longer than the wall-clock limit has its
   worker killed and replaced, and is recorded with outcome ``error`` and a
   reason starting with ``"wall-clock limit"``; a worker that dies is recorded
-  the same way with the exit code.
+  the same way with the exit code. A worker ends when the benchmark process
+  dies, even by ``kill -9`` while its planner hangs (:func:`_exit_with_parent`).
 * ``"ray"``: one Ray task per episode on a local instance
   (``num_cpus=workers``) or the cluster at ``address``; no more tasks in
   flight than the cluster has CPUs, so the wall-clock limit measures running
