@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 from eval import protocol as protocols
+from eval.report import write_report
 from eval.runner import HARNESS_ERROR, run_protocol
 from eval.store import SOURCE_PACKAGES, Store, code_version, source_digest
 from hybridnav import scenarios
@@ -269,6 +270,11 @@ def test_an_episode_that_cannot_be_placed_is_recorded_and_the_run_goes_on(tmp_pa
                     store.trajectory(row["key"])
             else:
                 assert row["outcome"] != "error" and store.trajectory(row["key"])["t"].size
+        report = write_report(store.rows(), store.meta(), [], tmp_path / "run").read_text()
+    assert (
+        f"({len(unplaceable)} ended with an error: 0 of the planner or its worker, {len(unplaceable)} of the harness"
+        in report
+    )
     # A rerun has nothing left to do (it stopped at the same episode every time before).
     assert run_protocol(proto, tmp_path / "run", workers=1, progress=False, log=lambda _: None).ran == 0
 
