@@ -200,7 +200,8 @@ def get(name: str | Path | Map, seed: int = 0) -> Map:
     text = str(name)
     if text in MAPS:
         return MAPS[text]()
-    sized = re.fullmatch(r"(open|indoor) ([0-9.]+)x([0-9.]+)", text)
+    number = r"((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"  # what f"{x:g}" writes: 20, 12.5, 1e+06
+    sized = re.fullmatch(f"(open|indoor) {number}x{number}", text)
     if text == "indoor" or (sized and sized[1] == "indoor"):
         from hybridnav.sim.indoor import indoor
 
@@ -212,6 +213,6 @@ def get(name: str | Path | Map, seed: int = 0) -> Map:
 
         return load_ros_map(text)
     raise ValueError(
-        f"map: unknown map {text!r}; allowed: {sorted([*MAPS, 'indoor'])}, 'open WxH', 'indoor WxH' "
+        f"map: unknown map {text!r}; allowed: {sorted([*MAPS, 'indoor'])}, 'open WxH', 'indoor WxH' (W, H in m) "
         f"or a path to a ROS map .yaml file"
     )
