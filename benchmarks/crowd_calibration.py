@@ -3,7 +3,7 @@
 For every crowd behaviour preset (``aware``, ``attentive``, ``oblivious``)
 and cell (the paper's ``random`` / ``crowd`` / ``running`` navigation cells,
 20 pedestrians in the open room, and an ``indoor`` cell: 15 pedestrians in
-groups on a generated floor), each planner runs the same held-out episodes
+groups on a generated floor; and the ``station`` map with 20), each planner runs the same held-out episodes
 (seeds 10,000 + k, disjoint from the protocols' seeds). Rows are appended to
 a JSON-lines file as they finish (a rerun resumes); the summary prints
 success with Wilson 95 % intervals, the share of collisions in which the
@@ -13,8 +13,8 @@ tests of every planner pair per cell, and writes a figure.
     .venv/bin/python benchmarks/crowd_calibration.py --episodes 200 --out runs/calibration
 
 The MPC runs with true pedestrian states (``perception="truth"``); the
-indoor cell runs the MPC and the reference planner behind OMPL's global
-path (``ompl+mpc``, ``ompl+reference``) besides ``ompl`` itself.
+cells with walls run the MPC and the reference planner behind OMPL's
+global path (``ompl+mpc``, ``ompl+reference``) besides ``ompl`` itself.
 """
 
 from __future__ import annotations
@@ -40,14 +40,15 @@ CELLS = {
     "crowd": ("crowd", {"n_pedestrians": 20, "speed": 0.3}),
     "running": ("running", {"n_pedestrians": 20, "speed": 1.0}),
     "indoor": ("crowd", {"n_pedestrians": 15, "speed": 0.3, "map": "indoor"}),
+    "station": ("crowd", {"n_pedestrians": 20, "speed": 0.3, "map": "station"}),
 }
 OPEN_PLANNERS = {"reference": {}, "mpc": {"perception": "truth"}, "ompl": {}}
-INDOOR_PLANNERS = {"reference": {}, "ompl+reference": {}, "ompl+mpc": {"perception": "truth"}, "ompl": {}}
+WALLED_PLANNERS = {"reference": {}, "ompl+reference": {}, "ompl+mpc": {"perception": "truth"}, "ompl": {}}
 SEED0 = 10_000
 
 
 def _planners(cell: str) -> dict[str, dict]:
-    return INDOOR_PLANNERS if cell == "indoor" else OPEN_PLANNERS
+    return WALLED_PLANNERS if cell in ("indoor", "station") else OPEN_PLANNERS
 
 
 def _run(job: tuple[str, str, str, int]) -> dict:

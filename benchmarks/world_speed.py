@@ -58,6 +58,8 @@ DT = 0.1  # [s] step width of both simulators
 SPEED = 0.3  # [m/s] desired speed of every pedestrian
 ROBOT_CMD = (0.2, 0.1)  # (v [m/s], w [rad/s]): a circle of 2 m radius
 RADIUS = float(BODY_RADIUS[PedType.ADULT])  # [m]
+OVERLAP_STEPS = 3000  # steps of the (untimed) overlap count
+OVERLAP_MAX_N = 100  # crowds up to this size get an overlap count (it is O(N²) per step)
 MIN_CENTRE_DISTANCE = 1.0  # [m] between pedestrians at the start (bodies 0.36 m apart)
 ROBOT_KEEP_OUT = 1.0  # [m] no pedestrian centre this close to the robot's start
 SMALL_ROOM = 20.0  # [m] side of the room up to SMALL_ROOM_MAX pedestrians
@@ -170,14 +172,14 @@ def run_isolated(fn: Callable[..., dict[str, Any]], *args: Any) -> dict[str, Any
 
 
 # ---------------------------------------------------------------- hybridnav
-def make_world(s: Scenario) -> World:
-    """A hybridnav world of the scenario (a fresh copy of its arrays)."""
+def make_world(s: Scenario, behaviour: str = "aware") -> World:
+    """A hybridnav world of the scenario (a fresh copy of its arrays) with the crowd ``behaviour`` preset."""
     n = len(s.pos)
     peds = Pedestrians.create(
         s.pos, np.full(n, SPEED), np.full(n, PedType.ADULT), np.full(n, SocialState.WALKING), goal=s.goal
     )
     peds.vel[:] = s.vel
-    return World(s.map, s.robot_pose, peds, np.random.default_rng(SEED + 1), WorldConfig(dt=DT))
+    return World(s.map, s.robot_pose, peds, np.random.default_rng(SEED + 1), WorldConfig(dt=DT), behaviour)
 
 
 def world_health(world: World, robot_collisions: int) -> dict[str, Any]:
@@ -202,17 +204,17 @@ def world_health(world: World, robot_collisions: int) -> dict[str, Any]:
     }
 
 
-def bench_hybridnav(n: int, seconds: float) -> dict[str, Any]:
+def bench_hybridnav(n: int, seconds: float, behaviour: str = "aware") -> dict[str, Any]:
     """hybridnav rates for ``n`` pedestrians: step + scan, step alone, scan alone; peak RSS."""
     scenario = make_scenario(n)
     v, w = ROBOT_CMD
-    world = make_world(scenario)
+    world = make_world(scenario, behaviour)
     for _ in range(WARMUP_STEPS):  # numba: load or compile the kernels
         world.step(v, w)
         world.scan()
         world.cast()
 
-    world = make_world(scenario)
+    world = make_world(scenario, behaviour)
     collisions = 0
 
     def step_and_scan() -> None:
@@ -223,7 +225,7 @@ def bench_hybridnav(n: int, seconds: float) -> dict[str, Any]:
 
     with_lidar = time_loop(step_and_scan, seconds, chunks=CHUNKS)
     lidar_world = world
-    world = make_world(scenario)
+    world = make_world(scenario, behaviour)
     no_lidar = time_loop(lambda: world.step(v, w), seconds, chunks=CHUNKS)
     scans = time_loop(lambda: world.cast(), seconds, chunks=CHUNKS)
     peak = peak_rss_mb()  # before the O(N²) health check below
@@ -233,6 +235,26 @@ def bench_hybridnav(n: int, seconds: float) -> dict[str, Any]:
         "timings": {"lidar": with_lidar, "no_lidar": no_lidar, "scan": scans},
         "health_after_lidar_run": world_health(lidar_world, collisions),
     }
+
+
+def overlaps(n: int, behaviour: str, steps: int = OVERLAP_STEPS, world: World | None = None) -> dict[str, Any]:
+    """Pedestrian–pedestrian body overlaps over ``steps`` steps (untimed): overlapping pairs summed over steps.
+
+    Reported per 1,000 steps, with the deepest overlap [m]; the same crowd and robot as the speed runs,
+    or ``world``.
+    """
+    world = world or make_world(make_scenario(n), behaviour)
+    v, w = ROBOT_CMD
+    radius = world.peds.radius
+    pairs, deepest = 0, 0.0
+    for _ in range(steps):
+        world.step(v, w)
+        pos = world.peds.pos
+        d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1) - radius[:, None] - radius[None, :]
+        gaps = d[np.triu_indices(len(pos), 1)]
+        pairs += int(np.sum(gaps < 0.0))
+        deepest = max(deepest, float(-gaps.min()) if len(gaps) else 0.0)
+    return {"behaviour": behaviour, "steps": steps, "per_1000_steps": 1000.0 * pairs / steps, "deepest_m": deepest}
 
 
 # ---------------------------------------------------------------- pysocialforce
@@ -314,6 +336,51 @@ def table(results: list[dict[str, Any]], clock: str) -> str:
     return "\n".join(rows)
 
 
+def awareness_table(results: list[dict[str, Any]], clock: str) -> str:
+    """Aware crowd (default) against the attentive one (the model before awareness), and their overlaps."""
+    rows = [
+        "| pedestrians | aware steps/s (lidar) | attentive steps/s (lidar) | aware / attentive "
+        "| overlaps per 1,000 steps aware / attentive | deepest overlap [m] aware / attentive |",
+        "|" + "---|" * 6,
+    ]
+    for r in results:
+        aware = rates(r, clock)["lidar"]
+        attentive = rates({"hybridnav": r["attentive"]}, clock)["lidar"]
+        ov = {o["behaviour"]: o for o in r.get("overlaps", [])}
+        count = " / ".join(f"{ov[b]['per_1000_steps']:.1f}" for b in ("aware", "attentive")) if ov else "—"
+        deep = " / ".join(f"{ov[b]['deepest_m']:.3f}" for b in ("aware", "attentive")) if ov else "—"
+        rows.append(
+            f"| {r['pedestrians']} | {fmt(aware)} | {fmt(attentive)} | {aware / attentive:.2f} | {count} | {deep} |"
+        )
+    return "\n".join(rows)
+
+
+DENSE = (("crowd", "station", 80), ("crowd", "indoor", 40), ("random", "open", 60))
+
+
+def dense_overlaps() -> list[dict[str, Any]]:
+    """Overlaps in dense scenario crowds (groups, standing talkers, walls), per crowd behaviour preset."""
+    from hybridnav import scenarios
+
+    out = []
+    for name, the_map, n in DENSE:
+        for behaviour in ("aware", "attentive"):
+            sc = scenarios.make(name, seed=SEED, n_pedestrians=n, map=the_map, crowd_behaviour=behaviour)
+            row = overlaps(n, behaviour, world=sc.build_world())
+            out.append({"scenario": name, "map": the_map, "pedestrians": n, **row})
+    return out
+
+
+def dense_table(rows: list[dict[str, Any]]) -> str:
+    lines = ["| scenario | map | pedestrians | preset | overlaps per 1,000 steps | deepest [m] |", "|" + "---|" * 6]
+    for r in rows:
+        lines.append(
+            f"| {r['scenario']} | {r['map']} | {r['pedestrians']} | {r['behaviour']} | {r['per_1000_steps']:.1f} "
+            f"| {r['deepest_m']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
 def targets(results: list[dict[str, Any]], clock: str) -> list[str]:
     """The project's speed targets, for the sizes that were measured."""
     by_n = {r["pedestrians"]: r for r in results}
@@ -375,12 +442,19 @@ def main(argv: list[str] | None = None) -> int:
     for n in sizes:
         print(f"{n} pedestrians: hybridnav ...", file=sys.stderr, flush=True)
         result: dict[str, Any] = {"pedestrians": n, "hybridnav": run_isolated(bench_hybridnav, n, args.seconds)}
+        # The model before awareness, in the same run: the cost of awareness as a ratio.
+        result["attentive"] = run_isolated(bench_hybridnav, n, args.seconds, "attentive")
+        if n <= OVERLAP_MAX_N:
+            result["overlaps"] = [overlaps(n, b) for b in ("aware", "attentive")]
         if not args.skip_pysocialforce:
             print(f"{n} pedestrians: pysocialforce ...", file=sys.stderr, flush=True)
             result["pysocialforce"] = run_isolated(bench_pysocialforce, n, args.seconds)
         results.append(result)
 
     print(table(results, args.clock))
+    print("\n" + awareness_table(results, args.clock))
+    dense = dense_overlaps()
+    print("\n" + dense_table(dense))
     print(
         f"\nRates per {args.clock} second, one core (serial kernels), hybridnav: median of {CHUNKS} slices; "
         "each measurement in its own process; RSS = peak resident set (VmHWM)."
@@ -401,6 +475,7 @@ def main(argv: list[str] | None = None) -> int:
             },
             "scenario": {"seed": SEED, "dt_s": DT, "speed_m_s": SPEED, "robot_cmd": ROBOT_CMD, "radius_m": RADIUS},
             "results": results,
+            "dense_overlaps": dense,
             "clock": args.clock,
             "targets": targets(results, args.clock),
             "warnings": health_warnings(results),

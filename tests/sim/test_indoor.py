@@ -137,3 +137,34 @@ def test_guiding_vip_walks_around_a_wall_to_its_robot():
         e.task.update(e.world)
         e.world.step(0.0, 0.0, e.task.update(e.world))
     assert e.world.peds.pos[vip, 1] > 14.0  # through the door, on the robot's side
+
+
+def crowd_stays_out_of_walls(seed: int, steps: int) -> None:
+    """A crowd of 15 on the indoor floor of a scenario seed: no body ends a step inside a wall or pillar."""
+    sc = scenarios.make("crowd", seed=seed, n_pedestrians=15, map="indoor")
+    w = sc.build_world()
+    m, r = w.map, w.peds.radius
+    for _ in range(steps):
+        w.step(0.15, 0.3)
+        assert m.is_free(w.peds.pos, 0.0).all(), seed
+        if len(m.segments):
+            gap = point_segment_distances(w.peds.pos, m.segments).min(axis=1) - r
+            assert gap.min() >= -1e-9, (seed, gap.min())
+        if len(m.circles):
+            d = (
+                np.linalg.norm(w.peds.pos[:, None] - m.circles[None, :, :2], axis=-1)
+                - m.circles[None, :, 2]
+                - r[:, None]
+            )
+            assert d.min() >= -1e-9, (seed, d.min())
+
+
+def test_no_pedestrian_ends_a_step_inside_a_wall_on_generated_floors():
+    for seed in range(40):
+        crowd_stays_out_of_walls(seed, 100)
+
+
+@pytest.mark.slow
+def test_no_pedestrian_ends_a_step_inside_a_wall_on_10000_generated_floors():
+    for seed in range(10_000):
+        crowd_stays_out_of_walls(seed, 50)
