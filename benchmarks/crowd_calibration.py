@@ -12,7 +12,8 @@ tests of every planner pair per cell, and writes a figure.
 
     .venv/bin/python benchmarks/crowd_calibration.py --episodes 200 --out runs/calibration
 
-The MPC runs with true pedestrian states (``perception="truth"``); the
+The shipped agents (trained on the attentive crowd of the open room) run as
+they are. The MPC runs with true pedestrian states (``perception="truth"``); the
 cells with walls run the MPC and the reference planner behind OMPL's
 global path (``ompl+mpc``, ``ompl+reference``) besides ``ompl`` itself.
 """
@@ -42,8 +43,16 @@ CELLS = {
     "indoor": ("crowd", {"n_pedestrians": 15, "speed": 0.3, "map": "indoor"}),
     "station": ("crowd", {"n_pedestrians": 20, "speed": 0.3, "map": "station"}),
 }
-OPEN_PLANNERS = {"reference": {}, "mpc": {"perception": "truth"}, "ompl": {}}
-WALLED_PLANNERS = {"reference": {}, "ompl+reference": {}, "ompl+mpc": {"perception": "truth"}, "ompl": {}}
+AGENTS = {name: {} for name in ("sdrl-complete", "sdrl-safe", "sdrl-nosafe", "sdrl-raw")}
+OPEN_PLANNERS = {"reference": {}, "mpc": {"perception": "truth"}, "ompl": {}, **AGENTS}
+WALLED_PLANNERS = {
+    "reference": {},
+    "ompl+reference": {},
+    "ompl+mpc": {"perception": "truth"},
+    "ompl": {},
+    "sdrl-complete": {},
+    "ompl+sdrl-complete": {},
+}
 SEED0 = 10_000
 
 

@@ -54,10 +54,10 @@ class ScenarioParams:
         crowd_behaviour: how pedestrians react to the robot: ``"aware"`` (by type and social state; default),
             ``"attentive"`` (everyone gives way, the model before awareness) or ``"oblivious"``
             (see :mod:`hybridnav.sim.awareness`).
-        distracted_share: ``"aware"`` crowds only: the share in [0, 1] of walking people (alone, and whole
-            walking groups) who talk while they walk (on the phone, with each other) and so notice the robot
-            late and barely give way (``TALKING_AND_WALKING``); the other presets have none, as before
-            awareness existed.
+        distracted_share: ``"aware"`` crowds only: the share in [0, 1] of the people walking alone who talk
+            while they walk (on the phone) and so notice the robot late and barely give way
+            (``TALKING_AND_WALKING``); walking groups of an aware crowd always talk while they walk. The
+            other presets have neither, as before awareness existed.
         n_pedestrians: crowd size, 0..:data:`MAX_PEDESTRIANS`.
         speed: desired speed [m/s], > 0 (scenario default when ``None``).
         speed_spread: speeds are uniform in ``[speed * (1 - spread), speed]``, spread in [0, 1).
@@ -444,14 +444,11 @@ def _groups(
 
 
 def _distract(peds: Pedestrians, share: float, rng: np.random.Generator) -> None:
-    """Walking people (alone, or whole walking groups) talk while they walk, each with probability ``share``."""
+    """People walking alone talk while they walk (on the phone) with probability ``share``; walking groups always do."""
     person = ~np.isin(peds.kind, list(_MACHINE_TYPES))
     solo = np.flatnonzero(person & (peds.state == SocialState.WALKING))
     peds.state[solo[rng.random(len(solo)) < share]] = SocialState.TALKING_AND_WALKING
-    for g in range(peds.n_groups):
-        members = peds.group == g
-        if np.all(peds.state[members] == SocialState.GROUP_WALKING) and rng.random() < share:
-            peds.state[members] = SocialState.TALKING_AND_WALKING
+    peds.state[peds.state == SocialState.GROUP_WALKING] = SocialState.TALKING_AND_WALKING
 
 
 def _choose_vip(p: ScenarioParams, rng: np.random.Generator, peds: Pedestrians, start: np.ndarray) -> int:
