@@ -21,7 +21,7 @@ from hybridnav.sim.clearance import ClearanceGrid, grid_path
 from hybridnav.sim.geometry import point_clearance, segment_clear
 from hybridnav.sim.maps import Map
 
-__all__ = ["MARGIN", "RESOLUTION", "Router", "in_clear_view", "router"]
+__all__ = ["MARGIN", "RESOLUTION", "Router", "clear_views", "in_clear_view", "router"]
 
 RESOLUTION = 0.1  # [m] cell size of the routing grid
 MARGIN = 0.1  # [m] routes keep this much more than the body radius from walls
@@ -35,10 +35,22 @@ def in_clear_view(the_map: Map, a: np.ndarray, b: np.ndarray, radius: float) -> 
     standing by a wall may walk along it). In a convex room the line is
     never closer to a wall than its ends, so this always holds there.
     """
-    segs, circ = the_map.segments, the_map.circles
-    ends = min(point_clearance(a[0], a[1], segs, circ), point_clearance(b[0], b[1], segs, circ))
-    clearance = min(radius + MARGIN, ends) - 1e-9
-    return clearance > 0 and bool(segment_clear(a[0], a[1], b[0], b[1], clearance, segs, circ))
+    a = np.asarray(a, dtype=float).reshape(1, 2)
+    b = np.asarray(b, dtype=float).reshape(1, 2)
+    return bool(clear_views(a, b, np.array([float(radius)]), the_map.segments, the_map.circles)[0])
+
+
+@njit(cache=True)
+def clear_views(a, b, radius, segments, circles):
+    """:func:`in_clear_view` for the rows of ``a`` ``(K, 2)``, ``b`` ``(K, 2)`` and ``radius`` ``(K,)`` at once."""
+    out = np.empty(a.shape[0], dtype=np.bool_)
+    for k in range(a.shape[0]):
+        ends = min(
+            point_clearance(a[k, 0], a[k, 1], segments, circles), point_clearance(b[k, 0], b[k, 1], segments, circles)
+        )
+        clearance = min(radius[k] + MARGIN, ends) - 1e-9
+        out[k] = clearance > 0 and segment_clear(a[k, 0], a[k, 1], b[k, 0], b[k, 1], clearance, segments, circles)
+    return out
 
 
 class Router:

@@ -32,7 +32,7 @@ from hybridnav.sim.pedestrians import (
     social_force_step,
 )
 from hybridnav.sim.robot import Robot, RobotConfig
-from hybridnav.sim.routing import in_clear_view, router
+from hybridnav.sim.routing import clear_views, in_clear_view, router
 
 __all__ = ["Collision", "World", "WorldConfig", "robot_clearance"]
 
@@ -304,10 +304,14 @@ class World:
         """
         p = self.peds
         advanced = np.zeros(len(p), dtype=bool)
-        for i, route in enumerate(self._route):
-            if route is not None and (arrived[i] or in_clear_view(self.map, p.pos[i], route[0], self._radius[i])):
-                self._set_route(i, route)
-                advanced[i] = True
+        routed = np.array([i for i, route in enumerate(self._route) if route is not None], dtype=np.int64)
+        if not len(routed):
+            return advanced
+        nxt = np.array([self._route[i][0] for i in routed])
+        view = clear_views(p.pos[routed], nxt, self._radius[routed], self.map.segments, self.map.circles)
+        for i in routed[arrived[routed] | view]:
+            self._set_route(int(i), self._route[i])
+            advanced[i] = True
         return advanced
 
     def steer(self, i: int, target: np.ndarray) -> None:
