@@ -232,3 +232,20 @@ def test_import_hybridnav_without_gymnasium():
     code = "import sys; sys.modules['gymnasium'] = None; import hybridnav; print(hybridnav.__version__)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr
+
+
+def test_the_env_takes_the_crowd_behaviour_and_generated_indoor_floors():
+    kwargs = dict(scenario="crowd", task="navigation", max_time=5.0)
+    aware = CrowdEnv(**kwargs, scenario_params={"map": "indoor", "n_pedestrians": 10})
+    aware.reset(seed=3)
+    world = aware.episode.world
+    assert world.crowd_behaviour == "aware" and world.map.name.startswith("indoor 20x20 #")
+    assert len(world.map.segments) > 4
+    oblivious = CrowdEnv(
+        **kwargs, scenario_params={"map": "indoor", "n_pedestrians": 10, "crowd_behaviour": "oblivious"}
+    )
+    oblivious.reset(seed=3)
+    assert oblivious.episode.world.crowd_behaviour == "oblivious"
+    assert oblivious.episode.world.map.name == world.map.name  # the same floor for the same seed
+    with pytest.raises(ValueError, match=r"crowd_behaviour='calm' is invalid; allowed: one of \['aware'"):
+        CrowdEnv(**kwargs, scenario_params={"crowd_behaviour": "calm"})
