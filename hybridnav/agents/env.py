@@ -118,8 +118,10 @@ class CrowdEnv(gym.Env):
 
     The paper's dense reward (:class:`~hybridnav.agents.reward.Reward`,
     configured by ``reward_config``): goal, collision, too-close and
-    safety-zone terms and the task-conditioned progress term. Its terms are
-    in ``info["reward_terms"]`` and sum to the reward.
+    safety-zone terms and the task-conditioned progress term, plus a
+    penalty on command changes beyond the paper (``smooth``; off with
+    ``smooth_w = smooth_v = 0``). Its terms are in ``info["reward_terms"]``
+    and sum to the reward.
 
     ## Starting State
 

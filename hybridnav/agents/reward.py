@@ -1,6 +1,7 @@
-"""The paper's dense reward (eq. 1–3), term by term: :class:`Reward` and its :class:`RewardConfig`.
+"""The paper's dense reward (eq. 1–3), term by term, and a smoothness term: :class:`Reward`, :class:`RewardConfig`.
 
-Per step, after ``episode.step(...)``, ``R = r_goal + r_collision + r_too_close + r_safety + r_progress``:
+Per step, after ``episode.step(...)``,
+``R = r_goal + r_collision + r_too_close + r_safety + r_progress + r_smooth``:
 
 * ``goal``: +2 once, when the episode ends in success (the task decides:
   the end goal reached, with the VIP delivered or following).
@@ -21,6 +22,13 @@ Per step, after ``episode.step(...)``, ``R = r_goal + r_collision + r_too_close 
   robot got closer and the task condition holds, −0.03 when the distance is
   unchanged, −0.014 otherwise (paper; the authors' code gives −0.05·e ≈
   −0.136 for moving away: ``progress_away=-0.05 * math.e``).
+
+* ``smooth`` (beyond the paper): ``−smooth_w · |Δw| / w_max − smooth_v ·
+  |Δv| / v_max`` for the change of the applied command since the last step
+  (``w_max``, ``v_max`` the robot's limits). The paper's six actions stay;
+  an agent that flips between left and right (Δw = 1 rad/s every step) pays
+  ``0.05 × 1 / 2.84 ≈ 0.018`` per flip, the size of the progress reward.
+  ``smooth_w = smooth_v = 0`` is the paper's reward.
 
 Task conditions of the positive progress reward (paper Sec. III-D):
 guiding — ρ_vip ≥ 3 m while approaching the VIP (flag 1), ρ_vip ≤ 4 m while
@@ -47,7 +55,7 @@ from hybridnav.sim.pedestrians import PedType
 
 __all__ = ["TERMS", "Reward", "RewardConfig"]
 
-TERMS = ("goal", "collision", "too_close", "safety", "progress")
+TERMS = ("goal", "collision", "too_close", "safety", "progress", "smooth")
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
 
 _IS_PERSON = np.array([k in (PedType.ADULT, PedType.CHILD, PedType.ELDER) for k in PedType], dtype=bool)
@@ -81,6 +89,8 @@ class RewardConfig:
         guide_approach_min: guiding flag 1: positive progress only while ρ_vip ≥ this [m] (paper: 3).
         guide_lead_max: guiding flag 2: positive progress only while ρ_vip ≤ this [m] (paper: 4).
         follow_min: following flags 3–5: positive progress only while ρ_vip ≥ this [m] (paper: 4).
+        smooth_w: weight of the turn-rate change, per ``w_max`` of change [-] (paper: 0).
+        smooth_v: weight of the speed change, per ``v_max`` of change [-] (paper: 0).
     """
 
     goal: float = 2.0
@@ -99,6 +109,8 @@ class RewardConfig:
     guide_approach_min: float = 3.0
     guide_lead_max: float = 4.0
     follow_min: float = 4.0
+    smooth_w: float = 0.05
+    smooth_v: float = 0.05
 
     def __post_init__(self) -> None:
         rules = {
@@ -117,6 +129,8 @@ class RewardConfig:
             "guide_approach_min": (lambda x: x > 0, "> 0 m"),
             "guide_lead_max": (lambda x: x > 0, "> 0 m"),
             "follow_min": (lambda x: x > 0, "> 0 m"),
+            "smooth_w": (lambda x: x >= 0, ">= 0"),
+            "smooth_v": (lambda x: x >= 0, ">= 0"),
         }
         for f in fields(self):
             value = getattr(self, f.name)
@@ -142,11 +156,13 @@ class Reward:
         self.config = config if config is not None else RewardConfig()
         self.initial_distance: float | None = None  # [m] robot → subgoal at reset
         self._prev: tuple[float, float] | None = None  # robot position at the previous call
+        self._prev_command = (0.0, 0.0)  # (v, w) applied before the last step
 
     def reset(self, episode: Episode) -> None:
         """Start an episode: remember the robot's position and its distance to the current subgoal."""
         r = episode.world.robot
         self._prev = (r.x, r.y)
+        self._prev_command = (r.v, r.w)
         self.initial_distance = math.hypot(r.x - episode.subgoal[0], r.y - episode.subgoal[1])
 
     def __call__(self, episode: Episode) -> tuple[float, dict[str, float]]:
@@ -161,9 +177,17 @@ class Reward:
             "too_close": c.too_close if len(scan) and scan.min() < c.too_close_factor * robot.config.radius else 0.0,
             "safety": self._safety(episode),
             "progress": self._progress(episode),
+            "smooth": self._smooth(robot),
         }
         self._prev = (robot.x, robot.y)
+        self._prev_command = (robot.v, robot.w)
         return sum(terms.values()), terms
+
+    def _smooth(self, robot) -> float:
+        """``-smooth_w |Δw| / w_max - smooth_v |Δv| / v_max`` for the applied command's change over the step."""
+        c, limits = self.config, robot.config
+        dv, dw = robot.v - self._prev_command[0], robot.w - self._prev_command[1]
+        return -(c.smooth_w * abs(dw) / limits.w_max + c.smooth_v * abs(dv) / limits.v_max)
 
     def _safety(self, episode: Episode) -> float:
         """``-Σ (w + w_m d_safe) e^(1 - d/d_safe) + w_v |v|`` over the agents whose centre is within ``d_safe``."""

@@ -14,6 +14,7 @@ from hybridnav.sim.pedestrians import PedType, SocialState
 
 STEP = 0.22 * 0.1  # [m] one forward step at full speed
 FIRST = 0.018 * math.exp(1 - 1 / 1800)  # positive progress at step 1 of 1800
+PAPER = RewardConfig(smooth_w=0.0, smooth_v=0.0)  # the paper's terms alone (the smoothness term: its own tests)
 
 
 def navigation(start=(5.0, 5.0, 0.0), goal=(15.0, 5.0), n: int = 0, task: str = "navigation") -> Episode:
@@ -21,7 +22,7 @@ def navigation(start=(5.0, 5.0, 0.0), goal=(15.0, 5.0), n: int = 0, task: str = 
 
 
 def started(episode: Episode, config: RewardConfig | None = None) -> Reward:
-    reward = Reward(config)
+    reward = Reward(config if config is not None else PAPER)
     reward.reset(episode)
     return reward
 
@@ -311,3 +312,35 @@ def test_config_is_validated_naming_the_field(field, value):
 def test_config_is_frozen():
     with pytest.raises(AttributeError):
         RewardConfig().goal = 3.0  # type: ignore[misc]
+
+
+# ------------------------------------------------------------------ smoothness (beyond the paper)
+def smooth_terms(commands: list[tuple[float, float]], config: RewardConfig | None = None) -> list[float]:
+    """The smoothness term after each of the scripted commands, from a standing start."""
+    episode = navigation()
+    reward = Reward(config)
+    reward.reset(episode)
+    out = []
+    for v, w in commands:
+        episode.step(v, w)
+        out.append(reward(episode)[1]["smooth"])
+    return out
+
+
+def test_smoothness_penalises_command_changes_and_nothing_else():
+    limits = navigation().world.robot.config
+    # Zig-zag between the paper's "left" and "right" (0.15 m/s, ±0.5 rad/s): every flip costs 0.05 × 1 / w_max.
+    zigzag = smooth_terms([(0.15, 0.5), (0.15, -0.5)] * 5)
+    assert zigzag[0] == pytest.approx(-(0.05 * 0.5 / limits.w_max + 0.05 * 0.15 / limits.v_max))
+    assert all(x == pytest.approx(-0.05 * 1.0 / limits.w_max) for x in zigzag[1:])
+    # Holding a command costs nothing after the first step; the paper's reward has no such term.
+    steady = smooth_terms([(0.15, 0.5)] * 10)
+    assert steady[0] < 0 and all(x == 0.0 for x in steady[1:])
+    assert smooth_terms([(0.15, 0.5), (0.15, -0.5)] * 3, PAPER) == [0.0] * 6
+    # A zig-zag episode pays more in total than a steady one.
+    assert sum(zigzag) < sum(steady) - 0.1
+
+
+def test_smoothness_weights_are_validated():
+    with pytest.raises(ValueError, match=r"RewardConfig.smooth_w must be >= 0"):
+        RewardConfig(smooth_w=-0.1)
