@@ -57,6 +57,7 @@ import numpy as np
 
 from baselines.tracking import Tracker, TrackerConfig, TrackSet
 from hybridnav.planners import Command, EpisodeInfo, Observation
+from hybridnav.settings import checked_init
 from hybridnav.sim.robot import RobotConfig, unicycle_step, wrap_angle
 
 __all__ = ["PERCEPTIONS", "MPCConfig", "MPCPlanner", "casadi_step"]
@@ -85,6 +86,7 @@ def casadi_step(dt: float | None = None) -> ca.Function:
     return ca.Function("unicycle_step", [x, u, h], [nxt], ["x", "u", "dt"], ["x_next"])
 
 
+@checked_init
 @dataclass(frozen=True)
 class MPCConfig:
     """Settings of :class:`MPCPlanner`; validated at construction (errors name the field).

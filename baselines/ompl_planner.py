@@ -47,6 +47,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from hybridnav.planners import Command, EpisodeInfo, Observation, Planner
+from hybridnav.settings import check_names
 from hybridnav.sim.clearance import ClearanceGrid, label_components, segment_in_mask
 from hybridnav.sim.maps import Map
 from hybridnav.sim.robot import RobotConfig, wrap_angle
@@ -248,9 +249,7 @@ def _build_settings(owner: str, cls: type, settings: Any, overrides: dict[str, A
         raise ValueError(f"{owner} setting settings={settings!r} is invalid; allowed: a {cls.__name__} or None")
     own = {f.name for f in dataclasses.fields(cls)}
     path_names = {f.name for f in dataclasses.fields(PathSettings)}
-    unknown = sorted(set(overrides) - own - path_names)
-    if unknown:
-        raise ValueError(f"{owner} setting {unknown[0]!r} is unknown; allowed: {sorted((own | path_names) - {'path'})}")
+    check_names(owner, sorted(overrides), own | path_names)
     mine = {k: v for k, v in overrides.items() if k in own}
     path = mine.pop("path", settings.path)
     if not isinstance(path, PathSettings):

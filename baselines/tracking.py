@@ -30,6 +30,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
 from hybridnav.planners import Humans
+from hybridnav.settings import checked_init
 
 __all__ = ["GATES", "Detections", "Prediction", "Track", "TrackSet", "Tracker", "TrackerConfig", "detect"]
 
@@ -39,6 +40,7 @@ GATES = ("mahalanobis", "euclidean")
 _NO_MATCH = 1e9  # cost of a gated-out pair in the assignment problem
 
 
+@checked_init
 @dataclass(frozen=True)
 class TrackerConfig:
     """Detection model and tracker settings; validated at construction.

@@ -6,7 +6,8 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
     description = "..."             # optional, free text
     base_seed = 2021                # integer >= 0; every episode's seed derives from it
     timeout = 180.0                 # [s] an episode's time limit (simulated time), in TIMEOUT_RANGE
-    planners = ["mpc", "ompl"]      # planner names (see hybridnav.planners.make_planner)
+    planners = ["mpc", "ompl"]      # planner names (see hybridnav.planners.make_planner), or tables with settings:
+    # planners = [{ name = "mpc", label = "mpc-h12", horizon = 12 }, "ompl"]
     metrics = "all"                 # or a list of eval.metrics.METRICS names
 
     [[cells]]                       # one cell: a scenario, a task and a number of episodes
@@ -15,10 +16,18 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
     task = "navigation"             # hybridnav.tasks.TASKS
     episodes = 500                  # integer in 1..MAX_EPISODES
     fixed = false                   # the map's fixed start and goal (qualitative figures)
-    planners = ["ompl+mpc"]         # optional: this cell's planners instead of the protocol's
+    planners = ["ompl+mpc"]         # optional: this cell's planners instead of the protocol's (names, labels, tables)
     description = "..."             # optional
     [cells.params]                  # passed to hybridnav.scenarios.make (map, n_pedestrians, speed, ...)
     n_pedestrians = 20
+
+A planner with settings is a table: ``name`` (what
+:func:`~hybridnav.planners.make_planner` gets), ``label`` (what it is called
+in rows, keys, tables and figures; required with settings, and not the name
+of a planner) and its settings, checked against the planner's own before
+anything runs (:func:`eval.runner.usable_planners`: a misspelled setting is
+an error listing the valid ones). A label defined once may be used by name
+elsewhere in the file. Settings are part of :attr:`Protocol.hash`.
 
 :func:`load` reads and validates a file (or a built-in protocol by name) and
 raises ``ValueError`` naming the file, the key and the allowed values for
@@ -49,7 +58,7 @@ import numpy as np
 
 from eval.metrics import METRICS
 from hybridnav import scenarios
-from hybridnav.planners import available_planners
+from hybridnav.planners import Planner, available_planners, make_planner
 from hybridnav.sim.rosmap import map_digest
 from hybridnav.tasks import TASKS
 
@@ -60,12 +69,15 @@ __all__ = [
     "Cell",
     "EpisodeSpec",
     "Episodes",
+    "PlannerDef",
     "Protocol",
+    "add_planners",
     "builtin_path",
     "episode_seed",
     "expand",
     "load",
     "parse",
+    "planner_defs",
     "select",
     "validate_planner_name",
 ]
@@ -82,7 +94,7 @@ _TOP_KEYS = {
     "description": "free text (optional)",
     "base_seed": "an integer >= 0",
     "timeout": f"an episode's time limit in seconds, {TIMEOUT_RANGE[0]:g}..{TIMEOUT_RANGE[1]:g}",
-    "planners": "a non-empty list of planner names",
+    "planners": "a non-empty list of planner names or { name = ..., label = ..., <settings> } tables",
     "metrics": '"all" or a list of metric names',
     "cells": "an array of [[cells]] tables",
 }
@@ -93,7 +105,7 @@ _CELL_KEYS = {
     "episodes": f"an integer in 1..{MAX_EPISODES}",
     "fixed": "true or false",
     "params": "a table of scenario parameters",
-    "planners": "a non-empty list of planner names (optional)",
+    "planners": "a non-empty list of planner names, labels or tables (optional)",
     "description": "free text (optional)",
 }
 _REQUIRED_TOP = ("name", "base_seed", "timeout", "planners", "cells")
@@ -106,6 +118,33 @@ _PARAM_KEYS = tuple(
     if f.name not in ("task", "fixed", "world", "task_config")
 )
 _LABEL = re.compile(r"^[A-Za-z0-9_.-]+$")
+_PLANNER_LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
+_PLANNER_TABLE = "{ name = <planner name>, label = <its label>, <setting> = <value>, ... }"
+
+
+@dataclass(frozen=True)
+class PlannerDef:
+    """A planner of a protocol: what :func:`~hybridnav.planners.make_planner` makes, and the label it goes by.
+
+    Attributes:
+        label: what the planner is called in episode keys, rows, tables and figures.
+        name: the planner's name as :func:`~hybridnav.planners.make_planner` takes it.
+        settings: keyword arguments of its constructor (``{}``: its defaults).
+    """
+
+    label: str
+    name: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+    def make(self) -> Planner:
+        """A new planner of this definition."""
+        return make_planner(self.name, **_tuples(self.settings))
+
+    def to_data(self) -> str | dict[str, Any]:
+        """A plain name when there is nothing else to say, else the protocol table ``{name, label, settings...}``."""
+        if self.label == self.name and not self.settings:
+            return self.name
+        return {"name": self.name, "label": self.label, **copy.deepcopy(dict(self.settings))}
 
 
 @dataclass(frozen=True)
@@ -180,6 +219,8 @@ class Protocol:
         cells: the matrix's cells, in file order.
         path: the file it was read from, or the built-in name.
         description: free text.
+        configured: the planners that go by a label or have settings (each label once); every other
+            planner label is a plain planner name.
     """
 
     name: str
@@ -190,6 +231,11 @@ class Protocol:
     cells: tuple[Cell, ...]
     path: str = ""
     description: str = ""
+    configured: tuple[PlannerDef, ...] = ()
+
+    def definition(self, label: str) -> PlannerDef:
+        """What the planner ``label`` is: its configured definition, else the plain planner of that name."""
+        return next((d for d in self.configured if d.label == label), PlannerDef(label, label))
 
     def cell_planners(self, cell: Cell) -> tuple[str, ...]:
         """The planners of ``cell``: its own list, else the protocol's."""
@@ -202,15 +248,19 @@ class Protocol:
 
     def to_dict(self) -> dict[str, Any]:
         """The protocol as plain data (JSON-serialisable), as stored in the results store's metadata."""
+        cells = [c.to_dict() for c in self.cells]
+        for cell in cells:
+            if "planners" in cell:
+                cell["planners"] = [self.definition(p).to_data() for p in cell["planners"]]
         return {
             "name": self.name,
             "path": self.path,
             "description": self.description,
             "base_seed": self.base_seed,
             "timeout": self.timeout,
-            "planners": list(self.planners),
+            "planners": [self.definition(p).to_data() for p in self.planners],
             "metrics": list(self.metrics),
-            "cells": [c.to_dict() for c in self.cells],
+            "cells": cells,
         }
 
     @property
@@ -221,7 +271,9 @@ class Protocol:
         label, scenario, task, ``fixed``, params and, for a ROS map, the
         contents of its yaml and image files (``Cell.map_sha256``, read when
         the protocol was loaded): not the episode counts or planner lists, so that a run may grow
-        in the same store (more episodes, more planners) and stay comparable.
+        in the same store (more episodes, more planners) and stay comparable. The definitions of
+        :attr:`configured` planners (labels and settings) are part of it, when there are any: a stored
+        episode of ``mpc-h12`` is never resumed with other settings.
         """
         cells = []
         for c in self.cells:
@@ -237,6 +289,8 @@ class Protocol:
             "metrics": list(self.metrics),
             "cells": cells,
         }
+        if self.configured:  # only then: the hash of a protocol of plain planner names stays what it was
+            situations["planners"] = {d.label: {"name": d.name, "settings": dict(d.settings)} for d in self.configured}
         text = json.dumps(situations, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -247,13 +301,14 @@ class EpisodeSpec:
 
     Attributes:
         key: ``"<planner>|<cell>|<episode>"``, unique in a protocol.
-        planner: planner name.
+        planner: the planner's label (its name, unless the protocol configured it).
         cell: the cell's label.
         scenario, task, fixed, params: what :func:`hybridnav.scenarios.make` gets.
         episode: index within the cell, from 0.
         seed: the scenario's seed (:func:`episode_seed`).
         timeout: the episode's time limit [s].
         metrics: metric columns to store.
+        definition: what the planner is (:class:`PlannerDef`; its label is ``planner``).
     """
 
     key: str
@@ -267,6 +322,7 @@ class EpisodeSpec:
     seed: int
     timeout: float
     metrics: tuple[str, ...]
+    definition: PlannerDef
 
     @property
     def map(self) -> str:
@@ -340,17 +396,7 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
             raise bad(key, value, "a string")
         return value
 
-    def planner_list(key: str, value: Any) -> tuple[str, ...]:
-        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-            raise bad(key, value, "a non-empty list of planner names")
-        if len(set(value)) != len(value):
-            raise bad(key, value, "each planner once")
-        for i, name in enumerate(value):
-            try:
-                validate_planner_name(name)
-            except ValueError as err:
-                raise bad(f"{key}[{i}]", name, str(err).partition("allowed: ")[2] or str(err)) from None
-        return tuple(value)
+    known: dict[str, PlannerDef] = {}  # every planner label of the file so far → its definition
 
     if not isinstance(data, Mapping):
         raise ValueError(f"{where}: a protocol must be a table of keys; allowed keys: {sorted(_TOP_KEYS)}")
@@ -369,7 +415,7 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
         raise bad(
             "timeout", timeout, f"a time limit in seconds, {TIMEOUT_RANGE[0]:g} <= timeout <= {TIMEOUT_RANGE[1]:g}"
         )
-    planners = planner_list("planners", data["planners"])
+    planners = planner_defs(data["planners"], "planners", known, where)
     metrics_value = data.get("metrics", "all")
     if metrics_value == "all":
         metrics = tuple(METRICS)
@@ -410,7 +456,7 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
         if not isinstance(params, Mapping):
             raise bad(at + "params", params, f"a table with keys from {list(_PARAM_KEYS)}")
         check_keys(params, _PARAM_KEYS, at + "params.")
-        cell_planners = planner_list(at + "planners", raw["planners"]) if "planners" in raw else None
+        cell_planners = planner_defs(raw["planners"], at + "planners", known, where) if "planners" in raw else None
         description = text(at + "description", raw.get("description", ""))
         params = copy.deepcopy(dict(params))
         map_path = params.get("map")
@@ -424,7 +470,80 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
             raise ValueError(f"{where}: key {at + 'params'!r}: {err}") from None
         cells.append(cell)
     description = text("description", data.get("description", ""))
-    return Protocol(name, base_seed, float(timeout), planners, metrics, tuple(cells), source, description)
+    configured = tuple(d for d in known.values() if d.to_data() != d.label)
+    return Protocol(name, base_seed, float(timeout), planners, metrics, tuple(cells), source, description, configured)
+
+
+def planner_defs(value: Any, key: str, known: dict[str, PlannerDef], where: str = "<protocol>") -> tuple[str, ...]:
+    """Validate a protocol's list of planners (names, labels defined before, tables); returns their labels.
+
+    A table ``{ name = ..., label = ..., <settings> }`` (:class:`PlannerDef`) is added to ``known``
+    (label → definition), which also resolves plain labels; a label defined twice must be the same
+    planner. ``key`` and ``where`` (the file) name the place in error messages.
+    """
+
+    def bad(at: str, got: Any, allowed: Any) -> ValueError:
+        return ValueError(f"{where}: key {at!r} = {got!r} is invalid; allowed: {allowed}")
+
+    if not isinstance(value, list) or not value or not all(isinstance(v, (str, Mapping)) for v in value):
+        raise bad(key, value, f"a non-empty list of planner names or tables {_PLANNER_TABLE}")
+    labels = []
+    for i, entry in enumerate(value):
+        at = f"{key}[{i}]"
+        if isinstance(entry, str):
+            if entry not in known:
+                try:
+                    validate_planner_name(entry)
+                except ValueError as err:
+                    raise ValueError(f"{where}: key {at!r}: {err}") from None
+            labels.append(entry)
+            continue
+        settings = dict(entry)
+        name, label = settings.pop("name", None), settings.pop("label", None)
+        if not isinstance(name, str):
+            raise bad(f"{at}.name", name, "a planner name (every planner table needs one)")
+        try:
+            validate_planner_name(name)
+        except ValueError as err:
+            raise bad(f"{at}.name", name, str(err).partition("allowed: ")[2] or str(err)) from None
+        if label is None and settings:
+            raise bad(f"{at}.label", label, f"a label for planner {name!r} with settings {sorted(settings)}")
+        label = name if label is None else label
+        if not isinstance(label, str) or not _PLANNER_LABEL.match(label):
+            raise bad(f"{at}.label", label, "letters, digits, '_', '.', '+', '-' (it is part of the episode keys)")
+        if (label != name or settings) and _is_planner_name(label):
+            raise bad(f"{at}.label", label, f"a label that is not the name of a planner (e.g. '{name}-1')")
+        definition = PlannerDef(label, name, settings)
+        if known.get(label, definition) != definition:
+            raise bad(at, entry, f"one definition of label {label!r}: it is already {known[label].to_data()!r}")
+        known[label] = definition
+        labels.append(label)
+    if len(set(labels)) != len(labels):
+        raise bad(key, value, "each planner once")
+    return tuple(labels)
+
+
+SELECTED = "the selected planners"
+"""How errors of :func:`add_planners` name the place (``--planners``, ``run_protocol(planners=...)``)."""
+
+
+def add_planners(protocol: Protocol, entries: Sequence[str | Mapping[str, Any]]) -> tuple[Protocol, tuple[str, ...]]:
+    """``protocol`` with the planner tables among ``entries`` defined (a ``--planners`` list), and the labels.
+
+    ``entries`` are validated as a protocol's ``planners`` list (names, the protocol's labels, tables).
+    """
+    known = {d.label: d for d in protocol.configured}
+    labels = planner_defs(list(entries), "planners", known, where=SELECTED)
+    configured = tuple(d for d in known.values() if d.to_data() != d.label)
+    return dataclasses.replace(protocol, configured=configured), labels
+
+
+def _is_planner_name(text: str) -> bool:
+    try:
+        validate_planner_name(text)
+    except ValueError:
+        return False
+    return True
 
 
 def validate_planner_name(name: str) -> None:
@@ -498,6 +617,7 @@ class Episodes:
                         seed=seed,
                         timeout=p.timeout,
                         metrics=p.metrics,
+                        definition=p.definition(planner),
                     )
 
     @property

@@ -20,6 +20,13 @@ hands the remaining :class:`~eval.protocol.EpisodeSpec` to a backend:
   flight than the cluster has CPUs, so the wall-clock limit measures running
   time; an overdue task is cancelled with ``ray.cancel(force=True)``.
 
+A planner registered with :func:`hybridnav.planners.register_planner` in the
+calling process is handed to the workers (pickled: a class or function at the
+top level of a module or of the script; a lambda, a nested function or one
+defined in an interactive session is refused before anything runs, saying
+what to do). The workers inherit the parent's ``sys.path``, so a
+``"module:Class"`` planner importable in the parent is importable in them.
+
 Both backends run the same function, :func:`run_spec`, in their workers: it
 builds the scenario from the spec's seed, runs
 :func:`hybridnav.run_episode`, computes :func:`eval.metrics.episode_metrics`
@@ -41,6 +48,7 @@ import functools
 import math
 import multiprocessing as mp
 import os
+import pickle
 import signal
 import sys
 import threading
@@ -57,6 +65,7 @@ from tqdm import tqdm
 from eval import protocol as protocols
 from eval.protocol import EpisodeSpec, Protocol
 from eval.store import Store, encode_trajectory
+from hybridnav.settings import SettingError
 
 __all__ = [
     "BACKENDS",
@@ -77,6 +86,11 @@ _POLL = 0.5  # [s] longest wait between checks of the wall-clock limits
 _PARENT_POLL = 1.0  # [s] how often a local worker checks that the benchmark process is alive
 _PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h): the signal a process gets when its parent dies
 _ORPHAN_EXIT = 70  # exit code of a worker whose benchmark process died
+_UNPICKLABLE_HINT = (
+    "A planner registered with register_planner could not be loaded in a worker process: define its class or "
+    "factory at the top level of a module or of the script (not under `if __name__ == '__main__':`), or name it "
+    "'module:ClassName'."
+)
 HARNESS_ERROR = "harness error:"
 """How the reason of an ``error`` row begins when the benchmark (not the planner) could not run the episode."""
 
@@ -142,9 +156,10 @@ def run_protocol(
         backend: ``"local"`` (process pool) or ``"ray"``.
         address: Ray cluster address (``"auto"``, ``"ray://host:10001"``); ``None``: a local Ray instance.
         episodes: at most this many episodes per cell (the first ones of the protocol).
-        planners: run only these planners (names a cell does not list join the cells that use the protocol's
-            planner list). ``None``: every planner of the protocol that can be made here; the ones whose
-            weights or dependencies are missing are skipped with a note.
+        planners: run only these planners: names, labels of the protocol, or tables with settings as in a
+            protocol file (``{"name": "mpc", "label": "mpc-h12", "horizon": 12}``). Planners a cell does not
+            list join the cells that use the protocol's planner list. ``None``: every planner of the protocol
+            that can be made here; the ones whose weights or dependencies are missing are skipped with a note.
         progress: show a progress bar (done/total, rate, ETA) on stderr.
         episode_wall_limit: wall-clock seconds after which an episode is stopped and recorded as ``error``;
             default :data:`WALL_LIMIT_FACTOR` × the protocol's timeout.
@@ -167,7 +182,11 @@ def run_protocol(
     limit = WALL_LIMIT_FACTOR * proto.timeout if episode_wall_limit is None else float(episode_wall_limit)
     if not (math.isfinite(limit) and limit > 0):
         raise ValueError(f"episode_wall_limit={episode_wall_limit!r} is invalid; allowed: seconds > 0")
+    if planners is not None:
+        proto, planners = protocols.add_planners(proto, planners)
     chosen, skipped = usable_planners(proto, planners)
+    factories = _registered(proto, chosen)
+    payload = _pickled(factories) if backend == "local" else b""
     for name, why in skipped.items():
         log(f"note: skipping planner {name!r}: {why}")
     specs = protocols.select(proto, episodes=episodes, planners=chosen)  # generated as they are handed out
@@ -197,9 +216,9 @@ def run_protocol(
             }
         )
         if backend == "local":
-            run = _run_local(todo, to_run, workers, limit)
+            run = _run_local(todo, to_run, workers, limit, payload)
         else:
-            run = _run_ray(todo, to_run, workers, limit, address)
+            run = _run_ray(todo, to_run, workers, limit, address, factories)
         ran = errors = 0
         bar = tqdm(total=total, initial=done_before, disable=not progress, unit="ep", desc=proto.name, smoothing=0.05)
         with contextlib.closing(run), bar:  # closing: the workers stop at once on an error or Ctrl-C
@@ -219,23 +238,29 @@ def run_protocol(
 def usable_planners(proto: Protocol, planners: Sequence[str] | None) -> tuple[list[str], dict[str, str]]:
     """The planners to run and the ones skipped, with why: each is made once here to find out.
 
-    ``planners=None`` means every planner of the protocol, skipping with a
-    note those that cannot be made (missing dependencies or weights, a
-    corrupt weights file, a constructor that raises, a name that is not a
-    planner); an explicit list raises ``ValueError`` for such a planner instead.
+    ``planners`` are labels (:meth:`~eval.protocol.Protocol.definition`: a
+    configured planner's label, or a planner name). ``planners=None`` means
+    every planner of the protocol, skipping with a note those that cannot be
+    made (missing dependencies or weights, a corrupt weights file, a
+    constructor that raises, a name that is not a planner); an explicit list
+    raises ``ValueError`` for such a planner instead. A setting the planner
+    does not have (:class:`~hybridnav.settings.SettingError`) is an error
+    either way, naming the planner and the valid settings.
     """
-    from hybridnav.planners import make_planner
-
     explicit = planners is not None
     names = list(dict.fromkeys(planners)) if explicit else list(proto.all_planners)
     if explicit and not names:
         raise ValueError("planners=[] selects nothing; allowed: a non-empty list of planner names, or None")
+    configured = {d.label for d in proto.configured}
     for name in names:
-        protocols.validate_planner_name(name)
+        if name not in configured:
+            protocols.validate_planner_name(name)
     chosen, skipped = [], {}
     for name in names:
         try:
-            make_planner(name)
+            proto.definition(name).make()
+        except SettingError as err:
+            raise ValueError(f"planner {name!r} of protocol {proto.name!r}: {err}") from None
         except Exception as err:  # whatever a planner's constructor raises: that planner cannot run here
             why = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
             if explicit:
@@ -246,15 +271,57 @@ def usable_planners(proto: Protocol, planners: Sequence[str] | None) -> tuple[li
     return chosen, skipped
 
 
-@functools.cache
-def _planner(name: str) -> Any:
-    """The worker process's planner ``name``, made once and reset for every episode."""
-    from hybridnav.planners import make_planner
+def _registered(proto: Protocol, labels: Sequence[str]) -> dict[str, Callable[..., Any]]:
+    """The :func:`~hybridnav.planners.register_planner` factories the planners ``labels`` are made from."""
+    from hybridnav.planners import registered_factories
 
-    planner = make_planner(name)
-    if "torch" in sys.modules:  # a learned planner: one thread each, the workers already use every core
-        sys.modules["torch"].set_num_threads(1)
-    return planner
+    return {k: f for label in labels for k, f in registered_factories(proto.definition(label).name).items()}
+
+
+def _pickled(factories: dict[str, Callable[..., Any]]) -> bytes:
+    """``factories`` pickled for the local workers; ``ValueError`` (saying what to do) for one that cannot go.
+
+    A spawned worker imports a pickled class or function by module and name: one defined in the main
+    script is found (the worker imports the script as ``__mp_main__``), one of an interactive session
+    (``python -c``, stdin, a notebook: no file) or nested in a function is not.
+    """
+    main_file = getattr(sys.modules.get("__main__"), "__file__", None)
+    for name, factory in factories.items():
+        problem = None
+        if getattr(factory, "__module__", None) == "__main__" and not main_file:
+            problem = "it is defined in an interactive session (no script file), which worker processes cannot import"
+        else:
+            try:
+                pickle.dumps(factory)
+            except Exception as err:  # pickle raises PicklingError, AttributeError or TypeError for these
+                problem = f"it cannot be sent to worker processes ({type(err).__name__}: {err})"
+        if problem:
+            raise ValueError(
+                f"planner {name!r} (registered with register_planner as {factory!r}): {problem}; define its class "
+                f"or factory at the top level of a module or script file (not a lambda or a nested function) and "
+                f"register it there, or name it 'module:ClassName' instead"
+            )
+    return pickle.dumps(factories)
+
+
+_PLANNERS: dict[str, Any] = {}  # a worker process's planners by label, made once
+
+
+def _planner(definition: protocols.PlannerDef) -> Any:
+    """The worker process's planner of ``definition``, made once and reset for every episode."""
+    if definition.label not in _PLANNERS:
+        _PLANNERS[definition.label] = definition.make()
+        if "torch" in sys.modules:  # a learned planner: one thread each, the workers already use every core
+            sys.modules["torch"].set_num_threads(1)
+    return _PLANNERS[definition.label]
+
+
+def _register(factories: dict[str, Callable[..., Any]]) -> None:
+    """Register in this (worker) process the factories the benchmark process registered."""
+    from hybridnav.planners import register_planner
+
+    for name, factory in factories.items():
+        register_planner(name, factory, overwrite=True)
 
 
 @functools.cache
@@ -291,7 +358,7 @@ def run_spec(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes | None]:
         reason = f"{HARNESS_ERROR} the scenario of episode {spec.key!r} (seed {spec.seed}) cannot be made: {err}"
         return _error_row(spec, reason, time.perf_counter() - tried), None
     # The parent made this planner once already: failing here is the worker's environment, not a result.
-    planner = _planner(spec.planner)
+    planner = _planner(spec.definition)
     t0 = time.perf_counter()
     result = run_episode(scenario, planner, spec.timeout)
     wall = time.perf_counter() - t0
@@ -384,14 +451,21 @@ def _exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="hybridnav-parent-watchdog").start()
 
 
-def _worker_main(conn: Connection, parent: int) -> None:
+def _worker_main(conn: Connection, parent: int, factories: bytes) -> None:
     """A local worker: receive a spec, send back ``("ok", row, blob)`` or ``("fail", traceback)``; ``None`` ends.
 
     ``parent`` is the benchmark process's id: the worker ends when that process dies (:func:`_exit_with_parent`).
+    ``factories`` are the pickled planner factories the parent registered (:func:`_pickled`); a worker that
+    cannot load them sends ``("fail", why)`` instead of ``("ready",)``.
     """
     _exit_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
     _init_worker()
+    try:
+        _register(pickle.loads(factories) if factories else {})
+    except Exception:
+        conn.send(("fail", f"{traceback.format_exc()}\n{_UNPICKLABLE_HINT}"))
+        return
     conn.send(("ready",))
     while True:
         try:
@@ -412,10 +486,10 @@ def _worker_main(conn: Connection, parent: int) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx: Any):
+    def __init__(self, ctx: Any, factories: bytes):
         self.conn, child = ctx.Pipe()
         self.process = ctx.Process(
-            target=_worker_main, args=(child, os.getpid()), daemon=True, name="hybridnav-benchmark"
+            target=_worker_main, args=(child, os.getpid(), factories), daemon=True, name="hybridnav-benchmark"
         )
         self.process.start()
         child.close()
@@ -440,13 +514,18 @@ class _Worker:
         self.conn.close()
 
 
-def _run_local(specs: Iterable[EpisodeSpec], count: int, workers: int, limit: float) -> Iterator[Result]:
-    """Run the ``count`` ``specs`` on a pool of worker processes; yield each result as it arrives."""
+def _run_local(
+    specs: Iterable[EpisodeSpec], count: int, workers: int, limit: float, factories: bytes
+) -> Iterator[Result]:
+    """Run the ``count`` ``specs`` on a pool of worker processes; yield each result as it arrives.
+
+    ``factories``: the pickled registered planner factories every worker registers first (:func:`_pickled`).
+    """
     if not count:
         return
     ctx = mp.get_context("spawn")
     pending = _Pending(specs)
-    pool = [_Worker(ctx) for _ in range(min(workers, count))]
+    pool = [_Worker(ctx, factories) for _ in range(min(workers, count))]
     try:
         while pending or any(w.spec is not None for w in pool):
             for w in pool:
@@ -471,11 +550,13 @@ def _run_local(specs: Iterable[EpisodeSpec], count: int, workers: int, limit: fl
                     yield spec, message[1], message[2]
                     continue
                 if message is not None and message[0] == "fail":
+                    if w.spec is None:
+                        raise HarnessError(f"a benchmark worker could not start:\n{message[1]}")
                     raise HarnessError(f"the benchmark failed on episode {w.spec.key!r} in a worker:\n{message[1]}")
                 if not w.process.is_alive():
                     code = w.process.exitcode
                     w.stop(kill=True)
-                    pool[i] = _Worker(ctx)
+                    pool[i] = _Worker(ctx, factories)
                     if w.spec is not None:
                         reason = f"worker process died (exit code {code}) during the episode"
                         yield w.spec, _error_row(w.spec, reason, time.monotonic() - w.started), None
@@ -484,7 +565,7 @@ def _run_local(specs: Iterable[EpisodeSpec], count: int, workers: int, limit: fl
                     continue
                 if w.spec is not None and time.monotonic() - w.started > limit:
                     w.stop(kill=True)
-                    pool[i] = _Worker(ctx)
+                    pool[i] = _Worker(ctx, factories)
                     yield w.spec, _error_row(w.spec, _limit_reason(limit), time.monotonic() - w.started), None
     finally:
         for w in pool:
@@ -495,11 +576,12 @@ def _run_local(specs: Iterable[EpisodeSpec], count: int, workers: int, limit: fl
 class _RayWorker:
     """One episode at a time in its own Ray worker process (an actor), warmed up before any clock runs."""
 
-    def __init__(self) -> None:
+    def __init__(self, factories: dict[str, Callable[..., Any]]) -> None:
         import eval.metrics  # noqa: F401
         import hybridnav.episode  # noqa: F401
 
         _init_worker()
+        _register(factories)
 
     def ready(self) -> bool:
         return True
@@ -509,9 +591,16 @@ class _RayWorker:
 
 
 def _run_ray(
-    specs: Iterable[EpisodeSpec], count: int, workers: int, limit: float, address: str | None
+    specs: Iterable[EpisodeSpec],
+    count: int,
+    workers: int,
+    limit: float,
+    address: str | None,
+    factories: dict[str, Callable[..., Any]],
 ) -> Iterator[Result]:
     """Run the ``count`` ``specs`` on Ray actors, one episode per idle actor; yield each result as it arrives.
+
+    Every actor registers ``factories`` first (the registered planners; Ray pickles them by value).
 
     The wall-clock limit runs from the moment an idle, warmed-up actor gets
     the episode, so a slow worker start (a replaced actor, a busy machine)
@@ -538,7 +627,7 @@ def _run_ray(
         slots = max(1, min(count, int(ray.cluster_resources().get("CPU", workers))))
 
         def fresh() -> Any:
-            actor = actor_class.remote()
+            actor = actor_class.remote(factories)
             ray.get(actor.ready.remote())
             return actor
 

@@ -26,6 +26,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from hybridnav.settings import checked_init
 from hybridnav.sim.maps import Map
 from hybridnav.sim.robot import RobotConfig, wrap_angle
 
@@ -39,6 +40,7 @@ __all__ = [
     "available_planners",
     "make_planner",
     "register_planner",
+    "registered_factories",
 ]
 
 
@@ -129,6 +131,7 @@ class Planner(Protocol):
     def act(self, obs: Observation) -> Command: ...
 
 
+@checked_init
 @dataclass
 class ReferencePlanner:
     """A simple built-in planner: turn towards the subgoal and drive; slow down and turn away near obstacles.
@@ -182,6 +185,7 @@ _REGISTRY: dict[str, Callable[..., Planner]] = {
     "reference": ReferencePlanner,
     **{name: _shipped_agent(name) for name in ("sdrl-complete", "sdrl-safe", "sdrl-nosafe")},
 }
+_BUILTIN = frozenset(_REGISTRY)
 ENTRY_POINT_GROUP = "hybridnav.planners"
 
 
@@ -190,6 +194,19 @@ def register_planner(name: str, factory: Callable[..., Planner], *, overwrite: b
     if not overwrite and name in _REGISTRY:
         raise ValueError(f"planner {name!r} is already registered; pass overwrite=True to replace it")
     _REGISTRY[name] = factory
+
+
+def registered_factories(name: str) -> dict[str, Callable[..., Planner]]:
+    """The factories that :func:`register_planner` added and planner ``name`` is made from (``"a+b"``: of both).
+
+    Built-in and entry-point planners are left out: a fresh process (a benchmark worker) knows those
+    by itself; these it must be given (:func:`eval.runner.run_protocol` does).
+    """
+    if "+" in name and ":" not in name:
+        outer, _, inner = name.partition("+")
+        return registered_factories(outer + "+") | registered_factories(inner)
+    own = name in _REGISTRY and name not in _BUILTIN and name not in _entry_points()
+    return {name: _REGISTRY[name]} if own else {}
 
 
 def _entry_points() -> dict[str, Any]:
@@ -214,7 +231,13 @@ def _factory(name: str) -> Callable[..., Planner]:
         try:
             found = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as err:
-            raise ValueError(f"planner {name!r}: cannot load {attr!r} from module {module!r}: {err}") from err
+            hint = (
+                "; the module must be importable: a file in the current folder (the hybridnav command looks "
+                "there), next to your script, or in a folder on PYTHONPATH"
+                if isinstance(err, ModuleNotFoundError)
+                else ""
+            )
+            raise ValueError(f"planner {name!r}: cannot load {attr!r} from module {module!r}: {err}{hint}") from err
         # Checked before anything is called: a name must not run an arbitrary callable (os:abort, sys:exit).
         registered = found in _REGISTRY.values() or any(ep.value == name for ep in eps.values())
         is_class = isinstance(found, type) and all(callable(getattr(found, m, None)) for m in ("reset", "act"))

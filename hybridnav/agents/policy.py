@@ -24,6 +24,7 @@ from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.network import SARLExtractor
 from hybridnav.agents.observation import ObservationEncoder
 from hybridnav.planners import Command, EpisodeInfo, Observation
+from hybridnav.settings import checked_init
 
 __all__ = ["WEIGHTS_DIR", "SDRLPlanner", "load_policy", "make_policy", "save_policy"]
 
@@ -102,6 +103,7 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     return policy, meta
 
 
+@checked_init
 @dataclass
 class SDRLPlanner:
     """A trained semantic DRL agent as a planner.
