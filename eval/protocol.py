@@ -77,7 +77,9 @@ __all__ = [
     "expand",
     "load",
     "parse",
+    "parse_planners_text",
     "planner_defs",
+    "planners_text",
     "select",
     "validate_planner_name",
 ]
@@ -261,7 +263,7 @@ class Protocol:
             "planners": [self.definition(p).to_data() for p in self.planners],
             "metrics": list(self.metrics),
             "cells": cells,
-        }
+        } | ({"configured": [d.to_data() for d in self.configured]} if self.configured else {})
 
     @property
     def hash(self) -> str:
@@ -536,6 +538,47 @@ def add_planners(protocol: Protocol, entries: Sequence[str | Mapping[str, Any]])
     labels = planner_defs(list(entries), "planners", known, where=SELECTED)
     configured = tuple(d for d in known.values() if d.to_data() != d.label)
     return dataclasses.replace(protocol, configured=configured), labels
+
+
+def parse_planners_text(text: str) -> list[str | dict[str, Any]]:
+    """A ``--planners`` value: comma-separated names or labels, and TOML inline tables with settings.
+
+    ``'mpc,{ name = "mpc", label = "mpc-h12", horizon = 12 }'`` → ``["mpc", {"name": "mpc", ...}]``
+    (validated by :func:`add_planners`). Inverse of :func:`planners_text`.
+    """
+    entries: list[str | dict[str, Any]] = []
+    depth, start = 0, 0
+    for i, ch in enumerate(text + ","):
+        depth += (ch in "{[") - (ch in "}]")
+        if ch != "," or depth > 0:
+            continue
+        part, start = text[start:i].strip(), i + 1
+        if part.startswith("{"):
+            try:
+                entries.append(tomllib.loads(f"planner = {part}")["planner"])
+            except tomllib.TOMLDecodeError as err:
+                raise ValueError(
+                    f"{SELECTED}: {part!r} is not a TOML inline table ({err}); allowed: {_PLANNER_TABLE}"
+                ) from None
+        elif part:
+            entries.append(part)
+    return entries
+
+
+def planners_text(entries: Sequence[str | Mapping[str, Any]]) -> str:
+    """Planner entries (names, labels, tables) as one ``--planners`` value (see :func:`parse_planners_text`)."""
+    return ",".join(e if isinstance(e, str) else _toml(e) for e in entries)
+
+
+def _toml(value: Any) -> str:
+    """``value`` (a table, list, string, number or bool) as TOML inline text."""
+    if isinstance(value, Mapping):
+        return "{ " + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return json.dumps(value)  # a string (TOML basic strings escape as JSON does) or a number
 
 
 def _is_planner_name(text: str) -> bool:

@@ -14,12 +14,22 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from eval import protocol as protocols
 from eval.metrics import METRICS
 from eval.runner import HARNESS_ERROR
 from eval.stats import group_rows, pairwise_success, summarize, wilson
 from hybridnav.tasks import OUTCOMES, TASKS
 
-__all__ = ["NAV_METRICS", "PAPER_SUCCESS", "VIP_METRICS", "paper_comparison", "write_report"]
+__all__ = [
+    "NAV_METRICS",
+    "PAPER_CONDITIONS",
+    "PAPER_SUCCESS",
+    "VIP_METRICS",
+    "paper_cells",
+    "paper_comparison",
+    "reproduce_command",
+    "write_report",
+]
 
 Row = Mapping[str, Any]
 
@@ -42,8 +52,16 @@ PAPER_SUCCESS: dict[tuple[str, str], tuple[str, float]] = {
     ("sdrl-raw", "crowd"): ("=", 0.67),
     ("sdrl-raw", "running"): ("=", 0.47),
 }
-"""Paper Sec. IV navigation success rates (DESIGN.md §10) by (planner, scenario): ``(relation, rate)``.
+"""Paper Sec. IV navigation success rates (``docs/design.md``, Metrics) by (planner, scenario): ``(relation, rate)``.
 The paper's "20 obstacles" scenario is our ``random``."""
+PAPER_CONDITIONS: dict[str, dict[str, Any]] = {
+    "random": {"map": "open", "n_pedestrians": 20, "speed": 0.3},
+    "crowd": {"map": "open", "n_pedestrians": 20, "speed": 0.3},
+    "running": {"map": "open", "n_pedestrians": 20, "speed": 1.0},
+}
+"""The paper's navigation cells by scenario: its open room, 20 pedestrians, their speed [m/s]. A protocol cell
+is compared with :data:`PAPER_SUCCESS` only under these conditions (a parameter the cell leaves out has the
+scenario's default, which is the paper's: ``hybridnav.scenarios.ScenarioParams``)."""
 
 
 def _pct(x: float) -> str:
@@ -75,13 +93,32 @@ def _cell_label(rows: Sequence[Row], cell: Any) -> str:
     return f"{cell} (fixed)" if fixed else str(cell)
 
 
-def paper_comparison(rows: Sequence[Row]) -> list[dict[str, Any]]:
-    """Our navigation success beside the paper's, per planner × cell of a paper scenario (random start/goal only).
+def paper_cells(cells: Sequence[Mapping[str, Any]]) -> set[str]:
+    """Labels of the protocol cells (``Protocol.to_dict()["cells"]``) that are one of the paper's.
 
-    ``agrees`` says whether the paper's claim is compatible with our Wilson
-    interval: ``> x`` needs hi > x, ``< x`` needs lo < x, ``= x`` needs lo ≤ x ≤ hi.
+    That is: navigation from a random start to a random goal, on a scenario of :data:`PAPER_CONDITIONS`, with
+    its map, crowd size and speed (the station map, indoor floors, other crowds are not the paper's).
     """
-    nav = [r for r in rows if r.get("task") == "navigation" and not r.get("fixed")]
+    out = set()
+    for cell in cells:
+        conditions = PAPER_CONDITIONS.get(cell.get("scenario", ""))
+        if conditions is None or cell.get("task") != "navigation" or cell.get("fixed"):
+            continue
+        params = cell.get("params") or {}
+        if all(params.get(k) is None or params.get(k) == v for k, v in conditions.items()):
+            out.add(str(cell.get("label")))
+    return out
+
+
+def paper_comparison(rows: Sequence[Row], cells: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Our navigation success beside the paper's, per planner × cell that is one of the paper's (:func:`paper_cells`).
+
+    ``cells`` are the protocol's cells as stored (``meta["protocol"]["cells"]``). ``agrees`` says whether the
+    paper's claim is compatible with our Wilson interval: ``> x`` needs hi > x, ``< x`` needs lo < x,
+    ``= x`` needs lo ≤ x ≤ hi.
+    """
+    theirs = paper_cells(cells)
+    nav = [r for r in rows if r.get("cell") in theirs]
     out = []
     for (planner, cell, scenario), group in group_rows(nav, ("planner", "cell", "scenario")).items():
         if (planner, scenario) not in PAPER_SUCCESS:
@@ -156,6 +193,33 @@ def _task_section(task: str, rows: Sequence[Row], seed: int) -> list[str]:
     return [*lines, ""]
 
 
+def reproduce_command(meta: Mapping[str, Any], out_dir: str | Path) -> str:
+    """The ``hybridnav benchmark`` command that runs what the store of ``out_dir`` holds (``meta``: its metadata).
+
+    Every run into the store is recorded (``meta["runs"]``, :func:`eval.runner.run_protocol`); the command
+    selects their union: ``--planners`` unless no run selected planners, ``--episodes`` (the
+    largest) unless a run ran the protocol's counts, and ``--episode-wall-limit`` when one was given.
+    Run into the same folder it resumes and adds nothing; into a new one it reruns the same episodes.
+    """
+    protocol = meta.get("protocol") or {}
+    source = protocol.get("path") or protocol.get("name", "quick") if isinstance(protocol, Mapping) else protocol
+    runs = [r for r in meta.get("runs") or [] if isinstance(r, Mapping)]
+    words = ["hybridnav", "benchmark", "--protocol", str(source), "--out", Path(out_dir).as_posix()]
+    options = [r.get("options", {"episodes": r.get("episodes")}) for r in runs]
+    if any(o.get("planners") is not None for o in options):
+        entries = {}  # label → entry, in first-run order; a run of the protocol's planners adds those it ran
+        for run, o in zip(runs, options, strict=True):
+            for entry in o["planners"] if o.get("planners") is not None else run.get("planners", []):
+                entries.setdefault(entry if isinstance(entry, str) else entry["label"], entry)
+        words += ["--planners", protocols.planners_text(list(entries.values()))]
+    if options and all(o.get("episodes") is not None for o in options):
+        words += ["--episodes", str(max(int(o["episodes"]) for o in options))]
+    limits = [o["episode_wall_limit"] for o in options if o.get("episode_wall_limit") is not None]
+    if limits:
+        words += ["--episode-wall-limit", f"{limits[-1]:g}"]
+    return shlex.join(words)
+
+
 def write_report(
     rows: Sequence[Row], meta: Mapping[str, Any], figures: Sequence[str | Path], out_dir: str | Path, *, seed: int = 0
 ) -> Path:
@@ -168,7 +232,6 @@ def write_report(
     rows = list(rows)
     protocol = meta.get("protocol") or {}
     name = protocol.get("name", "quick") if isinstance(protocol, Mapping) else str(protocol)
-    source = protocol.get("path", name) if isinstance(protocol, Mapping) else name
     lines = [f"# hybridnav benchmark: {name}", "", *_meta_lines(meta)]
     errors = sum(r.get("outcome") == "error" for r in rows)
     harness = sum(r.get("outcome") == "error" and str(r.get("reason", "")).startswith(HARNESS_ERROR) for r in rows)
@@ -183,7 +246,7 @@ def write_report(
     tasks += sorted({str(r.get("task")) for r in rows} - set(TASKS))
     for task in tasks:
         lines += _task_section(task, [r for r in rows if r.get("task") == task], seed)
-    comparison = paper_comparison(rows)
+    comparison = paper_comparison(rows, protocol.get("cells", []) if isinstance(protocol, Mapping) else [])
     lines += ["## Paper's navigation success beside ours", ""]
     if comparison:
         lines += ["Paper Sec. IV, 500 episodes per planner × scenario; ours with Wilson 95 % intervals.", ""]
@@ -195,7 +258,10 @@ def write_report(
             ],
         )
     else:
-        lines += ["No navigation cell of a paper planner (sdrl-*) on a paper scenario (random, crowd, running)."]
+        lines += [
+            "No navigation cell of a paper planner (sdrl-*) under the paper's conditions (random start and goal in "
+            "the open room, 20 pedestrians at the scenario's speed: random, crowd, running)."
+        ]
     lines += ["", "## Figures", ""]
     for fig in figures:
         rel = Path(os.path.relpath(Path(fig).resolve(), out.resolve())).as_posix()
@@ -204,8 +270,7 @@ def write_report(
         lines += ["No figures.", ""]
     used = dict.fromkeys(NAV_METRICS + (VIP_METRICS if any(t != "navigation" for t in tasks) else ()))
     lines += ["## Metric definitions", "", *(f"- `{m}`: {METRICS[m]}" for m in used), ""]
-    command = f"hybridnav benchmark --protocol {shlex.quote(str(source))} --out {shlex.quote(out.as_posix())}"
-    lines += ["## How to reproduce", "", "```", command, "```", ""]
+    lines += ["## How to reproduce", "", "```", reproduce_command(meta, out), "```", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")
     return path

@@ -210,6 +210,12 @@ def run_protocol(
                 "workers": workers,
                 "episodes": episodes,
                 "planners": specs.planners,
+                # what was asked for (eval.report.reproduce_command rebuilds the command from these)
+                "options": {
+                    "episodes": episodes,
+                    "planners": None if planners is None else [proto.definition(p).to_data() for p in planners],
+                    "episode_wall_limit": episode_wall_limit,
+                },
                 "skipped": skipped,
                 "episode_wall_limit": limit,
                 "to_run": to_run,

@@ -1,32 +1,49 @@
 """The ``hybridnav`` command line: one subcommand per task.
 
 ``hybridnav render`` runs one episode with a planner (default: the built-in
-reference planner) and writes a GIF, MP4 or PNG of it::
+reference planner) to its end and writes a GIF, MP4 or PNG of it, or draws an
+episode stored by ``hybridnav benchmark``::
 
-    hybridnav render --scenario crowd --seed 0 --steps 300 --out crowd.gif
+    hybridnav render --scenario crowd --seed 0 --out crowd.gif
     hybridnav render --scenario running --map station --png --out running.png
+    hybridnav render --from runs/<run> --key "reference|crowd|0" --out episode.gif
 
 A subcommand is a function ``_add_<name>(subparsers)`` that adds its parser
 and sets the default ``handler`` to a function ``(args) -> int`` (the exit
 code), bound to its parser for error messages; :func:`main` parses and calls
 it. To add one, write ``_add_<name>`` and list it in ``_SUBCOMMANDS``.
+
+Options that are a setting of a configuration dataclass (``TrainConfig``,
+``ScenarioParams``) are built from its fields (:func:`_add_fields`): the
+field's default, its documentation as the help text, choices from the
+module that defines them. Every option's help ends with its default, taken
+from the option itself (:class:`_Formatter`), so a default is written once.
+
+Like ``python -m``, the command makes the current folder importable (after
+the installed packages): a planner ``"my_planners:MyPlanner"`` defined in
+``./my_planners.py`` is found, by the benchmark's worker processes too.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
+import os
+import re
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
 from hybridnav import scenarios
-from hybridnav.episode import Episode, run_episode
+from hybridnav.episode import MAX_TIME, Episode, run_episode
 from hybridnav.planners import available_planners, make_planner
+from hybridnav.settings import field_docs
 from hybridnav.sim import maps
 from hybridnav.sim.awareness import CROWD_BEHAVIOURS
 from hybridnav.tasks import TASKS
@@ -34,6 +51,23 @@ from hybridnav.tasks import TASKS
 __all__ = ["build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
+
+
+class _Formatter(argparse.HelpFormatter):
+    """Help that ends every option's text with its default (unless it has none: ``None``, a flag, empty)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        none = default is None or default is False or default == () or default == argparse.SUPPRESS
+        if none or not action.option_strings or "%(default)" in text:
+            return text
+        shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
+        return f"{text} (default: {str(shown).replace('%', '%%')})"
+
+
+def _parser(subparsers: argparse._SubParsersAction, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+    return subparsers.add_parser(name, formatter_class=_Formatter, **kwargs)
 
 
 # ------------------------------------------------------------------ argument types
@@ -60,6 +94,31 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}; allowed: a finite number")
+    return value
+
+
+def _names(choices: Sequence[str]) -> Callable[[str], tuple[str, ...]]:
+    """A comma-separated list of names from ``choices``."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(n.strip() for n in text.split(",") if n.strip())
+        bad = [n for n in names if n not in choices]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is invalid; allowed: comma-separated names from {list(choices)}"
+            )
+        return names
+
+    return parse
+
+
 def _map_name(text: str) -> str:
     if text.endswith((".yaml", ".yml")):
         return text  # loaded (and its errors named) when the scenario is made
@@ -70,142 +129,278 @@ def _map_name(text: str) -> str:
     return text
 
 
+def _add_fields(
+    parser: argparse.ArgumentParser,
+    cls: type,
+    names: Sequence[str],
+    *,
+    flags: Mapping[str, str] | None = None,
+    choices: Mapping[str, Sequence[str]] | None = None,
+    types: Mapping[str, Callable[[str], Any]] | None = None,
+) -> None:
+    """An option per field ``names`` of dataclass ``cls``: ``--<field-name>`` (or ``flags[name]``).
+
+    Default: the field's. Help: its documentation (:func:`hybridnav.settings.field_docs`). Type: by
+    the default's type (``int``, ``float``, ``str``; a ``bool`` that is ``False`` is a flag, a tuple a
+    comma-separated list of ``choices[name]``) unless ``types`` gives one; ``choices[name]`` limits a value.
+    """
+    docs, flags, choices, types = field_docs(cls), flags or {}, choices or {}, types or {}
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for name in names:
+        f = fields[name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        flag = flags.get(name, "--" + name.replace("_", "-"))
+        kwargs: dict[str, Any] = {"dest": name, "default": default, "help": _plain(docs[name])}
+        if isinstance(default, bool):
+            kwargs["action"] = "store_true"
+        elif isinstance(default, tuple):
+            kwargs |= {"type": _names(choices[name]), "metavar": "A,B,..."}
+        else:
+            by_type = {int: _int_at_least(0), float: _finite_float}
+            kwargs["type"] = types.get(name) or by_type.get(type(default), str)
+            if name in choices:
+                kwargs["choices"] = choices[name]
+        parser.add_argument(flag, **kwargs)
+
+
+_ROLE = re.compile(r"(?::\w+:`~?([^`]+)`|``([^`]+)``)")
+
+
+def _plain(text: str) -> str:
+    """Documentation text without its reStructuredText markup (``code``, :role:`target`)."""
+    return _ROLE.sub(lambda m: m.group(1) or m.group(2), text)
+
+
+def _field_error(message: str, cls: type, flags: Mapping[str, str] | None = None) -> str:
+    """A ``<Class>.<field>=... is invalid`` message of ``cls`` prefixed with the option of that field."""
+    prefix = f"{cls.__name__}."
+    if message.startswith(prefix):
+        name = message[len(prefix) :].partition("=")[0]
+        return f"argument {(flags or {}).get(name, '--' + name.replace('_', '-'))}: {message}"
+    return message
+
+
 # ------------------------------------------------------------------ render
+_SCENARIO_FIELDS = ("task", "map", "crowd_behaviour", "n_pedestrians", "fixed")
+"""The ``ScenarioParams`` fields ``hybridnav render`` has options for."""
+_SCENARIO_FLAGS = {"n_pedestrians": "--pedestrians"}
+_EPISODE_OPTIONS = {"scenario": "--scenario", "seed": "--seed", "planner": "--planner", "steps": "--steps"}
+MAX_GIF_FRAMES = 150
+"""``hybridnav render`` draws every k-th step so that an animation has at most this many frames, unless
+``--stride`` is given: about 1.5 MB of GIF (without ``--lidar``) whatever the episode's length (a 60 s
+episode is 600 steps)."""
+
+
 def _blame(message: str, args: argparse.Namespace) -> str:
     """Prefix an error of :func:`scenarios.make` with the option that caused it, where that is clear."""
     if "n_pedestrians" in message:
         return f"argument --pedestrians: {message}"
-    if args.map is not None and (message.startswith(("map", args.map)) or str(args.map) in message):
+    if message.startswith(("map", args.map)) or str(args.map) in message:
         return f"argument --map: {message}"
     return message
 
 
+def _run_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[Any, list, str, str]:
+    """Run the episode ``args`` describe: its map, frames, title and a one-line summary."""
+    from hybridnav.sim import render
+
+    params = {name: getattr(args, name) for name in _SCENARIO_FIELDS}
+    try:
+        scenario = scenarios.make(args.scenario, seed=args.seed, **params)
+    except (ValueError, FileNotFoundError) as e:
+        parser.error(_blame(str(e), args))
+    try:
+        planner = make_planner(args.planner)
+    except Exception as e:  # whatever a planner's constructor raises (a corrupt weights file, ...)
+        parser.error(f"argument --planner: {e}" if isinstance(e, ValueError) else f"argument --planner: {e!r}")
+    frames: list[render.Frame] = []
+
+    def draw(episode: Episode) -> None:
+        frames.append(
+            render.Frame.from_world(
+                episode.world, goal=scenario.goal, subgoal=episode.subgoal, vip=scenario.vip, with_scan=args.lidar
+            )
+        )
+        bar.update(len(frames) - 1 - bar.n)
+
+    dt = scenario.params.world.dt
+    max_time = MAX_TIME if args.steps is None else args.steps * dt
+    with tqdm(total=round(max_time / dt), desc="simulate", unit="step", leave=False) as bar:
+        # run_episode guards the planner: an exception or a non-finite command ends the episode as "error".
+        result = run_episode(scenario, planner, max_time, on_step=draw)
+    reason = result.reason.splitlines()[0] if result.reason else ""
+    title = f"{args.planner}, {args.task}: {result.outcome} at {result.time:.1f} s"
+    summary = (
+        f"{args.scenario} seed {args.seed} on {scenario.map.name!r}: {result.steps} steps ({result.time:.1f} s), "
+        f"{result.outcome} ({reason})"
+    )
+    if result.outcome == "error":
+        print(f"error: planner {args.planner!r} failed: {reason}", file=sys.stderr)
+    return scenario.map, frames, title, summary
+
+
+def _stored_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[Any, list, str, str]:
+    """The episode ``--key`` of the results store in ``--from``: its map, frames, title and a summary."""
+    from eval.store import Store, StoreError
+    from hybridnav.sim import render
+
+    options = _EPISODE_OPTIONS | {"lidar": "--lidar"}
+    given = [flag for dest, flag in options.items() if getattr(args, dest) != parser.get_default(dest)]
+    given += [
+        _SCENARIO_FLAGS.get(n, "--" + n.replace("_", "-"))
+        for n in _SCENARIO_FIELDS
+        if getattr(args, n) != parser.get_default(n)
+    ]
+    if given:
+        parser.error(f"argument --from: {', '.join(given)} cannot be combined with it (the stored episode has its own)")
+    if args.key is None:
+        parser.error("argument --from: needs --key <episode key> (the `key` column of the run's episodes.csv)")
+    try:
+        with Store.open(args.source) as store:
+            row = next((r for r in store.rows() if r["key"] == args.key), None)
+            if row is None:
+                keys = [r["key"] for r in store.rows()]
+                parser.error(
+                    f"argument --key: {args.key!r} is not an episode of {store.path}; allowed: one of its "
+                    f"{len(keys)} keys, e.g. {keys[:3]} (the `key` column of episodes.csv)"
+                )
+            trajectory = store.trajectory(args.key)
+    except StoreError as e:
+        parser.error(f"argument --from: {e}")
+    except KeyError as e:
+        parser.error(f"argument --key: {e.args[0]} (an episode stopped by its wall-clock limit has none)")
+    the_map = scenarios.scenario_map(row["map"], int(row["seed"]))
+    radius = scenarios.ScenarioParams().world.robot.radius
+    frames = render.frames_from_trajectory(trajectory, radius)
+    title = f"{row['planner']}, {row['task']}: {row['outcome']} at {frames[-1].time:.1f} s"
+    summary = f"{args.key} from {args.source}: {len(frames) - 1} steps ({frames[-1].time:.1f} s), {row['outcome']}"
+    return the_map, frames, title, summary
+
+
 def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    """``hybridnav render``: simulate, then draw; ``parser`` reports bad arguments."""
+    """``hybridnav render``: simulate (or read a stored episode), then draw; ``parser`` reports bad arguments."""
     from hybridnav.sim import render  # matplotlib only when rendering
 
-    out = Path(args.out) if args.out is not None else Path(f"{args.scenario}.{'png' if args.png else 'gif'}")
+    default_name = Path(args.key.replace("|", "_")).name if args.source and args.key else args.scenario
+    out = Path(args.out) if args.out is not None else Path(f"{default_name}.{'png' if args.png else 'gif'}")
     if args.png and out.suffix.lower() != ".png":
         parser.error(f"argument --out: with --png the output must end in .png, got {str(out)!r}")
     try:
         fmt = render.check_output(out)
     except (ValueError, RuntimeError) as e:
         parser.error(f"argument --out: {e}")
-    params: dict[str, object] = {"task": args.task}
-    if args.map is not None:
-        params["map"] = args.map
-    params["crowd_behaviour"] = args.crowd_behaviour
-    if args.pedestrians is not None:
-        params["n_pedestrians"] = args.pedestrians
-    try:
-        scenario = scenarios.make(args.scenario, seed=args.seed, **params)
-    except (ValueError, FileNotFoundError) as e:
-        parser.error(_blame(str(e), args))
-
-    try:
-        planner = make_planner(args.planner)
-    except Exception as e:  # whatever a planner's constructor raises (a corrupt weights file, ...)
-        parser.error(f"argument --planner: {e}" if isinstance(e, ValueError) else f"argument --planner: {e!r}")
     t0 = time.perf_counter()
-    frames: list[render.Frame] = []
-
-    def draw(episode: Episode) -> None:
-        frames.append(
-            render.Frame.from_world(episode.world, goal=scenario.goal, subgoal=episode.subgoal, vip=scenario.vip)
-        )
-        bar.update(len(frames) - 1 - bar.n)
-
-    with tqdm(total=args.steps, desc="simulate", unit="step", leave=False) as bar:
-        # run_episode guards the planner: an exception or a non-finite command ends the episode as "error".
-        result = run_episode(scenario, planner, args.steps * scenario.params.world.dt, on_step=draw)
-    outcome = f"{result.outcome} ({result.reason.splitlines()[0] if result.reason else ''})"
-    if fmt == "png":
-        render.save_png(scenario.map, frames[-1], out, trails=frames[-args.trail - 1 :] if args.trail else None)
+    if args.source is not None:
+        the_map, frames, title, summary = _stored_for_render(args, parser)
+        failed = False
     else:
+        if args.key is not None:
+            parser.error("argument --key: needs --from <run folder>")
+        the_map, frames, title, summary = _run_for_render(args, parser)
+        failed = title.endswith(f"error at {frames[-1].time:.1f} s")
+    if fmt == "png":
+        trails = frames[-args.trail - 1 :] if args.trail else None
+        render.save_png(the_map, frames[-1], out, trails=trails, title=title)
+    else:
+        stride = args.stride or max(1, math.ceil(len(frames) / MAX_GIF_FRAMES))
         render.save_animation(
-            scenario.map, frames, out, fps=args.fps, trail=args.trail, stride=args.stride, progress=True
+            the_map, frames, out, fps=args.fps, trail=args.trail, stride=stride, progress=True, title=title
         )
-    print(
-        f"{args.scenario} seed {args.seed} on {scenario.map.name!r}: {result.steps} steps ({result.time:.1f} s), "
-        f"{outcome}; wrote {out} in {time.perf_counter() - t0:.1f} s"
-    )
-    if result.outcome == "error":
-        print(f"error: planner {args.planner!r} failed: {result.reason.splitlines()[0]}", file=sys.stderr)
-        return 1
-    return 0
+    print(f"{summary}; wrote {out} in {time.perf_counter() - t0:.1f} s")
+    return 1 if failed else 0
 
 
 def _add_render(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
+    p = _parser(
+        subparsers,
         "render",
-        help="run one episode with a planner and write a GIF/MP4/PNG",
-        description="Run one episode with a planner and draw it. "
-        "Stops at the step limit or when the episode ends (success, collision, VIP lost).",
+        help="run one episode with a planner (or read a stored one) and write a GIF/MP4/PNG",
+        description="Run one episode with a planner to its end (success, collision, VIP lost, or the time limit) "
+        "and draw it, the planner, task, time and outcome in every frame's title; or draw an episode stored by "
+        "`hybridnav benchmark` (--from, --key).",
     )
-    p.add_argument("--scenario", choices=scenarios.SCENARIOS, default="crowd", help="scenario (default: crowd)")
-    p.add_argument("--task", choices=TASKS, default="navigation", help="task (default: navigation)")
-    p.add_argument("--planner", default="reference", help="planner name, see `hybridnav planners` (default: reference)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="scenario seed, >= 0 (default: 0)")
-    p.add_argument("--steps", type=_int_at_least(1), default=300, help="most steps of 0.1 s (default: 300)")
+    p.add_argument("--scenario", choices=scenarios.SCENARIOS, default="crowd", help="scenario")
+    _add_fields(
+        p,
+        scenarios.ScenarioParams,
+        _SCENARIO_FIELDS,
+        flags=_SCENARIO_FLAGS,
+        choices={"task": TASKS, "crowd_behaviour": CROWD_BEHAVIOURS},
+        types={"map": _map_name},
+    )
+    p.add_argument("--planner", default="reference", help="planner name, see `hybridnav planners`")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="scenario seed, >= 0")
+    p.add_argument(
+        "--steps",
+        type=_int_at_least(1),
+        default=None,
+        help=f"stop after this many steps of 0.1 s (default: run to the episode's end, at most {MAX_TIME:g} s)",
+    )
     p.add_argument(
         "--out", default=None, help="output file .gif, .mp4 or .png (default: <scenario>.gif, or .png with --png)"
     )
-    p.add_argument(
-        "--map",
-        type=_map_name,
-        default=None,
-        help=f"map: {', '.join(sorted(maps.MAPS))}, 'open WxH', indoor (a generated floor, new for every seed), "
-        "'indoor WxH' or a ROS map .yaml (default: the scenario's, open)",
-    )
-    p.add_argument(
-        "--crowd-behaviour",
-        choices=CROWD_BEHAVIOURS,
-        default=scenarios.ScenarioParams.crowd_behaviour,
-        help="how the crowd reacts to the robot: aware (by type and social state), attentive (everyone gives way) "
-        "or oblivious (default: aware)",
-    )
-    p.add_argument(
-        "--pedestrians", type=_int_at_least(0), default=None, help="crowd size (default: the scenario's, 20)"
-    )
     p.add_argument("--png", action="store_true", help="write one PNG of the last step instead of an animation")
-    p.add_argument("--fps", type=_positive_float, default=10.0, help="animation frames per second (default: 10)")
-    p.add_argument("--stride", type=_int_at_least(1), default=1, help="draw every k-th step (default: 1)")
-    p.add_argument("--trail", type=_int_at_least(0), default=30, help="trail length in steps (default: 30)")
+    p.add_argument(
+        "--lidar",
+        action="store_true",
+        help="draw the lidar's beams (left out by default: they are half of a GIF's bytes; a stored episode has none)",
+    )
+    p.add_argument("--fps", type=_positive_float, default=10.0, help="animation frames per second")
+    p.add_argument(
+        "--stride",
+        type=_int_at_least(1),
+        default=None,
+        help=f"draw every k-th step (default: the smallest k that draws at most {MAX_GIF_FRAMES} frames)",
+    )
+    p.add_argument("--trail", type=_int_at_least(0), default=30, help="trail length in steps")
+    p.add_argument(
+        "--from",
+        dest="source",
+        default=None,
+        metavar="RUN",
+        help="draw a stored episode of this `hybridnav benchmark` run folder instead of running one (with --key)",
+    )
+    p.add_argument("--key", default=None, help="the stored episode: its key '<planner>|<cell>|<episode>'")
     p.set_defaults(handler=partial(_render, parser=p))
 
 
 # ------------------------------------------------------------------ train
+_TRAIN_FLAGS: dict[str, str] = {}
+
+
 def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``hybridnav train``: PPO with the curriculum; resumes a run in the same folder."""
-    from hybridnav.agents.train import TrainConfig, train
+    from hybridnav.agents.config import TrainConfig
+    from hybridnav.agents.train import train
 
+    settings = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if hasattr(args, f.name)}
     try:
-        config = TrainConfig(
-            agent=args.agent,
-            steps=args.steps,
-            seed=args.seed,
-            n_envs=args.envs,
-            workers=args.workers,
-            network=args.network,
-        )
+        config = TrainConfig(**settings)
     except ValueError as e:
-        parser.error(str(e))
-    out = Path(args.out) if args.out else Path("runs") / "train" / f"{args.agent}__seed{args.seed}"
-    train(config, out, resume=not args.fresh)
-    print(f"trained {args.agent} for {args.steps} steps; weights and logs in {out}")
+        parser.error(_field_error(str(e), TrainConfig))
+    out = Path(args.out) if args.out else Path("runs") / "train" / f"{config.agent}__seed{config.seed}"
+    train(config, out, resume=not args.fresh, progress=not args.no_progress)
+    print(f"trained {config.agent} for {config.steps} steps; weights and logs in {out}")
     return 0
 
 
 def _add_train(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("train", help="train a semantic DRL agent (PPO + curriculum)")
-    p.add_argument("--agent", choices=("complete", "safe", "nosafe", "raw"), default="complete")
-    p.add_argument("--steps", type=_int_at_least(1), default=1_500_000, help="environment steps (default: 1.5M)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0)
-    p.add_argument("--envs", type=_int_at_least(1), default=16, help="sub-environments (default: 16)")
-    p.add_argument("--workers", type=_int_at_least(1), default=1, help="env processes (default: 1)")
-    p.add_argument("--network", choices=("sarl", "mlp"), default="sarl")
+    from hybridnav.agents.config import NETWORKS, TrainConfig  # no torch: that is imported when training
+    from hybridnav.agents.observation import VARIANTS
+
+    p = _parser(
+        subparsers,
+        "train",
+        help="train a semantic DRL agent (PPO + curriculum)",
+        description="Train a semantic DRL agent with PPO and the pedestrian curriculum "
+        "(hybridnav.agents.train; the options are TrainConfig's fields). A run resumes from its --out folder.",
+    )
+    plain = [f.name for f in dataclasses.fields(TrainConfig) if f.name != "reward"]
+    choices = {"agent": VARIANTS, "network": NETWORKS, "scenarios": scenarios.SCENARIOS, "tasks": TASKS}
+    _add_fields(p, TrainConfig, plain, flags=_TRAIN_FLAGS, choices=choices)
     p.add_argument("--out", default=None, help="run folder (default: runs/train/<agent>__seed<seed>)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming a run in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=partial(_train, parser=p))
 
 
@@ -217,7 +412,7 @@ def _planners(args: argparse.Namespace) -> int:
 
 
 def _add_planners(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("planners", help="list the planners make_planner knows")
+    p = _parser(subparsers, "planners", help="list the planners make_planner knows")
     p.set_defaults(handler=_planners)
 
 
@@ -232,7 +427,10 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
         protocol = protocols.load(args.protocol)
     except ValueError as e:
         parser.error(f"argument --protocol: {e}")
-    planners = [p.strip() for p in args.planners.split(",") if p.strip()] if args.planners is not None else None
+    try:
+        planners = protocols.parse_planners_text(args.planners) if args.planners is not None else None
+    except ValueError as e:
+        parser.error(f"argument --planners: {e}")
     if planners is not None and not planners:
         parser.error("argument --planners: empty; allowed: comma-separated planner names (see `hybridnav planners`)")
     if args.address is not None and args.backend != "ray":
@@ -252,7 +450,7 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             progress=not args.no_progress,
         )
     except ValueError as e:
-        parser.error(f"argument --planners: {e}" if str(e).startswith("planner") else str(e))
+        parser.error(f"argument --planners: {e}" if str(e).startswith(("planner", protocols.SELECTED)) else str(e))
     except StoreError as e:
         parser.error(f"argument --out: {e}")
     except KeyboardInterrupt:
@@ -285,30 +483,41 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
 
 
 def _add_benchmark(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
+    from eval.protocol import BUILTIN_PROTOCOLS
+    from eval.runner import BACKENDS, WALL_LIMIT_FACTOR
+
+    p = _parser(
+        subparsers,
         "benchmark",
         help="run a benchmark protocol (planners × scenarios × tasks × seeds) and write its report",
         description="Run a benchmark protocol into a results store (a rerun into the same --out resumes it), "
         "then export episodes.csv/.parquet and write figures and report.md from the store.",
     )
-    p.add_argument("--protocol", default="quick", help="quick, paper or a protocol .toml file (default: quick)")
+    p.add_argument(
+        "--protocol",
+        default=BUILTIN_PROTOCOLS[0],
+        help=f"a built-in protocol {list(BUILTIN_PROTOCOLS)} or a .toml file",
+    )
     p.add_argument(
         "--planners",
         default=None,
-        help="comma-separated planners to run (default: every planner of the protocol that can be made here)",
+        help="comma-separated planners to run: names (`hybridnav planners`), labels of the protocol, or TOML tables "
+        'with settings, \'{ name = "mpc", label = "mpc-h12", horizon = 12 }\' (default: every planner of the '
+        "protocol that can be made here)",
     )
     p.add_argument(
         "--episodes", type=_int_at_least(1), default=None, help="at most N episodes per cell (default: the protocol's)"
     )
     p.add_argument("--workers", type=_int_at_least(1), default=None, help="worker processes (default: CPU count)")
-    p.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
+    p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0], help="local process pool or Ray")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     p.add_argument("--out", default=None, help="run folder (default: runs/<timestamp>_<protocol>)")
     p.add_argument(
         "--episode-wall-limit",
         type=_positive_float,
         default=None,
-        help="wall-clock seconds after which an episode is stopped and recorded as error (default: 10 × timeout)",
+        help="wall-clock seconds after which an episode is stopped and recorded as error "
+        f"(default: {WALL_LIMIT_FACTOR:g} × the protocol's timeout)",
     )
     p.add_argument("--force", action="store_true", help="discard a store of another protocol or code version in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -326,7 +535,9 @@ _SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``hybridnav`` argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(prog="hybridnav", description="Crowd navigation for mobile service robots.")
+    parser = argparse.ArgumentParser(
+        prog="hybridnav", description="Crowd navigation for mobile service robots.", formatter_class=_Formatter
+    )
     subparsers = parser.add_subparsers(dest="command", title="commands", required=True)
     for add in _SUBCOMMANDS:
         add(subparsers)
@@ -334,7 +545,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``hybridnav`` command line with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    """Run the ``hybridnav`` command line with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    The current folder is appended to ``sys.path`` (see the module docstring).
+    """
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler = args.handler

@@ -20,6 +20,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from hybridnav.agents.config import NETWORKS
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.network import SARLExtractor
 from hybridnav.agents.observation import ObservationEncoder
@@ -30,8 +31,6 @@ __all__ = ["WEIGHTS_DIR", "SDRLPlanner", "load_policy", "make_policy", "save_pol
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 """Where the shipped agents live."""
-
-NETWORKS = ("sarl", "mlp")
 
 
 def policy_kwargs(network: str) -> dict[str, Any]:

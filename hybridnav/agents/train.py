@@ -6,7 +6,7 @@ and keeps the best weights). One agent serves all three tasks: every
 episode draws navigation, guiding or following, and the task flag tells
 them apart. The four agents differ only in ``variant``.
 
-Run: ``hybridnav train --agent complete --steps 2000000``.
+Run: ``hybridnav train --agent complete`` (its options are :class:`TrainConfig`'s fields: ``--help``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import json
 import platform
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,13 +28,23 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecMonitor
 
 from hybridnav import scenarios
-from hybridnav.agents.observation import VARIANTS
+from hybridnav.agents.config import TrainConfig
 from hybridnav.agents.policy import SDRLPlanner, policy_kwargs, save_policy
 from hybridnav.agents.vec_env import CrowdVecEnv
 from hybridnav.episode import run_episode
 from hybridnav.tasks import TASKS
 
-__all__ = ["STAGES", "CurriculumCallback", "Stage", "TrainConfig", "evaluate", "make_model", "ship", "train"]
+__all__ = [
+    "STAGES",
+    "CurriculumCallback",
+    "Stage",
+    "TrainConfig",
+    "evaluate",
+    "make_model",
+    "ship",
+    "stage_scenarios",
+    "train",
+]
 
 
 @dataclass(frozen=True)
@@ -54,62 +64,15 @@ STAGES = (
 """The default curriculum: more and more varied pedestrians, ending at the paper's test conditions."""
 
 
-@dataclass(frozen=True)
-class TrainConfig:
-    """One training run. Defaults are the authors' PPO settings where they gave them."""
-
-    agent: str = "complete"
-    """Observation variant: complete, safe, nosafe or raw."""
-    steps: int = 2_000_000
-    """Environment steps in total."""
-    seed: int = 0
-    """Seed of the environments and of the network initialisation."""
-    n_envs: int = 16
-    """Sub-environments of the batched env."""
-    workers: int = 1
-    """Processes the batched env is split over (1: in this process)."""
-    n_steps: int = 128
-    """Rollout length per sub-environment."""
-    batch_size: int = 512
-    learning_rate: float = 3e-4
-    gamma: float = 0.98
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.005
-    """Entropy bonus (the authors' 1e-4 collapsed to one action in our short runs)."""
-    vf_coef: float = 0.2
-    n_epochs: int = 3
-    network: str = "sarl"
-    """sarl (the paper's) or mlp (the authors' plain MLP)."""
-    max_time: float = 180.0
-    """Episode time limit [s] (the paper's; shorter limits make guiding and following infeasible)."""
-    reward: dict = field(default_factory=lambda: {"progress_away": -0.05 * np.e})
-    """RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still."""
-    advance: float = 0.8
-    """Rolling success rate to advance a stage (authors: 0.9 for navigation alone; over mixed tasks,
-    where even the reference planner fails a third of the following episodes, 0.9 is out of reach)."""
-    fall_back: float = 0.3
-    """Rolling success rate to go back a stage (authors: 0.3)."""
-    window: int = 200
-    """Episodes in the rolling success rate."""
-    eval_every: int = 100_000
-    """Evaluate on held-out seeds every this many steps."""
-    eval_episodes: int = 30
-    """Held-out episodes per evaluation (split over the three tasks)."""
-
-    def __post_init__(self) -> None:
-        if self.agent not in VARIANTS:
-            raise ValueError(f"TrainConfig.agent={self.agent!r} is invalid; allowed: {list(VARIANTS)}")
-        for name in ("steps", "n_envs", "n_steps", "batch_size", "n_epochs", "window", "eval_every", "eval_episodes"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"TrainConfig.{name}={getattr(self, name)} is invalid; allowed: an integer >= 1")
-        policy_kwargs(self.network)  # validates the name
-
-
 EVAL_SEED_OFFSET = 1_000_000
 """Evaluation seeds during training start here; training draws its own from the env generators."""
 VALIDATION_SEED_OFFSET = 1_100_000
 """Seeds of :func:`ship`'s best-versus-final validation (neither training's nor the benchmark's)."""
+
+
+def stage_scenarios(config: TrainConfig, stage: Stage) -> tuple[str, ...]:
+    """The scenarios of ``stage`` in ``config``'s run: the config's, if it names any, else the stage's."""
+    return config.scenarios or stage.scenarios
 
 
 def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
@@ -117,8 +80,8 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         config.n_envs,
         seed=config.seed,
         workers=config.workers,
-        scenario=stage.scenarios,
-        task=TASKS,
+        scenario=stage_scenarios(config, stage),
+        task=config.tasks,
         observation=config.agent,
         max_time=config.max_time,
         reward_config=config.reward,
@@ -147,11 +110,17 @@ def make_model(config: TrainConfig, env) -> PPO:
     )
 
 
-def evaluate(planner, episodes: int, seed0: int = EVAL_SEED_OFFSET, scenario: str = "random") -> dict[str, float]:
-    """Success rate per task of ``planner`` on held-out seeds (20 pedestrians, 180 s)."""
-    per_task = {t: [] for t in TASKS}
+def evaluate(
+    planner,
+    episodes: int,
+    seed0: int = EVAL_SEED_OFFSET,
+    scenario: str = "random",
+    tasks: tuple[str, ...] = TASKS,
+) -> dict[str, float]:
+    """Success rate per task of ``planner`` on held-out seeds (20 pedestrians, 180 s), the tasks taken in turn."""
+    per_task = {t: [] for t in tasks}
     for k in range(episodes):
-        task = TASKS[k % len(TASKS)]
+        task = tasks[k % len(tasks)]
         res = run_episode(scenarios.make(scenario, seed=seed0 + k, task=task), planner)
         per_task[task].append(res.outcome == "success")
     out = {f"success_{t}": float(np.mean(v)) for t, v in per_task.items() if v}
@@ -175,7 +144,7 @@ class CurriculumCallback(BaseCallback):
     def _set_stage(self, stage: int) -> None:
         self.stage = stage
         s = self.stages[stage]
-        self.training_env.set_attr("scenarios", s.scenarios)
+        self.training_env.set_attr("scenarios", stage_scenarios(self.config, s))
         self.training_env.set_attr("scenario_params", {"n_pedestrians": s.n_pedestrians})
         self.outcomes.clear()
 
@@ -200,7 +169,8 @@ class CurriculumCallback(BaseCallback):
     def _evaluate(self) -> None:
         planner = SDRLPlanner(policy=self.model.policy, variant=self.config.agent)
         self.model.policy.set_training_mode(False)
-        scores = evaluate(planner, self.config.eval_episodes)
+        scenario = self.config.scenarios[0] if self.config.scenarios else "random"
+        scores = evaluate(planner, self.config.eval_episodes, scenario=scenario, tasks=self.config.tasks)
         row = {
             "steps": self.num_timesteps,
             "wall_s": round(time.time() - self.started, 1),
@@ -241,7 +211,9 @@ class CurriculumCallback(BaseCallback):
 def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: bool = True) -> Path:
     """Train one agent into ``out`` (``best.pt/.json``, ``final.pt/.json``, logs, learning curve).
 
-    A run continues from ``out/checkpoint.zip`` if it exists and ``resume`` is set.
+    A run continues from ``out/checkpoint.zip`` if it exists and ``resume`` is set. ``progress`` shows
+    stable-baselines3's progress bar (it needs ``tqdm`` and ``rich``, both in the ``rl`` extra). Logs go to
+    ``out/logs`` as CSV, and as TensorBoard events when ``tensorboard`` is installed (the ``rl`` extra).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

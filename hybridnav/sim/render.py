@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import shutil
 import subprocess
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +43,7 @@ __all__ = [
     "check_output",
     "draw_frame",
     "draw_map",
+    "frames_from_trajectory",
     "save_animation",
     "save_png",
 ]
@@ -150,6 +151,35 @@ class Frame:
             subgoal=None if subgoal is None else np.array(subgoal, dtype=float).reshape(2),
             vip=vip,
         )
+
+
+def frames_from_trajectory(trajectory: Mapping[str, np.ndarray], robot_radius: float) -> list[Frame]:
+    """The frames of a recorded episode (``EpisodeResult.trajectory``, or one read from a results store).
+
+    ``robot_radius`` [m] is not recorded; nor is the lidar, so these frames have no scan. The VIP, when the
+    task has one, is the pedestrian at the VIP's recorded start position.
+    """
+    t, robot, peds = (np.asarray(trajectory[k]) for k in ("t", "robot", "peds"))
+    vip = None
+    if "vip" in trajectory and peds.shape[1]:
+        vip = int(np.argmin(np.hypot(*(peds[0] - np.asarray(trajectory["vip"])[0]).T)))
+    goal, subgoal = np.asarray(trajectory["goal"], dtype=float)[:2], trajectory.get("subgoal")
+    return [
+        Frame(
+            time=float(t[k]),
+            robot_pose=robot[k].astype(float),
+            robot_radius=float(robot_radius),
+            ped_pos=peds[k],
+            ped_radius=np.asarray(trajectory["ped_radius"]),
+            ped_kind=np.asarray(trajectory["ped_kind"]),
+            ped_state=np.asarray(trajectory["ped_state"])[k],
+            ped_safety=np.asarray(trajectory["ped_safety"])[k],
+            goal=goal,
+            subgoal=None if subgoal is None else np.asarray(subgoal, dtype=float)[k],
+            vip=vip,
+        )
+        for k in range(len(t))
+    ]
 
 
 # ------------------------------------------------------------------ drawing
@@ -305,6 +335,7 @@ def draw_frame(
     legend: bool = True,
     state_labels: bool = True,
     show_grid: bool = True,
+    title: str | None = None,
 ) -> list[Artist]:
     """Draw ``map`` and ``frame`` on ``ax``; ``trails`` are earlier frames (oldest first) drawn as paths.
 
@@ -313,13 +344,18 @@ def draw_frame(
     safety-distance circle and, if ``state_labels``, their social state as
     text; the robot is a red disc with a heading line, its lidar hits thin
     rays and dots; the goal a star, a subgoal a cross, the VIP ringed in
-    gold. Returns the artists of the moving parts.
+    gold. The axes' title is ``title`` (default: the map's name) and the time. Returns the artists of the
+    moving parts.
     """
     draw_map(ax, map, show_grid=show_grid)
     if legend:
         _legend(ax, frame)
-    ax.set_title(f"{map.name}   t = {frame.time:5.1f} s", fontsize=9)
+    ax.set_title(_title(title or map.name, frame), fontsize=9)
     return _draw_dynamic(ax, frame, trails, state_labels)
+
+
+def _title(text: str, frame: Frame) -> str:
+    return f"{text}   t = {frame.time:5.1f} s"
 
 
 # ------------------------------------------------------------------ files
@@ -391,7 +427,7 @@ def save_animation(
     Draws every ``stride``-th frame and the last one, each with a trail of
     the ``trail`` frames (steps) before it, at ``fps`` drawn frames per
     second; ``progress`` shows a tqdm bar. ``draw_kwargs`` go to
-    :func:`draw_frame` (``state_labels``, ``show_grid``, ``legend``).
+    :func:`draw_frame` (``state_labels``, ``show_grid``, ``legend``, ``title``).
     Returns the path.
 
     Raises:
@@ -415,6 +451,7 @@ def save_animation(
     legend = draw_kwargs.pop("legend", True)
     show_grid = draw_kwargs.pop("show_grid", True)
     state_labels = draw_kwargs.pop("state_labels", True)
+    title = draw_kwargs.pop("title", None) or map.name
     if draw_kwargs:
         raise TypeError(f"save_animation: unexpected keyword arguments {sorted(draw_kwargs)}")
 
@@ -425,7 +462,7 @@ def save_animation(
     indices = list(range(0, len(frames), stride))
     if indices[-1] != len(frames) - 1:
         indices.append(len(frames) - 1)
-    images = _blit(fig, ax, map, frames, indices, trail, state_labels)
+    images = _blit(fig, ax, frames, indices, trail, state_labels, title)
     images = tqdm(images, total=len(indices), desc="render", unit="frame", disable=not progress)
     if fmt == "gif":
         _write_gif(path, images, fps)
@@ -437,11 +474,11 @@ def save_animation(
 def _blit(
     fig: Figure,
     ax: Axes,
-    map: Map,
     frames: Sequence[Frame],
     indices: Sequence[int],
     trail: int,
     state_labels: bool,
+    title_text: str,
 ) -> Iterator[np.ndarray]:
     """RGB images ``(H, W, 3)`` of ``frames[indices]`` drawn over ``fig``'s static content.
 
@@ -458,7 +495,7 @@ def _blit(
         canvas.restore_region(background)
         history = frames[max(0, i - trail) : i + 1] if trail else None
         artists = _draw_dynamic(ax, frame, history, state_labels)
-        title.set_text(f"{map.name}   t = {frame.time:5.1f} s")
+        title.set_text(_title(title_text, frame))
         artists.append(title)
         for a in sorted(artists, key=lambda a: a.get_zorder()):
             ax.draw_artist(a)

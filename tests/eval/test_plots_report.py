@@ -9,7 +9,7 @@ import pytest
 
 from eval.metrics import episode_metrics
 from eval.plots import make_figures
-from eval.report import paper_comparison, write_report
+from eval.report import paper_cells, paper_comparison, write_report
 from hybridnav import run_episode, scenarios
 from hybridnav.planners import Command, make_planner
 
@@ -123,7 +123,18 @@ def test_report_has_tables_tests_paper_numbers_and_links(store, tmp_path):
     assert write_report(rows, meta, figures, tmp_path).read_text() == text  # deterministic (seeded bootstrap)
 
 
-def test_paper_comparison_matches_planner_and_scenario(tmp_path):
+def test_paper_comparison_takes_only_the_papers_cells(tmp_path):
+    """Issue 12, item 3: the station and indoor cells and other crowds are not compared with the open room's numbers."""
+    cells = [
+        {"label": "c", "scenario": "random", "task": "navigation", "params": {"n_pedestrians": 20, "speed": 0.3}},
+        {"label": "r", "scenario": "running", "task": "navigation", "params": {}},  # the defaults are the paper's
+        {"label": "g", "scenario": "random", "task": "guiding", "params": {}},
+        {"label": "station", "scenario": "crowd", "task": "navigation", "params": {"map": "station"}},
+        {"label": "indoor", "scenario": "crowd", "task": "navigation", "params": {"map": "indoor"}},
+        {"label": "dense", "scenario": "crowd", "task": "navigation", "params": {"n_pedestrians": 40}},
+        {"label": "slow", "scenario": "running", "task": "navigation", "params": {"speed": 0.5}},
+        {"label": "fx", "scenario": "random", "task": "navigation", "fixed": True, "params": {}},
+    ]
     rows = [
         {"planner": "sdrl-complete", "cell": "c", "scenario": "random", "task": "navigation", "fixed": False}
         | {"outcome": "success" if i < 19 else "collision"}
@@ -136,12 +147,18 @@ def test_paper_comparison_matches_planner_and_scenario(tmp_path):
     ]
     rows += [{"planner": "mpc", "cell": "c", "scenario": "random", "task": "navigation", "fixed": False}]
     rows += [{"planner": "sdrl-raw", "cell": "g", "scenario": "random", "task": "guiding", "fixed": False}]
-    out = {(c["planner"], c["scenario"]): c for c in paper_comparison(rows)}
+    for label in ("station", "indoor", "dense", "slow"):
+        scenario = next(c["scenario"] for c in cells if c["label"] == label)
+        row = {"planner": "sdrl-complete", "cell": label, "scenario": scenario, "task": "navigation", "fixed": False}
+        rows += [row | {"outcome": "success"}]
+    assert paper_cells(cells) == {"c", "r"}
+    out = {(c["planner"], c["scenario"]): c for c in paper_comparison(rows, cells)}
     assert set(out) == {("sdrl-complete", "random"), ("sdrl-raw", "running")}
     assert out[("sdrl-complete", "random")]["paper"] == "> 90 %" and out[("sdrl-complete", "random")]["agrees"]
     assert out[("sdrl-raw", "running")]["rate"] == pytest.approx(0.1) and not out[("sdrl-raw", "running")]["agrees"]
-    text_rows = write_report(rows, {"protocol": {"name": "p"}}, [], tmp_path).read_text()
+    text_rows = write_report(rows, {"protocol": {"name": "p", "cells": cells}}, [], tmp_path).read_text()
     assert "| sdrl-raw | running | r | = 47 % |" in text_rows and "**no**" in text_rows
+    assert "| station |" not in text_rows.split("Paper's navigation success")[1].split("## Figures")[0]
 
 
 def test_report_without_rows(tmp_path):
