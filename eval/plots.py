@@ -8,9 +8,11 @@ callable and the run's metadata and writes PNGs:
   cross where a robot collided; the pedestrians' paths (with their start and
   end times [s]) are those of the first planner's episode (they react to
   the robot, so each planner's differ).
-* ``outcomes.png`` (Fig. 3a): stacked outcome rates per planner and cell.
-* ``efficiency.png`` (Fig. 3b, c): distance travelled and time to goal of the
-  successful episodes, means with bootstrap 95 % intervals.
+* ``outcomes.png`` (Fig. 3a): one panel per cell, the outcome shares of each
+  planner that cell ran (no empty slots for the others).
+* ``efficiency.png`` (Fig. 3b, c): heat-map tables (planner × cell) of the
+  distance travelled and the time to goal, means over the successful episodes
+  with their count.
 * ``vip_<cell>.png`` (Fig. 4): per guiding/following cell, one example
   episode per planner (the lowest episode index all planners ran, so the
   same scenario): robot and VIP paths, their distance over time (4 m reach;
@@ -77,7 +79,9 @@ def make_figures(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rows = list(rows)
+    protocol = meta.get("protocol") if isinstance(meta.get("protocol"), Mapping) else {}
+    order = {str(c.get("label")): i for i, c in enumerate(protocol.get("cells", []))}
+    rows = sorted(rows, key=lambda r: order.get(str(r.get("cell")), len(order)))  # cells in the protocol's order
     colors = planner_colors(list(dict.fromkeys(r["planner"] for r in rows)))
     title = str(meta.get("protocol", {}).get("name", "")) if isinstance(meta.get("protocol"), Mapping) else ""
     paths: list[Path] = []
@@ -86,7 +90,7 @@ def make_figures(
         paths += _save(_trajectories_figure(cell[0], group, trajectory, colors), out / f"traj_{_slug(cell[0])}.png")
     quantitative = [r for r in rows if not r.get("fixed")] or rows
     paths += _save(_outcomes_figure(quantitative, title), out / "outcomes.png")
-    paths += _save(_efficiency_figure(quantitative, colors, title), out / "efficiency.png")
+    paths += _save(_efficiency_figure(quantitative, title), out / "efficiency.png")
     vip_rows = [r for r in rows if r.get("task") in ("guiding", "following")]
     for cell, group in group_rows(vip_rows, ("cell",)).items():
         paths += _save(_vip_figure(cell[0], group, trajectory, colors), out / f"vip_{_slug(cell[0])}.png")
@@ -157,22 +161,16 @@ def _speed(xy: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], v])
 
 
-def _grouped_positions(cells: Sequence[Any], planners: Sequence[str]) -> tuple[dict[tuple, float], float]:
-    width = 0.8 / max(len(planners), 1)
-    pos = {
-        (c, p): i + (j - (len(planners) - 1) / 2) * width for i, c in enumerate(cells) for j, p in enumerate(planners)
-    }
-    return pos, width
-
-
-def _cell_axis(ax: Axes, cells: Sequence[Any], pos: dict[tuple, float]) -> None:
-    """Planners under their bars, cells under their groups."""
-    ticks = sorted(pos.items(), key=lambda item: item[1])
-    ax.set_xticks([x for _, x in ticks], [p for (_, p), _ in ticks], rotation=90, fontsize=6)
-    cell_axis = ax.secondary_xaxis(location=0)
-    cell_axis.set_xticks(range(len(cells)), [str(c) for c in cells], fontsize=7)
-    cell_axis.tick_params(axis="x", length=0, pad=14 + 4.5 * max((len(p) for (_, p) in pos), default=0))
-    ax.tick_params(axis="y", labelsize=7)
+def _panels(n: int, width: float, height: float) -> tuple[Figure, list[Axes]]:
+    """A figure of ``n`` panels in rows of at most three, each ``width`` × ``height`` inches; no empty panel shown."""
+    cols = min(3, max(n, 1))
+    rows = math.ceil(n / cols)
+    fig = _figure(width * cols + 1.5, height * rows + 0.5)
+    grid = fig.subplots(rows, cols, squeeze=False)
+    axes = [ax for row in grid for ax in row]
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes[:n]
 
 
 # ------------------------------------------------------------------ Fig. 3
@@ -212,51 +210,68 @@ def _trajectories_figure(cell: Any, group: Sequence[Row], trajectory: Trajectory
 
 
 def _outcomes_figure(rows: Sequence[Row], title: str) -> Figure | None:
-    """Stacked outcome rates per planner (bars) and cell (groups)."""
+    """One panel per cell: a stacked bar of outcome shares for each planner the cell ran, n beside it."""
     if not rows:
         return None
-    summary = summarize(rows, by=("planner", "cell"), metrics=())
+    summary = summarize(rows, by=("cell", "planner"), metrics=())
     cells = list(dict.fromkeys(s["cell"] for s in summary))
-    planners = list(dict.fromkeys(s["planner"] for s in summary))
-    pos, width = _grouped_positions(cells, planners)
-    fig = _figure(max(6.0, 1.2 * len(cells) * max(len(planners), 1) ** 0.5 + 2), 4.2)
-    ax = fig.add_subplot()
-    for s in summary:
-        x, bottom = pos[(s["cell"], s["planner"])], 0.0
+    most = max(sum(s["cell"] == c for s in summary) for c in cells)
+    fig, axes = _panels(len(cells), 3.6, 0.45 + 0.32 * most)
+    for ax, cell in zip(axes, cells, strict=True):
+        mine = [s for s in summary if s["cell"] == cell]
+        y = np.arange(len(mine))[::-1]
+        left = np.zeros(len(mine))
         for o in _PLOTTED_OUTCOMES:
-            rate = s[f"{o}_rate"]
-            ax.bar(x, rate, width, bottom=bottom, color=OUTCOME_COLORS[o])
-            bottom += rate
-    _cell_axis(ax, cells, pos)
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("share of episodes", fontsize=8)
+            rates = np.array([s[f"{o}_rate"] for s in mine])
+            ax.barh(y, rates, left=left, color=OUTCOME_COLORS[o], height=0.7)
+            left += rates
+        ax.set_yticks(y, [f"{s['planner']} (n={s['n']})" for s in mine], fontsize=8)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(-0.6, len(mine) - 0.4)
+        ax.set_title(str(cell), fontsize=10)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.set_xlabel("share of episodes", fontsize=8)
     handles = [Patch(color=OUTCOME_COLORS[o], label=o) for o in _PLOTTED_OUTCOMES]
-    ax.legend(handles=handles, fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-    ax.set_title(f"{title} outcomes per planner and cell".strip(), fontsize=9)
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
+    fig.suptitle(f"{title} outcomes per cell and planner".strip(), fontsize=11)
     return fig
 
 
-def _efficiency_figure(rows: Sequence[Row], colors: dict, title: str) -> Figure | None:
-    """Distance travelled and time to goal of the successful episodes, bootstrap 95 % intervals."""
+def _efficiency_figure(rows: Sequence[Row], title: str) -> Figure | None:
+    """Heat-map tables (planner × cell) of distance travelled and time to goal, means over the successes.
+
+    Each square shows the mean and the number of successful episodes; a planner a cell did not run, or
+    that never succeeded there, is a blank square marked "–".
+    """
     successes = [r for r in rows if r.get("outcome") == "success"]
     if not successes:
         return None
-    summary = summarize(successes, by=("planner", "cell"), metrics=("path_length", "time_to_goal"))
+    summary = {
+        (s["planner"], s["cell"]): s
+        for s in summarize(successes, by=("planner", "cell"), metrics=("path_length", "time_to_goal"))
+    }
     cells = list(dict.fromkeys(r["cell"] for r in rows))
     planners = list(dict.fromkeys(r["planner"] for r in rows))
-    pos, width = _grouped_positions(cells, planners)
-    fig = _figure(max(8.0, 1.6 * len(cells) + 3), 3.8)
-    axes = fig.subplots(1, 2)
+    fig = _figure(2.5 + 1.0 * len(cells), 2 * (1.1 + 0.4 * len(planners)) + 0.4)
+    axes = fig.subplots(2, 1)
     for ax, metric, label in zip(
         axes, ("path_length", "time_to_goal"), ("distance travelled [m]", "time to goal [s]"), strict=True
     ):
-        for s in summary:
-            mean = s[metric]
-            err = np.array([[mean - s[f"{metric}_lo"]], [s[f"{metric}_hi"] - mean]])
-            ax.bar(pos[(s["cell"], s["planner"])], mean, width, color=colors[s["planner"]], yerr=err, capsize=2)
-        _cell_axis(ax, cells, pos)
-        ax.set_ylabel(label, fontsize=8)
-    fig.suptitle(f"{title} successful episodes: means, bootstrap 95 % intervals".strip(), fontsize=9)
+        values = np.array([[summary.get((p, c), {}).get(metric, np.nan) for c in cells] for p in planners])
+        image = ax.imshow(np.ma.masked_invalid(values), cmap="viridis_r", aspect="auto")
+        image.cmap.set_bad("0.92")
+        finite = values[np.isfinite(values)]
+        middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
+        for i, p in enumerate(planners):
+            for j, c in enumerate(cells):
+                v = values[i, j]
+                n = summary.get((p, c), {}).get("n", 0)
+                text = "–" if not np.isfinite(v) else f"{v:.1f} (n={n})"
+                ax.text(j, i, text, ha="center", va="center", fontsize=7, color="w" if v > middle else "k")
+        ax.set_xticks(range(len(cells)), [str(c) for c in cells], fontsize=8)
+        ax.set_yticks(range(len(planners)), planners, fontsize=8)
+        ax.set_title(label, fontsize=9)
+    fig.suptitle(f"{title} successful episodes: mean per planner and cell (n successes)".strip(), fontsize=10)
     return fig
 
 

@@ -1,6 +1,6 @@
 """The gymnasium environment of the semantic DRL agents: :class:`CrowdEnv`.
 
-A thin layer (STYLE.md, habit 3): an :class:`~hybridnav.episode.Episode`
+A thin layer (docs/design.md, section 1: one step is defined once): an :class:`~hybridnav.episode.Episode`
 (world + task, the one definition of a simulation step), the observation
 encoder and the reward. Registered as ``hybridnav/Crowd-v0`` by
 ``import hybridnav``:
@@ -111,7 +111,7 @@ class CrowdEnv(gym.Env):
 
     ``Box(enc.low, enc.high, (enc.size,), float32)`` of
     :class:`~hybridnav.agents.observation.ObservationEncoder`: the 504-value
-    vector of DESIGN.md §6 per frame (``history`` frames), in the
+    vector of docs/design.md section 4 (docs/observation.md) per frame (``history`` frames), in the
     ``observation`` variant (``raw``, ``nosafe``, ``safe``, ``complete``).
 
     ## Rewards

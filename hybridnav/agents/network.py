@@ -1,6 +1,6 @@
 """The SARL-style network of the semantic agents, as a stable-baselines3 features extractor.
 
-Per frame (DESIGN.md §8, Chen et al. 2019):
+Per frame (docs/design.md section 4, Chen et al. 2019):
 
 * the 7 obstacle blocks (5 humans + 2 robot obstacles, 19 values each) go
   through one shared MLP to embeddings ``e_i``;

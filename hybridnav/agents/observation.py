@@ -1,6 +1,6 @@
 """The DRL agents' observation: the paper's 504-value vector, its variants, and its index table.
 
-One frame is (DESIGN.md §6)::
+One frame is (docs/design.md section 4; the generated table: docs/observation.md)::
 
     [time, flag, VIP (9), lidar (360), 5 human blocks × 19, 2 robot-obstacle blocks × 19]  = 504
 
