@@ -291,10 +291,10 @@ def _pickled(factories: dict[str, Callable[..., Any]]) -> bytes:
     script is found (the worker imports the script as ``__mp_main__``), one of an interactive session
     (``python -c``, stdin, a notebook: no file) or nested in a function is not.
     """
-    main_file = getattr(sys.modules.get("__main__"), "__file__", None)
+    main_file = getattr(sys.modules.get("__main__"), "__file__", None)  # "<stdin>" for `python -`
     for name, factory in factories.items():
         problem = None
-        if getattr(factory, "__module__", None) == "__main__" and not main_file:
+        if getattr(factory, "__module__", None) == "__main__" and not (main_file and os.path.isfile(main_file)):
             problem = "it is defined in an interactive session (no script file), which worker processes cannot import"
         else:
             try:

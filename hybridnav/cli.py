@@ -171,12 +171,12 @@ def _plain(text: str) -> str:
     return _ROLE.sub(lambda m: m.group(1) or m.group(2), text)
 
 
-def _field_error(message: str, cls: type, flags: Mapping[str, str] | None = None) -> str:
+def _field_error(message: str, cls: type) -> str:
     """A ``<Class>.<field>=... is invalid`` message of ``cls`` prefixed with the option of that field."""
     prefix = f"{cls.__name__}."
     if message.startswith(prefix):
         name = message[len(prefix) :].partition("=")[0]
-        return f"argument {(flags or {}).get(name, '--' + name.replace('_', '-'))}: {message}"
+        return f"argument --{name.replace('_', '-')}: {message}"
     return message
 
 
@@ -185,10 +185,10 @@ _SCENARIO_FIELDS = ("task", "map", "crowd_behaviour", "n_pedestrians", "fixed")
 """The ``ScenarioParams`` fields ``hybridnav render`` has options for."""
 _SCENARIO_FLAGS = {"n_pedestrians": "--pedestrians"}
 _EPISODE_OPTIONS = {"scenario": "--scenario", "seed": "--seed", "planner": "--planner", "steps": "--steps"}
-MAX_GIF_FRAMES = 150
+MAX_GIF_FRAMES = 120
 """``hybridnav render`` draws every k-th step so that an animation has at most this many frames, unless
-``--stride`` is given: about 1.5 MB of GIF (without ``--lidar``) whatever the episode's length (a 60 s
-episode is 600 steps)."""
+``--stride`` is given: 1-2 MB of GIF (10-15 kB a frame without ``--lidar``, at the default size) whatever
+the episode's length (a 60 s episode is 600 steps: every 6th is drawn)."""
 
 
 def _blame(message: str, args: argparse.Namespace) -> str:
@@ -365,9 +365,6 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
 
 
 # ------------------------------------------------------------------ train
-_TRAIN_FLAGS: dict[str, str] = {}
-
-
 def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``hybridnav train``: PPO with the curriculum; resumes a run in the same folder."""
     from hybridnav.agents.config import TrainConfig
@@ -397,7 +394,7 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     )
     plain = [f.name for f in dataclasses.fields(TrainConfig) if f.name != "reward"]
     choices = {"agent": VARIANTS, "network": NETWORKS, "scenarios": scenarios.SCENARIOS, "tasks": TASKS}
-    _add_fields(p, TrainConfig, plain, flags=_TRAIN_FLAGS, choices=choices)
+    _add_fields(p, TrainConfig, plain, choices=choices)
     p.add_argument("--out", default=None, help="run folder (default: runs/train/<agent>__seed<seed>)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming a run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

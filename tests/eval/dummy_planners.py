@@ -68,3 +68,10 @@ class TellsAndHangs(Hangs):
         super().reset(info)
         with open(os.environ["HYBRIDNAV_TEST_PIDFILE"], "w") as f:
             f.write(str(os.getpid()))
+
+
+class Still(ReferencePlanner):
+    """Stands still for the whole episode (a long episode for rendering tests)."""
+
+    def act(self, obs: Observation) -> Command:
+        return Command(0.0, 0.0)
