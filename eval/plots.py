@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -258,8 +259,7 @@ def _efficiency_figure(rows: Sequence[Row], title: str) -> Figure | None:
         axes, ("path_length", "time_to_goal"), ("distance travelled [m]", "time to goal [s]"), strict=True
     ):
         values = np.array([[summary.get((p, c), {}).get(metric, np.nan) for c in cells] for p in planners])
-        image = ax.imshow(np.ma.masked_invalid(values), cmap="viridis_r", aspect="auto")
-        image.cmap.set_bad("0.92")
+        ax.imshow(np.ma.masked_invalid(values), cmap=colormaps["viridis_r"].with_extremes(bad="0.92"), aspect="auto")
         finite = values[np.isfinite(values)]
         middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
         for i, p in enumerate(planners):

@@ -200,8 +200,11 @@ def _blame(message: str, args: argparse.Namespace) -> str:
     return message
 
 
-def _run_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[Any, list, str, str]:
-    """Run the episode ``args`` describe: its map, frames, title and a one-line summary."""
+_Drawable = tuple[Any, list, str, str, str]  # map, frames, title, one-line summary, the planner's error or ""
+
+
+def _run_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> _Drawable:
+    """Run the episode ``args`` describe: its map, frames, title, a one-line summary, the planner's error."""
     from hybridnav.sim import render
 
     params = {name: getattr(args, name) for name in _SCENARIO_FIELDS}
@@ -234,13 +237,11 @@ def _run_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -
         f"{args.scenario} seed {args.seed} on {scenario.map.name!r}: {result.steps} steps ({result.time:.1f} s), "
         f"{result.outcome} ({reason})"
     )
-    if result.outcome == "error":
-        print(f"error: planner {args.planner!r} failed: {reason}", file=sys.stderr)
-    return scenario.map, frames, title, summary
+    return scenario.map, frames, title, summary, reason if result.outcome == "error" else ""
 
 
-def _stored_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[Any, list, str, str]:
-    """The episode ``--key`` of the results store in ``--from``: its map, frames, title and a summary."""
+def _stored_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> _Drawable:
+    """The episode ``--key`` of the store in ``--from``: its map, frames, title and a summary (no error now)."""
     from eval.store import Store, StoreError
     from hybridnav.sim import render
 
@@ -274,7 +275,7 @@ def _stored_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser
     frames = render.frames_from_trajectory(trajectory, radius)
     title = f"{row['planner']}, {row['task']}: {row['outcome']} at {frames[-1].time:.1f} s"
     summary = f"{args.key} from {args.source}: {len(frames) - 1} steps ({frames[-1].time:.1f} s), {row['outcome']}"
-    return the_map, frames, title, summary
+    return the_map, frames, title, summary, ""
 
 
 def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -291,13 +292,11 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error(f"argument --out: {e}")
     t0 = time.perf_counter()
     if args.source is not None:
-        the_map, frames, title, summary = _stored_for_render(args, parser)
-        failed = False
+        the_map, frames, title, summary, failure = _stored_for_render(args, parser)
     else:
         if args.key is not None:
             parser.error("argument --key: needs --from <run folder>")
-        the_map, frames, title, summary = _run_for_render(args, parser)
-        failed = title.endswith(f"error at {frames[-1].time:.1f} s")
+        the_map, frames, title, summary, failure = _run_for_render(args, parser)
     if fmt == "png":
         trails = frames[-args.trail - 1 :] if args.trail else None
         render.save_png(the_map, frames[-1], out, trails=trails, title=title)
@@ -307,7 +306,10 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             the_map, frames, out, fps=args.fps, trail=args.trail, stride=stride, progress=True, title=title
         )
     print(f"{summary}; wrote {out} in {time.perf_counter() - t0:.1f} s")
-    return 1 if failed else 0
+    if failure:
+        print(f"error: planner {args.planner!r} failed: {failure}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _add_render(subparsers: argparse._SubParsersAction) -> None:
