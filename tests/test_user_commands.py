@@ -411,3 +411,21 @@ def test_readme_commands_work_verbatim(tmp_path: Path):
         sub = cli.build_parser()._subparsers._group_actions[0].choices[words[1]]
         known = {o for a in sub._actions for o in a.option_strings}
         assert set(options) <= known, (row, set(options) - known)
+
+
+# ------------------------------------------------------------------ the docs
+def test_docs_exist_and_docstrings_cite_them():
+    """Item 10: docs/design.md and docs/metrics.md (generated from METRICS) exist; no file cites a missing doc."""
+    from eval.metrics import METRICS, metrics_markdown
+
+    assert (ROOT / "docs" / "metrics.md").read_text() == metrics_markdown()
+    assert all(f"`{name}`" in metrics_markdown() for name in METRICS)
+    design = (ROOT / "docs" / "design.md").read_text()
+    for section in ("Architecture", "The world", "Tasks and flags", "Observation", "metrics", "crowd.md"):
+        assert section in design, section
+    for folder in ("hybridnav", "baselines", "eval"):
+        for path in (ROOT / folder).rglob("*.py"):
+            text = path.read_text()
+            assert "DESIGN.md" not in text and "STYLE.md" not in text, path
+            for cited in re.findall(r"docs/[\w.]+\.md", text):
+                assert cited == "docs/crowd.md" or (ROOT / cited).is_file(), (path, cited)
