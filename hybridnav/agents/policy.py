@@ -20,17 +20,17 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from hybridnav.agents.config import NETWORKS
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.network import SARLExtractor
 from hybridnav.agents.observation import ObservationEncoder
 from hybridnav.planners import Command, EpisodeInfo, Observation
+from hybridnav.settings import checked_init
 
 __all__ = ["WEIGHTS_DIR", "SDRLPlanner", "load_policy", "make_policy", "save_policy"]
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 """Where the shipped agents live."""
-
-NETWORKS = ("sarl", "mlp")
 
 
 def policy_kwargs(network: str) -> dict[str, Any]:
@@ -102,6 +102,7 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     return policy, meta
 
 
+@checked_init
 @dataclass
 class SDRLPlanner:
     """A trained semantic DRL agent as a planner.
