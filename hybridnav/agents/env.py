@@ -155,6 +155,8 @@ class CrowdEnv(gym.Env):
       (``n_pedestrians``, ``map``, ``world``, ...), except ``task`` and ``seed``.
     * ``render_mode``: ``None`` or ``"rgb_array"`` (a matplotlib drawing of the
       world, see :mod:`hybridnav.sim.render`).
+    * ``maps``: map names every episode draws one of (``("open", "indoor")``:
+      the open room or a generated floor), instead of ``scenario_params["map"]``.
 
     ``reset(options=...)`` takes ``"scenario"``, ``"task"`` and
     ``"scenario_seed"`` to run one particular episode (evaluation).
@@ -177,6 +179,7 @@ class CrowdEnv(gym.Env):
         reward_config: RewardConfig | Mapping[str, Any] | None = None,
         scenario_params: Mapping[str, Any] | None = None,
         render_mode: str | None = None,
+        maps: Sequence[str] | None = None,
     ) -> None:
         self.scenarios = _names(scenario, scenarios.SCENARIOS, "scenario")
         self.tasks = _names(task, TASKS, "task")
@@ -193,6 +196,7 @@ class CrowdEnv(gym.Env):
                 f"CrowdEnv render_mode={render_mode!r} is invalid; allowed: None or {self.metadata['render_modes']}"
             )
         params = dict(scenario_params or {})
+        self.maps = self._maps(maps, params)
         for key in ("task", "seed"):
             if key in params:
                 raise ValueError(
@@ -235,6 +239,21 @@ class CrowdEnv(gym.Env):
             )
         self.episode: Episode | None = None
 
+    @staticmethod
+    def _maps(maps: Sequence[str] | None, params: Mapping[str, Any]) -> tuple[str, ...]:
+        """The maps episodes draw from (one: the scenario parameters' own)."""
+        if maps is None:
+            return ()
+        names = (maps,) if isinstance(maps, str) else tuple(maps)
+        if not names or "map" in params or not all(isinstance(m, str) for m in names):
+            raise ValueError(
+                f"CrowdEnv maps={maps!r} is invalid; allowed: a non-empty sequence of map names, "
+                "and no 'map' in scenario_params"
+            )
+        for name in names:
+            scenarios.scenario_map(name, 0)  # a bad name fails here, with the map's own message
+        return names
+
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -253,10 +272,13 @@ class CrowdEnv(gym.Env):
             )
             task = self.tasks[int(rng.integers(len(self.tasks)))] if len(self.tasks) > 1 else self.tasks[0]
             sc_seed = int(rng.integers(_MAX_SEED))
+            the_map = self.maps[int(rng.integers(len(self.maps)))] if len(self.maps) > 1 else None
+            the_map = self.maps[0] if len(self.maps) == 1 else the_map
             name = options.get("scenario", name)
             task = options.get("task", task)
             sc_seed = int(options.get("scenario_seed", sc_seed))
-            sc = scenarios.make(name, sc_seed, task=task, **self.scenario_params)
+            params = self.scenario_params if the_map is None else {**self.scenario_params, "map": the_map}
+            sc = scenarios.make(name, sc_seed, task=task, **params)
             episode = Episode(sc, self.max_time)
             if not episode.done or "scenario_seed" in options:
                 break

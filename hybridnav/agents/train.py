@@ -49,19 +49,22 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Stage:
-    """A curriculum stage: which scenarios and how many pedestrians."""
+    """A curriculum stage: which scenarios, on which maps, with how many pedestrians (the default aware crowd)."""
 
     scenarios: tuple[str, ...]
     n_pedestrians: int
+    maps: tuple[str, ...] = ("open",)
 
 
 STAGES = (
     Stage(("random",), 4),
-    Stage(("random",), 10),
-    Stage(("random", "crowd"), 15),
-    Stage(("random", "crowd", "running"), 20),
+    Stage(("random",), 10, ("open", "indoor")),
+    Stage(("random", "crowd"), 15, ("open", "indoor")),
+    Stage(("random", "crowd", "running"), 20, ("open", "indoor")),
 )
-"""The default curriculum: more and more varied pedestrians, ending at the paper's test conditions."""
+"""The default curriculum: more and more varied pedestrians who do not all make way, walls from the second
+stage on (a new generated indoor floor every indoor episode), ending at the benchmark's conditions or harder
+(its indoor cell has 15 pedestrians, the last stage 20)."""
 
 
 EVAL_SEED_OFFSET = 1_000_000
@@ -86,6 +89,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         max_time=config.max_time,
         reward_config=config.reward,
         scenario_params={"n_pedestrians": stage.n_pedestrians},
+        maps=stage.maps,
     )
     return VecMonitor(env)
 
@@ -114,18 +118,25 @@ def evaluate(
     planner,
     episodes: int,
     seed0: int = EVAL_SEED_OFFSET,
-    scenario: str = "random",
+    scenario_names: tuple[str, ...] = ("random",),
     tasks: tuple[str, ...] = TASKS,
+    maps: tuple[str, ...] = ("open",),
 ) -> dict[str, float]:
-    """Success rate per task of ``planner`` on held-out seeds (20 pedestrians, 180 s), the tasks taken in turn."""
-    per_task = {t: [] for t in tasks}
+    """Success rate of ``planner`` on held-out seeds (20 pedestrians, 180 s): overall, per task and per map.
+
+    Episode ``k`` runs task ``k mod len(tasks)`` on the next (scenario, map)
+    pair in turn, so that every combination gets its share.
+    """
+    conditions = [(s, m) for s in scenario_names for m in maps]
+    per: dict[str, list[bool]] = {}
     for k in range(episodes):
         task = tasks[k % len(tasks)]
-        res = run_episode(scenarios.make(scenario, seed=seed0 + k, task=task), planner)
-        per_task[task].append(res.outcome == "success")
-    out = {f"success_{t}": float(np.mean(v)) for t, v in per_task.items() if v}
-    out["success"] = float(np.mean([x for v in per_task.values() for x in v]))
-    return out
+        name, the_map = conditions[(k // len(tasks)) % len(conditions)]
+        res = run_episode(scenarios.make(name, seed=seed0 + k, task=task, map=the_map), planner)
+        ok = res.outcome == "success"
+        for key in ("success", f"success_{task}", f"success_{the_map}"):
+            per.setdefault(key, []).append(ok)
+    return {key: float(np.mean(v)) for key, v in per.items()}
 
 
 class CurriculumCallback(BaseCallback):
@@ -146,6 +157,7 @@ class CurriculumCallback(BaseCallback):
         s = self.stages[stage]
         self.training_env.set_attr("scenarios", stage_scenarios(self.config, s))
         self.training_env.set_attr("scenario_params", {"n_pedestrians": s.n_pedestrians})
+        self.training_env.set_attr("maps", s.maps)
         self.outcomes.clear()
 
     def _on_step(self) -> bool:
@@ -169,8 +181,15 @@ class CurriculumCallback(BaseCallback):
     def _evaluate(self) -> None:
         planner = SDRLPlanner(policy=self.model.policy, variant=self.config.agent)
         self.model.policy.set_training_mode(False)
-        scenario = self.config.scenarios[0] if self.config.scenarios else "random"
-        scores = evaluate(planner, self.config.eval_episodes, scenario=scenario, tasks=self.config.tasks)
+        # Always the last stage's conditions: one learning curve over the whole run.
+        final = self.stages[-1]
+        scores = evaluate(
+            planner,
+            self.config.eval_episodes,
+            scenario_names=stage_scenarios(self.config, final),
+            tasks=self.config.tasks,
+            maps=final.maps,
+        )
         row = {
             "steps": self.num_timesteps,
             "wall_s": round(time.time() - self.started, 1),
@@ -258,35 +277,43 @@ def _has_tensorboard() -> bool:
 
 
 def plot_learning_curve(out: Path) -> Path | None:
-    """``learning_curve.png`` from the run's logs: episode reward, rolling success, evaluations, stage."""
+    """``learning_curve.png``: episode reward; rolling training success and stage; held-out success by task and map.
+
+    The held-out evaluations (``eval.csv``) run the last stage's conditions throughout, so their curves
+    compare across stages; the stage is drawn beside them.
+    """
     progress = out / "logs" / "progress.csv"
     if not progress.exists():
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     rows = list(csv.DictReader(progress.open()))
+    evals = list(csv.DictReader((out / "eval.csv").open())) if (out / "eval.csv").exists() else []
 
-    def col(name: str) -> tuple[np.ndarray, np.ndarray]:
-        pts = [(float(r["time/total_timesteps"]), float(r[name])) for r in rows if r.get(name)]
+    def col(table: list[dict], name: str, x: str = "time/total_timesteps") -> tuple[np.ndarray, np.ndarray]:
+        pts = [(float(r[x]), float(r[name])) for r in table if r.get(name)]
         return (np.array([p[0] for p in pts]), np.array([p[1] for p in pts])) if pts else (np.zeros(0), np.zeros(0))
 
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    for name in ("rollout/ep_rew_mean",):
-        ax[0].plot(*col(name), label=name)
-    ax[0].set_xlabel("env steps")
-    ax[0].legend()
-    ax[1].plot(*col("curriculum/success"), label="rolling training success")
-    ax[1].plot(*col("eval/success"), "o-", label="held-out success (20 peds, 180 s)")
-    ax[1].plot(*col("curriculum/stage"), "--", label="curriculum stage", alpha=0.6)
-    ax[1].set_xlabel("env steps")
-    ax[1].legend()
-    fig.tight_layout()
+    fig = Figure(figsize=(14, 4), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots(1, 3)
+    ax[0].plot(*col(rows, "rollout/ep_rew_mean"), label="episode reward (rolling)")
+    ax[1].plot(*col(rows, "curriculum/success"), label="rolling training success")
+    stage = ax[1].twinx()
+    stage.plot(*col(rows, "curriculum/stage"), "--", color="grey", alpha=0.6, label="curriculum stage")
+    stage.set_ylabel("stage")
+    keys = [k for k in (evals[0] if evals else {}) if k.startswith("success")]
+    for key in keys:
+        style = "o-" if key == "success" else ".--"
+        ax[2].plot(*col(evals, key, x="steps"), style, label=f"held-out {key.replace('_', ' ')}")
+    ax[2].set_ylim(-0.02, 1.02)
+    for a in ax:
+        a.set_xlabel("env steps")
+        a.legend(fontsize=7, loc="lower right")
+    ax[2].set_title("held-out: the last stage's scenarios, maps and tasks", fontsize=8)
     path = out / "learning_curve.png"
     fig.savefig(path, dpi=80)
-    plt.close(fig)
     return path
 
 
@@ -305,7 +332,10 @@ def ship(run: str | Path, name: str, episodes: int = 60, weights_dir: Path | Non
     scores = {}
     for candidate in ("final", "best"):
         planner = SDRLPlanner(run / candidate)
-        scores[candidate] = evaluate(planner, episodes, seed0=VALIDATION_SEED_OFFSET)
+        final = STAGES[-1]
+        scores[candidate] = evaluate(
+            planner, episodes, seed0=VALIDATION_SEED_OFFSET, scenario_names=final.scenarios, maps=final.maps
+        )
     chosen = "best" if scores["best"]["success"] > scores["final"]["success"] else "final"
     policy, meta = load_policy(run / chosen)
     meta |= {"name": name, "shipped_from": f"{run.name}/{chosen}", "validation": scores}

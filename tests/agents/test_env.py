@@ -249,3 +249,19 @@ def test_the_env_takes_the_crowd_behaviour_and_generated_indoor_floors():
     assert oblivious.episode.world.map.name == world.map.name  # the same floor for the same seed
     with pytest.raises(ValueError, match=r"crowd_behaviour='calm' is invalid; allowed: one of \['aware'"):
         CrowdEnv(**kwargs, scenario_params={"crowd_behaviour": "calm"})
+
+
+def test_episodes_draw_their_map_from_maps():
+    env = CrowdEnv(scenario="crowd", maps=("open", "indoor"), scenario_params={"n_pedestrians": 5}, max_time=2.0)
+    names = set()
+    for seed in range(12):
+        env.reset(seed=seed)
+        names.add(env.episode.world.map.name.split(" ")[0])
+    assert names == {"open", "indoor"}
+    one = CrowdEnv(maps=("station",), scenario_params={"n_pedestrians": 5})
+    one.reset(seed=0)
+    assert one.episode.world.map.name == "station"
+    with pytest.raises(ValueError, match=r"maps=.*no 'map' in scenario_params"):
+        CrowdEnv(maps=("open",), scenario_params={"map": "station"})
+    with pytest.raises(ValueError, match=r"unknown map 'moon'"):
+        CrowdEnv(maps=("open", "moon"))

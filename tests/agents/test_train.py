@@ -34,7 +34,21 @@ def test_tiny_run_writes_weights_logs_and_curve(tiny_run: Path):
         assert (tiny_run / name).exists(), name
     meta = json.loads((tiny_run / "final.json").read_text())
     assert meta["variant"] == "complete" and meta["steps"] >= 512
-    assert set(meta["eval"]) >= {"success", *(f"success_{t}" for t in TASKS)}
+    assert set(meta["eval"]) >= {"success", "success_open", *(f"success_{t}" for t in TASKS)}
+
+
+def test_the_curriculum_ends_at_the_benchmarks_conditions_with_walls():
+    from hybridnav.agents.train import STAGES, evaluate, make_env
+
+    last = STAGES[-1]
+    assert set(last.scenarios) == {"random", "crowd", "running"} and last.n_pedestrians >= 20
+    assert set(last.maps) == {"open", "indoor"}
+    env = make_env(TrainConfig(n_envs=2), STAGES[1])
+    assert env.get_attr("maps") == [("open", "indoor")] * 2
+    env.close()
+    # The held-out evaluation covers every (scenario, map) pair of the stage and reports each map and task.
+    scores = evaluate(make_planner("reference"), 12, scenario_names=("random", "crowd"), maps=("open", "indoor"))
+    assert set(scores) == {"success", "success_open", "success_indoor", *(f"success_{t}" for t in TASKS)}
 
 
 def test_reload_gives_the_same_actions(tiny_run: Path):
