@@ -163,6 +163,7 @@ def _task_section(task: str, rows: Sequence[Row], seed: int) -> list[str]:
             for s in summary
         ],
     )
+    lines += _collision_lines(rows)
     lines += ["", "Means with bootstrap 95 % intervals (time to goal over successes only; see definitions below).", ""]
     lines += _table(
         ["cell", "planner", *metrics],
@@ -191,6 +192,23 @@ def _task_section(task: str, rows: Sequence[Row], seed: int) -> list[str]:
             ],
         )
     return [*lines, ""]
+
+
+def _collision_lines(rows: Sequence[Row]) -> list[str]:
+    """Collisions by who moved into whom (``collision_by_robot``): the robot, or an agent walking into it."""
+    collided = [r for r in rows if r.get("outcome") == "collision"]
+    if not collided or not any("collision_by_robot" in r for r in collided):
+        return []
+    groups = group_rows(collided, ("cell", "planner"))
+    body = []
+    for (cell, planner), g in groups.items():
+        blame = [r.get("collision_by_robot") for r in g]
+        by_robot = sum(b == 1.0 for b in blame)
+        by_agent = sum(b == 0.0 for b in blame)
+        body.append([_cell_label(rows, cell), planner, len(g), by_robot, by_agent, len(g) - by_robot - by_agent])
+    lines = ["", "Collisions by who moved into whom (`collision_by_robot`): the robot drove into it, or an agent"]
+    lines += ["walked into a robot that (nearly) stood or backed off.", ""]
+    return lines + _table(["cell", "planner", "collisions", "robot drove in", "agent walked in", "unknown"], body)
 
 
 def reproduce_command(meta: Mapping[str, Any], out_dir: str | Path) -> str:

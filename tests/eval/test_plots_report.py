@@ -164,3 +164,18 @@ def test_paper_comparison_takes_only_the_papers_cells(tmp_path):
 def test_report_without_rows(tmp_path):
     text = write_report([], {}, [], tmp_path).read_text()
     assert "No episodes" in text and "No figures." in text
+
+
+def test_report_shows_who_moved_into_whom_at_collisions(tmp_path):
+    from eval.report import write_report
+
+    base = {"task": "navigation", "scenario": "random", "map": "open", "fixed": False, "planner": "p", "cell": "c"}
+    rows = [
+        {**base, "key": "p|c|0", "episode": 0, "outcome": "collision", "collision_by_robot": 1.0},
+        {**base, "key": "p|c|1", "episode": 1, "outcome": "collision", "collision_by_robot": 0.0},
+        {**base, "key": "p|c|2", "episode": 2, "outcome": "collision", "collision_by_robot": 0.0},
+        {**base, "key": "p|c|3", "episode": 3, "outcome": "success", "collision_by_robot": float("nan")},
+    ]
+    text = write_report(rows, {"protocol": {"name": "t"}}, [], tmp_path).read_text()
+    assert "| cell | planner | collisions | robot drove in | agent walked in | unknown |" in text
+    assert "| c | p | 3 | 1 | 2 | 0 |" in text
