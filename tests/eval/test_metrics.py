@@ -238,3 +238,25 @@ def test_episode_metrics_on_a_real_episode_matches_the_contract():
         assert 0 < m["spl"] <= 1
     zones = [m[k] for k in ("zone_intimate", "zone_personal", "zone_social", "zone_public")]
     assert sum(zones) == pytest.approx(1.0)
+
+
+def test_collision_attribution_tells_who_moved_into_whom():
+    # Robot along +x (heading 0) at 0.2 m/s; a person ahead at x = 1.0 (radius 0.3), overlapping at the end.
+    xy = np.array([[0.0, 0.0], [0.02, 0.0], [0.04, 0.0], [0.56, 0.0]])
+    still = np.array([[[1.0, 0.0]]] * 4)
+    into_robot = np.array([[[1.6, 0.0]], [[1.4, 0.0]], [[1.2, 0.0]], [[0.96, 0.0]]])  # walks at it at 2.4 m/s
+    drove = metrics.collision_attribution(
+        make_traj(xy, peds=still, ped_radius=[0.3], command=np.tile([0.2, 0.0], (4, 1))), R, DT, "collision"
+    )
+    assert drove["collision_by_robot"] == 1.0 and drove["collision_robot_speed"] == pytest.approx(0.2)
+    assert drove["collision_agent_speed"] == 0.0
+    standing = np.array([[0.56, 0.0]] * 4)
+    walked = metrics.collision_attribution(
+        make_traj(standing, peds=into_robot, ped_radius=[0.3], command=np.zeros((4, 2))), R, DT, "collision"
+    )
+    assert walked["collision_by_robot"] == 0.0 and walked["collision_agent_speed"] == pytest.approx(2.4)
+    # A wall (no agent overlaps): the robot drove into it; no collision: nan.
+    wall = metrics.collision_attribution(make_traj(xy, command=np.tile([0.2, 0.0], (4, 1))), R, DT, "collision")
+    assert wall["collision_by_robot"] == 1.0 and wall["collision_agent_speed"] == 0.0
+    none = metrics.collision_attribution(make_traj(xy), R, DT, "success")
+    assert all(math.isnan(v) for v in none.values())
