@@ -75,6 +75,7 @@ VIP_BAND: dict[str, tuple[float, float]] = {
 """[m] robot–VIP centre distance band ``lo ≤ ρ ≤ hi`` in which the VIP task is going as intended."""
 VIP_REARM = 0.25  # [m] after a lost event, ρ must come back to ≤ hi − this before another one counts
 
+_BY_TYPE = (PedType.ADULT, PedType.CHILD, PedType.ELDER)  # per-type intrusion columns (the people)
 _PERSON = np.array([k in (PedType.ADULT, PedType.CHILD, PedType.ELDER) for k in PedType], dtype=bool)
 _PHASE_START_FLAGS = (2, 4)
 _CLEARING_FLAG = 5
@@ -88,6 +89,11 @@ METRICS: dict[str, str] = {
     "min_distance": "minimum surface distance to any agent over all steps, centre distance − agent radius − "
     "robot radius [m]; nan without agents",
     "intrusion_ratio": "share of states in which some agent's centre distance < its safety distance + robot radius [-]",
+    **{
+        f"intrusion_{kind.name.lower()}": f"intrusion_ratio counting agents of type {kind.name.lower()} only [-]; "
+        "nan without one"
+        for kind in _BY_TYPE
+    },
     "zone_intimate": f"share of states with the nearest person's surface distance < {INTIMATE} m [-]",
     "zone_personal": f"share of states with the nearest person's surface distance in [{INTIMATE}, {PERSONAL}) m [-]",
     "zone_social": f"share of states with the nearest person's surface distance in [{PERSONAL}, {SOCIAL}) m [-]",
@@ -185,7 +191,9 @@ def min_surface_distance(trajectory: Mapping[str, np.ndarray], robot_radius: flo
     return float(d.min()) if d.size else float("nan")
 
 
-def safety_intrusion_ratio(trajectory: Mapping[str, np.ndarray], robot_radius: float) -> float:
+def safety_intrusion_ratio(
+    trajectory: Mapping[str, np.ndarray], robot_radius: float, kinds: tuple[int, ...] | None = None
+) -> float:
     """Share of states [-] in which the robot's body is inside some agent's safety zone.
 
     An agent's safety zone is the disc of radius ``ped_safety`` (its type's
@@ -193,12 +201,20 @@ def safety_intrusion_ratio(trajectory: Mapping[str, np.ndarray], robot_radius: f
     its centre; the robot intrudes when the centre distance is below
     ``ped_safety + robot_radius`` (its body overlaps the zone). The reward's
     safety term, by contrast, uses centre distance < ``ped_safety``.
+    ``kinds``: count only agents of these :class:`PedType` values (``nan``
+    when there is none of them).
     """
     peds = np.asarray(trajectory["peds"], dtype=float)
+    safety = np.asarray(trajectory["ped_safety"], dtype=float)
+    if kinds is not None:
+        keep = np.isin(np.asarray(trajectory["ped_kind"]), kinds)
+        if not keep.any():
+            return float("nan")
+        peds, safety = peds[:, keep], safety[:, keep]
     if peds.shape[1] == 0:
         return 0.0
     centre = np.linalg.norm(peds - _xy(trajectory)[:, None, :], axis=-1)
-    inside = centre < np.asarray(trajectory["ped_safety"], dtype=float) + robot_radius
+    inside = centre < safety + robot_radius
     return float(inside.any(axis=1).mean())
 
 
@@ -398,6 +414,9 @@ def episode_metrics(
         "spl": spl(ok, path, straight),
         "min_distance": min_surface_distance(trajectory, robot_radius),
         "intrusion_ratio": safety_intrusion_ratio(trajectory, robot_radius),
+        **{
+            f"intrusion_{k.name.lower()}": safety_intrusion_ratio(trajectory, robot_radius, (int(k),)) for k in _BY_TYPE
+        },
         **proxemic_shares(trajectory, robot_radius),
         **jerk(trajectory, dt),
         "frozen_time": frozen_time(trajectory, dt, goal_radius),

@@ -260,3 +260,18 @@ def test_collision_attribution_tells_who_moved_into_whom():
     assert wall["collision_by_robot"] == 1.0 and wall["collision_agent_speed"] == 0.0
     none = metrics.collision_attribution(make_traj(xy), R, DT, "success")
     assert all(math.isnan(v) for v in none.values())
+
+
+def test_intrusion_ratio_per_type_counts_only_that_type():
+    # A child (safety 1.2 m) the robot passes 0.5 m from, and an adult far away.
+    xy = np.column_stack([np.linspace(0.0, 4.0, 5), np.zeros(5)])
+    peds = np.tile([[2.0, 0.5], [2.0, 9.0]], (5, 1, 1))
+    kind = [PedType.CHILD, PedType.ADULT]
+    traj = make_traj(xy, peds=peds, ped_radius=[0.25, 0.32], ped_safety=[1.2, 1.0], ped_kind=kind)
+    child = metrics.safety_intrusion_ratio(traj, R, (int(PedType.CHILD),))
+    adult = metrics.safety_intrusion_ratio(traj, R, (int(PedType.ADULT),))
+    assert child == pytest.approx(metrics.safety_intrusion_ratio(traj, R)) and child > 0
+    assert adult == 0.0
+    assert math.isnan(metrics.safety_intrusion_ratio(traj, R, (int(PedType.ELDER),)))
+    row = episode_metrics(traj, task="navigation", dt=DT, robot_radius=R, start=xy[0])
+    assert row["intrusion_child"] == child and row["intrusion_adult"] == 0.0 and math.isnan(row["intrusion_elder"])
