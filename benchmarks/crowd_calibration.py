@@ -145,7 +145,32 @@ def summarize(rows_path: Path, figure: Path) -> None:
             sx, nx = table[b, c, x][:2]
             sy, ny = table[b, c, y][:2]
             print(f"| {b} | {c} | {x} vs {y} | {sx}/{nx} vs {sy}/{ny} | {p_adj:.2g} |")
+    print()
+    print(matrix(table, groups))
     _figure(table, figure)
+
+
+def matrix(table: dict, groups: dict) -> str:
+    """Per preset: planners × cells, success [%] with n and the collisions the robot caused (of all collisions)."""
+    out = []
+    cells = [c for c in CELLS if any(k[1] == c for k in table)]
+    for b in [b for b in CROWD_BEHAVIOURS if any(k[0] == b for k in table)]:
+        planners = list(dict.fromkeys(p for c in cells for p in _planners(c) if (b, c, p) in table))
+        out += [f"**{b}** — success % (episodes; collisions: by the robot / all)", ""]
+        out += ["| planner | " + " | ".join(cells) + " |", "|---|" + "---|" * len(cells)]
+        for p in planners:
+            row = []
+            for c in cells:
+                if (b, c, p) not in table:
+                    row.append("–")
+                    continue
+                s, n, _, _ = table[b, c, p]
+                coll = [r for r in groups[b, c, p] if r["outcome"] == "collision"]
+                by_robot = sum(r["collision_by_robot"] == 1.0 for r in coll)
+                row.append(f"{100 * s / n:.0f} ({n}; {by_robot}/{len(coll)})")
+            out.append(f"| {p} | " + " | ".join(row) + " |")
+        out.append("")
+    return "\n".join(out)
 
 
 def _figure(table: dict, path: Path) -> None:
