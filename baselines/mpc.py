@@ -59,11 +59,23 @@ from baselines.tracking import Tracker, TrackerConfig, TrackSet
 from hybridnav.planners import Command, EpisodeInfo, Observation
 from hybridnav.sim.robot import RobotConfig, unicycle_step, wrap_angle
 
-__all__ = ["PERCEPTIONS", "MPCConfig", "MPCPlanner", "casadi_step"]
+__all__ = ["PERCEPTIONS", "QP_SOLVERS", "SOLVERS", "MPCConfig", "MPCPlanner", "casadi_step"]
 
 PERCEPTIONS = ("tracker", "truth")
 """Where the MPC's pedestrians come from: the Kalman tracker on noisy detections, or the true state (ablation)."""
 
+SOLVERS = ("ipopt", "rti", "fatrop")
+"""How the MPC's NLP is solved: ipopt (interior point, sparse), ``"rti"`` (SQP real-time iterations: one QP per step
+with ``qpsol``), or fatrop (an interior-point solver for the stage structure of optimal control problems)."""
+
+QP_SOLVERS = ("hpipm", "osqp", "qrqp")
+"""QP solvers of ``solver="rti"``: hpipm (Riccati-based interior point, stage structure), osqp (ADMM), qrqp
+(casadi's active set)."""
+
+# hpipm's interior-point iterations per QP: a real-time QP that needs more (a hard, barely convex one) costs
+# 15-30 ms at 100; its iterate after 20 is still checked for collisions before it drives the robot.
+_HPIPM = {"iter_max": 20, "warm_start": 1}
+_MAX_ITER = "Maximum_Iterations_Exceeded"  # the return status of ipopt and sqpmethod at their iteration limit
 _FAR = 30.0  # [m] offset of the unused pedestrian slots from the robot (their constraints are then inactive)
 _EPS2 = 1e-4  # [m²] keeps sqrt smooth at zero distance
 _SEED_TAG = 0x4D5043  # "MPC": mixed with the episode seed for the detection noise generator
@@ -130,6 +142,8 @@ class MPCConfig:
             people) they need 40–70 where a cold start needs 15–25.
         warm_start_duals: warm-start ipopt's multipliers as well as the primal point.
         fallback: ``"shift"`` (the previous plan shifted on, if still clear, else brake) or ``"brake"``.
+        solver: how the NLP is solved, one of :data:`SOLVERS` (costs and outcomes in the module docstring).
+        qpsol: the QP solver of ``solver="rti"``, one of :data:`QP_SOLVERS`.
         perception: ``"tracker"`` (Kalman tracker on noisy detections) or ``"truth"`` (true
             positions and velocities; an ablation), see :data:`PERCEPTIONS`.
         tracker: the tracker's and detection model's settings (a dict is accepted).
@@ -167,6 +181,8 @@ class MPCConfig:
     warm_max_iter: int = 8
     warm_start_duals: bool = True
     fallback: str = "shift"
+    solver: str = "ipopt"
+    qpsol: str = "hpipm"
     perception: str = "tracker"
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
@@ -183,10 +199,13 @@ class MPCConfig:
             if name in counts:
                 if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < counts[name]:
                     raise bad(name, f"an integer >= {counts[name]}")
-            elif name in ("fallback", "perception", "mu_strategy"):
-                allowed = {"fallback": ("shift", "brake"), "perception": PERCEPTIONS}.get(
-                    name, ("adaptive", "monotone")
-                )
+            elif name in ("fallback", "perception", "mu_strategy", "solver", "qpsol"):
+                allowed = {
+                    "fallback": ("shift", "brake"),
+                    "perception": PERCEPTIONS,
+                    "solver": SOLVERS,
+                    "qpsol": QP_SOLVERS,
+                }.get(name, ("adaptive", "monotone"))
                 if value not in allowed:
                     raise bad(name, f"one of {list(allowed)}")
             elif name == "warm_start_duals":
@@ -237,18 +256,30 @@ class MPCConfig:
 
 
 class _NLP:
-    """The MPC's nonlinear program, built once: variables, parameters, solvers and the index maps to pack them."""
+    """The MPC's nonlinear program, built once: variables, parameters, solvers and the index maps to pack them.
+
+    The variables are ordered by stage, as the structure-exploiting solvers (hpipm, fatrop) need:
+    ``[z_0, u_0, z_1, u_1, ..., z_{N-1}, u_{N-1}, z_N]`` with the state ``z = (x, y, θ, v_prev, w_prev)``
+    (the previous command rides along, so that the cost of command changes couples no two stages)
+    and the control ``u = (v, w, slacks)``; ``z_0`` is fixed by its bounds to the robot's pose and
+    last command. The constraints are ordered the same way: per stage, the dynamics gap
+    ``f(z_k, u_k) − z_{k+1}``, then the soft keep-out constraints on the predicted next pose
+    ``f(z_k, u_k)`` (equal to ``z_{k+1}`` wherever the dynamics hold, so the problem is the one of
+    multiple shooting over states 1..N).
+    """
+
+    NX = 5  # [-] state size per stage: pose (3) and the previous command (2)
 
     def __init__(self, c: MPCConfig):
         n, k, m, nc = c.horizon, c.n_pedestrians, c.n_walls, c.n_circles
         self.n, self.k, self.m, self.nc = n, k, m, nc
         self.n_soft = k + m + nc  # soft constraints (and slacks) per step
-        self.n_slacks = n * self.n_soft
+        self.nu = 2 + self.n_soft
+        self.rti = c.solver == "rti"
         step = casadi_step()
-        u = ca.SX.sym("u", 2, n)  # (v, w) per step
-        x = ca.SX.sym("x", 3, n)  # states 1..N
-        slack = ca.SX.sym("slack", self.n_soft, n)  # per step: pedestrians, walls, pillars
-        x0, u_prev, target, h = ca.SX.sym("x0", 3), ca.SX.sym("u_prev", 2), ca.SX.sym("target", 2), ca.SX.sym("dt")
+        z = [ca.SX.sym(f"z{i}", self.NX) for i in range(n + 1)]
+        u = [ca.SX.sym(f"u{i}", self.nu) for i in range(n)]
+        target, h = ca.SX.sym("target", 2), ca.SX.sym("dt")
         w_heading = ca.SX.sym("w_heading")  # faded out near the target: facing a point you stand on is undefined
         ped = ca.SX.sym("ped", 3, k * n)  # per (step, disc): centre x, y and keep-out radius
         wall = ca.SX.sym("wall", 3, m)  # per half-plane: normal x, y and offset (n·p >= offset)
@@ -256,44 +287,72 @@ class _NLP:
 
         eps = c.goal_smoothing
         cost = 0
-        g = []
-        prev_x, prev_u = x0, u_prev
+        g, equality = [], []
         for i in range(n):
-            xi, ui = x[:, i], u[:, i]
-            g.append(xi - step(prev_x, ui, h))
-            si = slack[:, i]
+            zi, ui, si = z[i], u[i], u[i][2:]
+            nxt = step(zi[:3], ui[:2], h)
+            g.append(z[i + 1] - ca.vertcat(nxt, ui[:2]))
+            equality += [True] * self.NX
             for j in range(k):
                 col = ped[:, i * k + j]
-                d2 = (xi[0] - col[0]) ** 2 + (xi[1] - col[1]) ** 2
+                d2 = (nxt[0] - col[0]) ** 2 + (nxt[1] - col[1]) ** 2
                 # Distance (not squared distance) keeps the slack in metres and the constraint well scaled.
                 g.append(ca.sqrt(d2 + _EPS2) - col[2] + si[j])
             for j in range(m):
-                g.append(wall[0, j] * xi[0] + wall[1, j] * xi[1] - wall[2, j] + si[k + j])
+                g.append(wall[0, j] * nxt[0] + wall[1, j] * nxt[1] - wall[2, j] + si[k + j])
             for j in range(nc):
-                d2 = (xi[0] - circle[0, j]) ** 2 + (xi[1] - circle[1, j]) ** 2
+                d2 = (nxt[0] - circle[0, j]) ** 2 + (nxt[1] - circle[1, j]) ** 2
                 g.append(ca.sqrt(d2 + _EPS2) - circle[2, j] + si[k + m + j])
+            equality += [False] * self.n_soft
             # Violations soon weigh more than violations late in the horizon.
             weight = c.slack_decay**i
             cost += weight * (c.w_slack * ca.sum1(si) + c.w_slack_sq * ca.sumsqr(si))
+            xi = z[i + 1]
             dx, dy = target[0] - xi[0], target[1] - xi[1]
             smooth = ca.sqrt(dx**2 + dy**2 + eps**2)
             dist = smooth - eps
             # 1 - cos(heading error), smoothed: turning to face the target pays before moving does.
             facing = 1 - (dx * ca.cos(xi[2]) + dy * ca.sin(xi[2])) / smooth
             cost += c.w_goal * dist + w_heading * facing + c.w_turn * ui[1] ** 2
-            cost += c.w_dv * (ui[0] - prev_u[0]) ** 2 + c.w_dw * (ui[1] - prev_u[1]) ** 2
-            prev_x, prev_u = xi, ui
+            cost += c.w_dv * (ui[0] - zi[3]) ** 2 + c.w_dw * (ui[1] - zi[4]) ** 2
         cost += c.w_terminal * dist
-        w = ca.vertcat(ca.vec(u), ca.vec(x), ca.vec(slack))
-        p = ca.vertcat(x0, u_prev, target, h, w_heading, ca.vec(ped), ca.vec(wall), ca.vec(circle))
+        w = ca.vertcat(*[v for i in range(n) for v in (z[i], u[i])], z[n])
+        p = ca.vertcat(target, h, w_heading, ca.vec(ped), ca.vec(wall), ca.vec(circle))
         self.n_w, self.n_p = w.shape[0], p.shape[0]
-        self.n_g_step = 3 + self.n_soft  # constraints per step: dynamics, then the soft ones
+        self.n_stage = self.NX + self.nu  # variables per stage (z_k, u_k)
+        self.n_g_step = self.NX + self.n_soft  # constraints per step: dynamics, then the soft ones
         self.lbg = np.zeros(n * self.n_g_step)
-        self.ubg = np.tile(np.r_[np.zeros(3), np.full(self.n_soft, np.inf)], n)
+        self.ubg = np.tile(np.r_[np.zeros(self.NX), np.full(self.n_soft, np.inf)], n)
         problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
-        base = {
-            "print_time": False,
-            "error_on_fail": False,
+        self.cold, self.warm = _solvers(c, problem, equality)
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(U (N, 2), X (N, 3) states 1..N, slacks (N, soft constraints per step))`` from a primal vector."""
+        n = self.n
+        stages = w[: n * self.n_stage].reshape(n, self.n_stage)
+        states = np.vstack([stages[1:, : self.NX], w[n * self.n_stage :][None]])
+        return stages[:, self.NX : self.NX + 2], states[:, :3], stages[:, self.NX + 2 :]
+
+    def pack(self, z: np.ndarray, u: np.ndarray, slacks: np.ndarray) -> np.ndarray:
+        """A primal vector from states ``z (N + 1, 5)``, controls ``u (N, 2)`` and slacks ``(N, soft)``."""
+        return np.concatenate([np.hstack([z[:-1], u, slacks]).ravel(), z[-1]])
+
+    def shift(self, v: np.ndarray, g_like: bool, s: int) -> np.ndarray:
+        """Shift a primal/``lam_x`` (``g_like=False``) or ``lam_g`` vector by ``s`` steps, repeating the last step."""
+        n = self.n
+        if s <= 0:
+            return v.copy()
+        s = min(s, n - 1)
+        width = self.n_g_step if g_like else self.n_stage
+        b = v[: n * width].reshape(n, width)
+        return np.concatenate([b[s:].ravel(), np.repeat(b[-1:], s, axis=0).ravel(), v[n * width :]])
+
+
+def _solvers(c: MPCConfig, problem: dict[str, Any], equality: list[bool]) -> tuple[ca.Function, ca.Function]:
+    """The cold-start and warm-start solvers of ``problem`` for ``c.solver`` (see :data:`SOLVERS`)."""
+    quiet = {"print_time": False, "error_on_fail": False}
+    if c.solver == "ipopt":
+        base = quiet | {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "ipopt.max_iter": c.max_iter,
@@ -304,6 +363,7 @@ class _NLP:
         if c.max_solve_time is not None:
             base["ipopt.max_wall_time"] = c.max_solve_time
         warm = base | {
+            "ipopt.max_iter": c.warm_max_iter,
             "ipopt.warm_start_init_point": "yes",
             "ipopt.mu_init": c.mu_init,
             "ipopt.warm_start_bound_push": 1e-6,
@@ -312,28 +372,36 @@ class _NLP:
             "ipopt.warm_start_slack_bound_frac": 1e-6,
             "ipopt.warm_start_mult_bound_push": 1e-6,
         }
-        self.cold = ca.nlpsol("mpc_cold", "ipopt", problem, base)
-        self.warm = ca.nlpsol("mpc_warm", "ipopt", problem, warm | {"ipopt.max_iter": c.warm_max_iter})
-
-    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(U (N, 2), X (N, 3), slacks (N, soft constraints per step))`` from a primal vector."""
-        n = self.n
-        return w[: 2 * n].reshape(n, 2), w[2 * n : 5 * n].reshape(n, 3), w[5 * n :].reshape(n, self.n_soft)
-
-    def shift(self, v: np.ndarray, g_like: bool, s: int) -> np.ndarray:
-        """Shift a primal/``lam_x`` (``g_like=False``) or ``lam_g`` vector by ``s`` steps, repeating the last step."""
-        n = self.n
-        if s <= 0:
-            return v.copy()
-        s = min(s, n - 1)
-
-        def roll(block: np.ndarray, width: int) -> np.ndarray:
-            b = block.reshape(n, width)
-            return np.vstack([b[s:], np.repeat(b[-1:], s, axis=0)]).ravel()
-
-        if g_like:
-            return roll(v, self.n_g_step)
-        return np.concatenate([roll(v[: 2 * n], 2), roll(v[2 * n : 5 * n], 3), roll(v[5 * n :], self.n_soft)])
+        return ca.nlpsol("mpc_cold", "ipopt", problem, base), ca.nlpsol("mpc_warm", "ipopt", problem, warm)
+    if c.solver == "fatrop":
+        base = quiet | {
+            "structure_detection": "auto",
+            "equality": equality,
+            "expand": True,
+            "fatrop": {"print_level": 0, "max_iter": c.max_iter, "tol": c.tol},
+        }
+        warm = base | {
+            "fatrop": base["fatrop"]
+            | {"max_iter": c.warm_max_iter, "warm_start_init_point": True, "mu_init": c.mu_init}
+        }
+        return ca.nlpsol("mpc_cold", "fatrop", problem, base), ca.nlpsol("mpc_warm", "fatrop", problem, warm)
+    qp = {
+        "hpipm": {"hpipm": _HPIPM},
+        "osqp": {"osqp": {"verbose": False, "polish": True}, "warm_start_primal": True},
+        "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
+    }[c.qpsol]
+    base = quiet | {
+        "qpsol": c.qpsol,
+        "qpsol_options": qp | {"error_on_fail": False},
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "max_iter": c.max_iter,
+        "tol_pr": c.tol,
+        "tol_du": c.tol,
+    }
+    warm = base | {"max_iter": 1, "max_iter_ls": 0}  # one full QP step: a real-time iteration
+    return ca.nlpsol("mpc_cold", "sqpmethod", problem, base), ca.nlpsol("mpc_warm", "sqpmethod", problem, warm)
 
 
 @dataclass
@@ -421,31 +489,29 @@ class MPCPlanner:
         target = x0[:2].copy() if math.dist(sub, x0[:2]) <= c.wait_tolerance else sub
         u_prev = np.asarray(obs.robot_velocity, dtype=float)
         w_heading = c.w_heading * min(1.0, math.dist(target, x0[:2]) / c.heading_fade)
-        p = np.concatenate(
-            [x0, u_prev, target, [self._dt, w_heading], discs.ravel("F"), walls.ravel("F"), circles.ravel("F")]
-        )
-        lbx, ubx = self._bounds()
+        p = np.concatenate([target, [self._dt, w_heading], discs.ravel("F"), walls.ravel("F"), circles.ravel("F")])
+        lbx, ubx = self._bounds(x0, u_prev)
         args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": nlp.lbg, "ubg": nlp.ubg}
         plan = self._plan
         if plan is not None:
             plan.elapsed += self._control_dt
             age = plan.index(self._dt)
             u0, _, s0 = nlp.split(nlp.shift(plan.w, False, age))
-            args["x0"] = self._initial(x0, u0, s0)
+            args["x0"] = self._initial(x0, u_prev, u0, s0)
             if c.warm_start_duals:
                 args["lam_x0"] = nlp.shift(plan.lam_x, False, age)
                 args["lam_g0"] = nlp.shift(plan.lam_g, True, age)
         else:
-            args["x0"] = self._initial(x0, self._heuristic(x0, target), np.zeros(nlp.n_slacks))
+            args["x0"] = self._initial(x0, u_prev, self._heuristic(x0, target), np.zeros((nlp.n, nlp.n_soft)))
         t_solve, cpu_solve = time.perf_counter(), time.process_time()
         restarted = False
-        sol, status, iterations, ok = _solve(nlp.warm if plan is not None else nlp.cold, args)
+        sol, status, iterations, ok = _solve(nlp.warm if plan is not None else nlp.cold, args, nlp.rti)
         if plan is not None and not ok and not status.startswith("Maximum_WallTime"):
             # A warm start that does not converge fast is usually a hard case; there a cold start
             # (default barrier and pushes) from the same primal guess converges in fewer iterations.
             restarted = True
             args = {key: value for key, value in args.items() if key not in ("lam_x0", "lam_g0")}
-            sol, status, more, ok = _solve(nlp.cold, args)
+            sol, status, more, ok = _solve(nlp.cold, args, nlp.rti)
             iterations += more
         solve_time, solve_cpu = time.perf_counter() - t_solve, time.process_time() - cpu_solve
 
@@ -583,14 +649,16 @@ class MPCPlanner:
         out[: len(keep), 2] = circ[keep, 2] + robot_radius + c.static_margin
         return out.T
 
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, x0: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds: ``z_0`` fixed to the pose ``x0`` and the last command ``u_prev``; ``v``, ``w`` limits."""
         nlp, lim = self._nlp, self._limits
-        lbx = np.concatenate(
-            [np.tile([lim.v_min, -lim.w_max], nlp.n), np.full(3 * nlp.n, -np.inf), np.zeros(nlp.n_slacks)]
+        free = np.full((nlp.n + 1, nlp.NX), np.inf)
+        free[0] = np.r_[x0, u_prev]
+        ones = np.ones((nlp.n, 1))
+        lbx = nlp.pack(
+            np.where(np.isinf(free), -np.inf, free), ones * [lim.v_min, -lim.w_max], np.zeros((nlp.n, nlp.n_soft))
         )
-        ubx = np.concatenate(
-            [np.tile([lim.v_max, lim.w_max], nlp.n), np.full(3 * nlp.n, np.inf), np.full(nlp.n_slacks, np.inf)]
-        )
+        ubx = nlp.pack(free, ones * [lim.v_max, lim.w_max], np.full((nlp.n, nlp.n_soft), np.inf))
         return lbx, ubx
 
     def _rollout(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -602,10 +670,12 @@ class MPCPlanner:
             xs[i] = x, y, th
         return xs
 
-    def _initial(self, x0: np.ndarray, u: np.ndarray, slacks: np.ndarray) -> np.ndarray:
+    def _initial(self, x0: np.ndarray, u_prev: np.ndarray, u: np.ndarray, slacks: np.ndarray) -> np.ndarray:
+        """A primal guess: the controls ``u (N, 2)`` clipped to the limits, the states rolled out from ``x0``."""
         lim = self._limits
         u = np.column_stack([np.clip(u[:, 0], lim.v_min, lim.v_max), np.clip(u[:, 1], -lim.w_max, lim.w_max)])
-        return np.concatenate([u.ravel(), self._rollout(x0, u).ravel(), np.maximum(slacks, 0.0).ravel()])
+        z = np.vstack([np.r_[x0, u_prev], np.hstack([self._rollout(x0, u), u])])
+        return self._nlp.pack(z, u, np.maximum(slacks, 0.0))
 
     def _heuristic(self, x0: np.ndarray, target: np.ndarray) -> np.ndarray:
         """A cold-start guess: turn towards the target, drive when facing it."""
@@ -652,12 +722,17 @@ class MPCPlanner:
         return np.zeros(2)
 
 
-def _solve(solver: ca.Function, args: dict[str, Any]) -> tuple[Any, str, int, bool]:
-    """Call an ipopt solver; returns ``(solution or None, status, iterations, success)``, never raises."""
+def _solve(solver: ca.Function, args: dict[str, Any], rti: bool) -> tuple[Any, str, int, bool]:
+    """Call a solver; returns ``(solution or None, status, iterations, success)``, never raises.
+
+    With ``rti`` (SQP real-time iterations) the iterate after the last allowed iteration is a success:
+    the scheme takes a fixed number of QP steps rather than converging within each control step.
+    """
     try:
         sol = solver(**args)
         st = solver.stats()
-        return sol, str(st["return_status"]), int(st["iter_count"]), bool(st["success"])
+        status = str(st["return_status"])
+        return sol, status, int(st["iter_count"]), bool(st["success"]) or (rti and status == _MAX_ITER)
     except Exception as err:  # casadi raises on evaluation errors; a failure is a fallback, never a crash
         return None, f"exception: {type(err).__name__}", 0, False
 
