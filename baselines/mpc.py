@@ -59,18 +59,14 @@ from baselines.tracking import Tracker, TrackerConfig, TrackSet
 from hybridnav.planners import Command, EpisodeInfo, Observation
 from hybridnav.sim.robot import RobotConfig, unicycle_step, wrap_angle
 
-__all__ = ["PERCEPTIONS", "QP_SOLVERS", "SOLVERS", "MPCConfig", "MPCPlanner", "casadi_step"]
+__all__ = ["PERCEPTIONS", "SOLVERS", "MPCConfig", "MPCPlanner", "casadi_step"]
 
 PERCEPTIONS = ("tracker", "truth")
 """Where the MPC's pedestrians come from: the Kalman tracker on noisy detections, or the true state (ablation)."""
 
-SOLVERS = ("ipopt", "rti", "fatrop")
-"""How the MPC's NLP is solved: ipopt (interior point, sparse), ``"rti"`` (SQP real-time iterations: one QP per step
-with ``qpsol``), or fatrop (an interior-point solver for the stage structure of optimal control problems)."""
-
-QP_SOLVERS = ("hpipm", "osqp", "qrqp")
-"""QP solvers of ``solver="rti"``: hpipm (Riccati-based interior point, stage structure), osqp (ADMM), qrqp
-(casadi's active set)."""
+SOLVERS = ("ipopt", "rti")
+"""How the MPC's NLP is solved: ipopt (interior point, sparse) or ``"rti"`` (SQP real-time iterations: one QP per
+step with hpipm, warm-started from the shifted previous solution)."""
 
 # hpipm's interior-point iterations per QP: a real-time QP that needs more (a hard, barely convex one) costs
 # 15-30 ms at 100; its iterate after 20 is still checked for collisions before it drives the robot.
@@ -143,7 +139,6 @@ class MPCConfig:
         warm_start_duals: warm-start ipopt's multipliers as well as the primal point.
         fallback: ``"shift"`` (the previous plan shifted on, if still clear, else brake) or ``"brake"``.
         solver: how the NLP is solved, one of :data:`SOLVERS` (costs and outcomes in the module docstring).
-        qpsol: the QP solver of ``solver="rti"``, one of :data:`QP_SOLVERS`.
         perception: ``"tracker"`` (Kalman tracker on noisy detections) or ``"truth"`` (true
             positions and velocities; an ablation), see :data:`PERCEPTIONS`.
         tracker: the tracker's and detection model's settings (a dict is accepted).
@@ -182,7 +177,6 @@ class MPCConfig:
     warm_start_duals: bool = True
     fallback: str = "shift"
     solver: str = "ipopt"
-    qpsol: str = "hpipm"
     perception: str = "tracker"
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
@@ -199,12 +193,11 @@ class MPCConfig:
             if name in counts:
                 if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < counts[name]:
                     raise bad(name, f"an integer >= {counts[name]}")
-            elif name in ("fallback", "perception", "mu_strategy", "solver", "qpsol"):
+            elif name in ("fallback", "perception", "mu_strategy", "solver"):
                 allowed = {
                     "fallback": ("shift", "brake"),
                     "perception": PERCEPTIONS,
                     "solver": SOLVERS,
-                    "qpsol": QP_SOLVERS,
                 }.get(name, ("adaptive", "monotone"))
                 if value not in allowed:
                     raise bad(name, f"one of {list(allowed)}")
@@ -258,7 +251,7 @@ class MPCConfig:
 class _NLP:
     """The MPC's nonlinear program, built once: variables, parameters, solvers and the index maps to pack them.
 
-    The variables are ordered by stage, as the structure-exploiting solvers (hpipm, fatrop) need:
+    The variables are ordered by stage, as structure-exploiting solvers (hpipm) need:
     ``[z_0, u_0, z_1, u_1, ..., z_{N-1}, u_{N-1}, z_N]`` with the state ``z = (x, y, θ, v_prev, w_prev)``
     (the previous command rides along, so that the cost of command changes couples no two stages)
     and the control ``u = (v, w, slacks)``; ``z_0`` is fixed by its bounds to the robot's pose and
@@ -287,12 +280,11 @@ class _NLP:
 
         eps = c.goal_smoothing
         cost = 0
-        g, equality = [], []
+        g = []
         for i in range(n):
             zi, ui, si = z[i], u[i], u[i][2:]
             nxt = step(zi[:3], ui[:2], h)
             g.append(z[i + 1] - ca.vertcat(nxt, ui[:2]))
-            equality += [True] * self.NX
             for j in range(k):
                 col = ped[:, i * k + j]
                 d2 = (nxt[0] - col[0]) ** 2 + (nxt[1] - col[1]) ** 2
@@ -303,7 +295,6 @@ class _NLP:
             for j in range(nc):
                 d2 = (nxt[0] - circle[0, j]) ** 2 + (nxt[1] - circle[1, j]) ** 2
                 g.append(ca.sqrt(d2 + _EPS2) - circle[2, j] + si[k + m + j])
-            equality += [False] * self.n_soft
             # Violations soon weigh more than violations late in the horizon.
             weight = c.slack_decay**i
             cost += weight * (c.w_slack * ca.sum1(si) + c.w_slack_sq * ca.sumsqr(si))
@@ -324,7 +315,7 @@ class _NLP:
         self.lbg = np.zeros(n * self.n_g_step)
         self.ubg = np.tile(np.r_[np.zeros(self.NX), np.full(self.n_soft, np.inf)], n)
         problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
-        self.cold, self.warm = _solvers(c, problem, equality)
+        self.cold, self.warm = _solvers(c, problem)
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(U (N, 2), X (N, 3) states 1..N, slacks (N, soft constraints per step))`` from a primal vector."""
@@ -348,7 +339,7 @@ class _NLP:
         return np.concatenate([b[s:].ravel(), np.repeat(b[-1:], s, axis=0).ravel(), v[n * width :]])
 
 
-def _solvers(c: MPCConfig, problem: dict[str, Any], equality: list[bool]) -> tuple[ca.Function, ca.Function]:
+def _solvers(c: MPCConfig, problem: dict[str, Any]) -> tuple[ca.Function, ca.Function]:
     """The cold-start and warm-start solvers of ``problem`` for ``c.solver`` (see :data:`SOLVERS`)."""
     quiet = {"print_time": False, "error_on_fail": False}
     if c.solver == "ipopt":
@@ -373,26 +364,9 @@ def _solvers(c: MPCConfig, problem: dict[str, Any], equality: list[bool]) -> tup
             "ipopt.warm_start_mult_bound_push": 1e-6,
         }
         return ca.nlpsol("mpc_cold", "ipopt", problem, base), ca.nlpsol("mpc_warm", "ipopt", problem, warm)
-    if c.solver == "fatrop":
-        base = quiet | {
-            "structure_detection": "auto",
-            "equality": equality,
-            "expand": True,
-            "fatrop": {"print_level": 0, "max_iter": c.max_iter, "tol": c.tol},
-        }
-        warm = base | {
-            "fatrop": base["fatrop"]
-            | {"max_iter": c.warm_max_iter, "warm_start_init_point": True, "mu_init": c.mu_init}
-        }
-        return ca.nlpsol("mpc_cold", "fatrop", problem, base), ca.nlpsol("mpc_warm", "fatrop", problem, warm)
-    qp = {
-        "hpipm": {"hpipm": _HPIPM},
-        "osqp": {"osqp": {"verbose": False, "polish": True}, "warm_start_primal": True},
-        "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
-    }[c.qpsol]
     base = quiet | {
-        "qpsol": c.qpsol,
-        "qpsol_options": qp | {"error_on_fail": False},
+        "qpsol": "hpipm",
+        "qpsol_options": {"hpipm": _HPIPM, "error_on_fail": False},
         "print_header": False,
         "print_iteration": False,
         "print_status": False,
@@ -505,8 +479,12 @@ class MPCPlanner:
             args["x0"] = self._initial(x0, u_prev, self._heuristic(x0, target), np.zeros((nlp.n, nlp.n_soft)))
         t_solve, cpu_solve = time.perf_counter(), time.process_time()
         restarted = False
-        sol, status, iterations, ok = _solve(nlp.warm if plan is not None else nlp.cold, args, nlp.rti)
-        if plan is not None and not ok and not status.startswith("Maximum_WallTime"):
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(args["x0"]))):
+            # A non-finite pose, subgoal or track is a failed solve: no solver is asked (some hang on one).
+            sol, status, iterations, ok = None, "non-finite input", 0, False
+        else:
+            sol, status, iterations, ok = _solve(nlp.warm if plan is not None else nlp.cold, args, nlp.rti)
+        if plan is not None and not ok and not status.startswith(("Maximum_WallTime", "non-finite")):
             # A warm start that does not converge fast is usually a hard case; there a cold start
             # (default barrier and pushes) from the same primal guess converges in fewer iterations.
             restarted = True

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from baselines.mpc import MPCConfig, MPCPlanner, casadi_step
+from baselines.mpc import SOLVERS, MPCConfig, MPCPlanner, casadi_step
 from baselines.tracking import TrackerConfig
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
@@ -20,10 +20,10 @@ from hybridnav.sim.world import WorldConfig
 from hybridnav.tasks import OUTCOMES
 
 
-@pytest.fixture(scope="module")
-def planner() -> MPCPlanner:
-    """One planner for the closed-loop tests (the NLP is built once; reset() starts each episode afresh)."""
-    return MPCPlanner()
+@pytest.fixture(scope="module", params=SOLVERS)
+def planner(request: pytest.FixtureRequest) -> MPCPlanner:
+    """One planner per solver for the closed-loop tests (the NLP is built once; reset() starts each episode afresh)."""
+    return MPCPlanner(solver=request.param)
 
 
 def gaps(traj: dict[str, np.ndarray], robot_radius: float = 0.3) -> np.ndarray:
@@ -71,6 +71,7 @@ def test_casadi_model_is_the_robots_kinematics():
         ("w_goal", math.nan),
         ("warm_start_duals", "yes"),
         ("tracker", 3),
+        ("solver", "snopt"),
     ],
 )
 def test_config_errors_name_the_field(field, value):
@@ -134,8 +135,9 @@ def test_head_on_scenario_is_a_collision_course():
 
 @pytest.mark.parametrize(("seed", "offset"), [(0, 0.0), (1, 0.1)])
 def test_avoids_a_pedestrian_walking_at_it(planner, seed, offset):
-    res = run_episode(head_on(seed, offset), planner, max_time=25)
-    assert res.outcome != "collision", res.reason
+    """The walker comes at the robot on its line to the goal 10 m away: around them, and on to the goal."""
+    res = run_episode(head_on(seed, offset), planner, max_time=70)
+    assert res.outcome == "success", res.reason
     assert gaps(res.trajectory).min() > 0.0
     # It stayed within its limits on every step: the world never had to clip a command.
     traj = res.trajectory
@@ -145,13 +147,14 @@ def test_avoids_a_pedestrian_walking_at_it(planner, seed, offset):
     assert np.all(np.abs(traj["command"][:, 1]) <= lim.w_max)
 
 
-def test_limits_come_from_the_episode():
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_limits_come_from_the_episode(solver):
     """Other robot limits: commands stay inside them, never clipped."""
     robot = RobotConfig(v_max=0.5, w_max=1.0, v_min=-0.1)
     sc = scenarios.make(
         "random", seed=2, n_pedestrians=0, start=(5.0, 5.0, math.pi), goal=(9.0, 6.0), world=WorldConfig(robot=robot)
     )
-    p = MPCPlanner(horizon=10, dt=0.2)
+    p = MPCPlanner(horizon=10, dt=0.2, solver=solver)
     res = run_episode(sc, p, max_time=30)
     assert res.outcome == "success", res.reason
     cmd = res.trajectory["command"]
@@ -197,11 +200,41 @@ def test_failed_solves_fall_back_and_are_counted():
     assert {s["reason"] for s in tiny.stats} <= {"solver", "budget"}
 
 
-def test_pedestrian_overlapping_the_robot_gives_a_safe_command():
+class _Failing:
+    """Stands in for a casadi solver that raises (an evaluation error inside the solver)."""
+
+    def __call__(self, **args):
+        raise RuntimeError("solver crashed")
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_every_solver_falls_back_on_failure(solver):
+    """A raising solver, then a non-finite subgoal: shift the last plan on, then brake; never raise."""
+    sc = scenarios.make("random", seed=5, n_pedestrians=5)
+    ep = Episode(sc)
+    p = MPCPlanner(solver=solver)
+    p.reset(ep.info)
+    first = p.act(ep.observe())
+    assert not p.stats[-1]["fallback"]
+    ep.step(first.v, first.w)
+    plan = p._plan.u.copy()
+    p._nlp.cold = p._nlp.warm = _Failing()
+    cmd = p.act(ep.observe())
+    assert p.stats[-1]["reason"] == "solver" and p.stats[-1]["status"] == "exception: RuntimeError"
+    assert (cmd.v, cmd.w) == pytest.approx(tuple(plan[0]), abs=1e-12)  # 0.1 s into the 0.2 s first step
+    p.reset(ep.info)
+    cmd = p.act(dataclasses.replace(ep.observe(), subgoal=(math.nan, math.nan)))
+    assert p.stats[-1]["reason"] == "solver" and p.stats[-1]["status"] == "non-finite input"
+    assert cmd == Command(0.0, 0.0)  # no plan yet: brake
+    assert p.fallback_count == 1
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_pedestrian_overlapping_the_robot_gives_a_safe_command(solver):
     """Someone standing inside the robot's disc: no exception, and the command never drives into them."""
     sc = scenarios.make("random", seed=4, n_pedestrians=0, start=(5.0, 5.0, 0.0), goal=(12.0, 5.0))
     ep = Episode(sc)
-    p = MPCPlanner(perception="truth")
+    p = MPCPlanner(perception="truth", solver=solver)
     p.reset(ep.info)
     obs = ep.observe()
     ped = Humans(
@@ -220,12 +253,13 @@ def test_pedestrian_overlapping_the_robot_gives_a_safe_command():
     assert p.stats[-1]["slack_max"] > 0 or p.stats[-1]["fallback"]
 
 
-def test_forced_collision_plan_brakes_and_counts():
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_forced_collision_plan_brakes_and_counts(solver):
     """A plan whose first step drives into a pedestrian is replaced by a brake and counted."""
     sc = scenarios.make("random", seed=4, n_pedestrians=0, start=(5.0, 5.0, 0.0), goal=(12.0, 5.0))
     ep = Episode(sc)
     # No slack cost worth speaking of: the optimiser drives through the pedestrian.
-    p = MPCPlanner(perception="truth", w_slack=1e-6, w_slack_sq=0.0, fallback="shift")
+    p = MPCPlanner(perception="truth", w_slack=1e-6, w_slack_sq=0.0, fallback="shift", solver=solver)
     p.reset(ep.info)
     ped = Humans(
         np.array([[5.55, 5.0]]),
@@ -254,5 +288,5 @@ def test_runs_the_vip_tasks(planner, task):
 def test_same_seed_same_episode(planner):
     sc = scenarios.make("random", seed=8, n_pedestrians=6, start=(3.0, 3.0, 0.5), goal=(9.0, 8.0))
     a = run_episode(sc, planner, max_time=8)
-    b = run_episode(sc, MPCPlanner(), max_time=8)
+    b = run_episode(sc, MPCPlanner(solver=planner.config.solver), max_time=8)
     np.testing.assert_array_equal(a.trajectory["robot"], b.trajectory["robot"])
