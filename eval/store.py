@@ -8,8 +8,10 @@
 * ``episodes``: one row per finished episode, keyed by ``key``
   (``"<planner>|<cell>|<episode>"``): :data:`BASE_COLUMNS`, then one ``REAL``
   column per metric (added as metrics appear).
-* ``trajectories``: ``key`` → the episode's trajectory as a compressed
-  ``.npz`` blob (``EpisodeResult.trajectory`` plus ``start`` ``(3,)``).
+* ``trajectories``: ``key`` → the episode's trajectory (``EpisodeResult.trajectory``
+  plus ``start`` ``(3,)``), encoded by :func:`encode_trajectory` (its column is named
+  ``npz`` after the first format, compressed ``.npz``, which stores of that format
+  still hold and :func:`decode_trajectory` still reads).
 
 Every episode is committed in its own transaction (WAL journal,
 ``synchronous=FULL``), so a run killed at any moment loses at most the
@@ -34,6 +36,7 @@ import hashlib
 import importlib.util
 import io
 import json
+import lzma
 import math
 import os
 import platform
@@ -49,6 +52,7 @@ import numpy as np
 __all__ = [
     "BASE_COLUMNS",
     "FILENAME",
+    "FIXED_POINT_STEP",
     "SOURCE_PACKAGES",
     "Store",
     "StoreError",
@@ -153,17 +157,94 @@ def machine_info() -> dict[str, Any]:
     }
 
 
+_MAGIC = b"HNT1"  # the compact trajectory format (below); a blob of the first format is a zip file (b"PK")
+FIXED_POINT_STEP = 2.0**-20
+"""[m, s, rad, ...] the coarsest grid of a stored float: values are kept as integer multiples of it, or of a finer
+power of two, so a trajectory reads back within half of it (4.8e-7) of the recorded one, absolutely, at any
+magnitude (float32 keeps 1e-6 only below 32)."""
+_FLOAT32_BITS = 24  # [-] a float array's grid is also at least as fine as float32's spacing at its largest value
+_DELTA_ORDER = 3  # [-] differences taken along time of a float array: its jerk is what is left to compress
+_FIXED_MAX = 2.0**40  # [-] larger (or non-finite) values stay raw float64: their grid index would not fit in int64
+
+
 def encode_trajectory(trajectory: Mapping[str, np.ndarray]) -> bytes:
-    """A trajectory dict as compressed ``.npz`` bytes."""
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in trajectory.items()})
-    return buf.getvalue()
+    """A trajectory dict as compact bytes: floats on a fixed grid, differenced along time, byte-shuffled, lzma.
+
+    Each float array whose values are finite (and below 2⁴⁰ in size) is stored as the integers
+    ``round(x / step)``: ``step`` is :data:`FIXED_POINT_STEP`, or float32's spacing at the array's
+    largest value where that is finer (commands, radii: their derivatives feed the jerk metrics);
+    the integers are differenced :data:`_DELTA_ORDER` times along the first axis (time),
+    in the narrowest integer type that holds them; integer and bool arrays are differenced once; any
+    other array is stored raw. The bytes of each array are shuffled (all first bytes, then all second
+    bytes, ...) and the whole is compressed with lzma. :func:`decode_trajectory` returns every array in
+    its shape and dtype, floats within ``FIXED_POINT_STEP / 2`` (and float32's rounding) of the
+    recorded values and everything else exact. An episode of ``paper.toml`` (20 pedestrians, 200-1800 steps) takes about 50 KB,
+    about a fifth of compressed float64 ``.npz`` (``benchmarks/store_size.py``).
+    """
+    header, payload = [], []
+    for key, value in trajectory.items():
+        v = np.asarray(value)
+        entry: dict[str, Any] = {"key": key, "shape": list(v.shape), "dtype": v.dtype.str, "order": 0}
+        if v.dtype.kind == "f" and v.size and np.all(np.isfinite(v)) and np.abs(v).max() < _FIXED_MAX:
+            top = int(np.frexp(np.abs(v).max())[1])  # 2**top > every |value|
+            entry["step"] = min(FIXED_POINT_STEP, 2.0 ** (top - _FLOAT32_BITS))
+            data, entry["codec"], entry["order"] = np.round(v / entry["step"]).astype(np.int64), "fixed", _DELTA_ORDER
+        elif v.dtype.kind in "biu" and v.size:
+            data, entry["codec"], entry["order"] = v.astype(np.int64), "int", 1
+        else:
+            data, entry["codec"] = v, "raw"
+        if data.ndim == 0 or len(data) < 2:
+            entry["order"] = 0
+        for _ in range(entry["order"]):
+            data = np.concatenate([data[:1], np.diff(data, axis=0)])
+        if entry["codec"] != "raw":
+            data = data.astype(_narrowest(data))
+        entry["stored"] = data.dtype.str
+        header.append(entry)
+        payload.append(np.ascontiguousarray(data).view(np.uint8).reshape(-1, data.dtype.itemsize).T.tobytes())
+    head = json.dumps(header, separators=(",", ":")).encode()
+    return _MAGIC + lzma.compress(len(head).to_bytes(4, "little") + head + b"".join(payload))
 
 
 def decode_trajectory(blob: bytes) -> dict[str, np.ndarray]:
-    """The inverse of :func:`encode_trajectory`."""
-    with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
-        return {k: npz[k] for k in npz.files}
+    """The trajectory of :func:`encode_trajectory`'s bytes, or of a first-format store's compressed ``.npz``.
+
+    Raises ``ValueError`` for bytes of neither format.
+    """
+    if blob[:2] == b"PK":  # the first format: np.savez_compressed of the arrays, float64
+        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    if blob[: len(_MAGIC)] != _MAGIC:
+        raise ValueError(
+            f"a stored trajectory starts with {bytes(blob[:4])!r}: neither this code's format ({_MAGIC!r}) nor the "
+            f"first format's compressed .npz (b'PK'); the store was written by other code"
+        )
+    raw = lzma.decompress(blob[len(_MAGIC) :])
+    size = int.from_bytes(raw[:4], "little")
+    offset, out = 4 + size, {}
+    for entry in json.loads(raw[4 : 4 + size]):
+        stored, shape = np.dtype(entry["stored"]), tuple(entry["shape"])
+        n = int(np.prod(shape, dtype=np.int64))
+        chunk = np.frombuffer(raw, np.uint8, n * stored.itemsize, offset)
+        offset += n * stored.itemsize
+        data = chunk.reshape(stored.itemsize, n).T.copy().view(stored).reshape(shape)
+        if entry["codec"] != "raw":
+            data = data.astype(np.int64)
+        for _ in range(entry["order"]):
+            data = np.cumsum(data, axis=0)
+        if entry["codec"] == "fixed":
+            data = data * entry["step"]
+        out[entry["key"]] = data.astype(np.dtype(entry["dtype"]))
+    return out
+
+
+def _narrowest(data: np.ndarray) -> type[np.signedinteger]:
+    """The smallest signed integer type holding every value of ``data`` (int64 at most)."""
+    lo, hi = (int(data.min()), int(data.max())) if data.size else (0, 0)
+    for t in (np.int8, np.int16, np.int32):
+        if np.iinfo(t).min <= lo and hi <= np.iinfo(t).max:
+            return t
+    return np.int64
 
 
 class Store:
@@ -323,6 +404,17 @@ class Store:
         if found is None:
             raise KeyError(f"no trajectory stored for episode {key!r}")
         return decode_trajectory(found[0])
+
+    def size(self) -> dict[str, int]:
+        """What the store takes: ``file_bytes`` (the SQLite file and its journal), ``trajectory_bytes`` (the
+        encoded trajectories, summed) and ``trajectories`` (how many)."""
+        count, total = self._conn.execute("SELECT COUNT(*), COALESCE(SUM(LENGTH(npz)), 0) FROM trajectories").fetchone()
+        files = (self.path, self.path.with_name(self.path.name + "-wal"))
+        return {
+            "file_bytes": sum(p.stat().st_size for p in files if p.exists()),
+            "trajectory_bytes": int(total),
+            "trajectories": int(count),
+        }
 
     def meta(self) -> dict[str, Any]:
         """The store's metadata: protocol (dict), protocol_hash, code_version, machine (dict), created, runs."""

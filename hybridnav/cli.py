@@ -266,7 +266,9 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     )
     with Store.open(out) as store:
         rows, meta = store.rows(), store.meta()
-        print(f"  store:    {store.path}")
+        size = store.size()
+        per = size["file_bytes"] / max(len(rows), 1)
+        print(f"  store:    {store.path} ({size['file_bytes'] / 1e6:.1f} MB, {per / 1e3:.1f} KB per episode)")
         print(f"  episodes: {store.export_csv(out / 'episodes.csv')}")
         try:
             print(f"  parquet:  {store.export_parquet(out / 'episodes.parquet')}")

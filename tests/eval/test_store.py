@@ -11,7 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from eval.store import FILENAME, Store, StoreError, decode_trajectory, encode_trajectory
+from eval.metrics import episode_metrics
+from eval.store import FILENAME, FIXED_POINT_STEP, Store, StoreError, decode_trajectory, encode_trajectory
+from hybridnav import run_episode, scenarios
+from hybridnav.planners import make_planner
 
 PROTOCOL = {"name": "t", "cells": []}
 
@@ -73,16 +76,72 @@ def test_rows_trajectories_and_meta_round_trip(tmp_path: Path):
     assert second["steps"] is None and math.isnan(second["time"]) and math.isnan(second["spl"])
     assert list(first)[:15] == list(row(0))  # base columns first, then metrics
     for k, v in trajectory().items():
-        np.testing.assert_array_equal(t[k], v)
+        np.testing.assert_allclose(t[k], v, rtol=0, atol=1e-6)
         assert t[k].dtype == v.dtype
     assert meta["protocol"] == PROTOCOL and meta["protocol_hash"] == "h1" and meta["code_version"] == "v1"
     assert meta["machine"]["cpus"] >= 1 and meta["created"]
 
 
-def test_encode_decode_is_exact():
-    t = trajectory(7)
+def crowd_episode(task: str = "guiding") -> tuple[scenarios.Scenario, dict[str, np.ndarray]]:
+    """A recorded episode of 20 pedestrians (VIP task: every kind of array), with ``start`` as the store keeps it."""
+    sc = scenarios.make("crowd", seed=3, n_pedestrians=20, task=task)
+    res = run_episode(sc, make_planner("reference"), max_time=30)
+    return sc, {**res.trajectory, "start": sc.start}
+
+
+def test_a_trajectory_reads_back_within_1e6():
+    """Floats within 1e-6 absolute (half the 2^-20 grid) at any magnitude; shapes, dtypes, ints, bools exact."""
+    _, t = crowd_episode()
+    t["far"] = t["peds"] + 5000.0  # a 5 km map: float32 would be 2.4e-4 off here
+    t["gaps"] = np.where(np.arange(len(t["t"])) % 7 == 0, np.nan, t["t"])  # non-finite: stored raw
+    blob = encode_trajectory(t)
+    back = decode_trajectory(blob)
+    assert back.keys() == t.keys()
+    for k, v in t.items():
+        assert back[k].shape == v.shape and back[k].dtype == v.dtype, k
+        if v.dtype.kind == "f" and k != "gaps":
+            err = np.abs(back[k] - v).max(initial=0.0)
+            assert err <= FIXED_POINT_STEP / 2 + 1e-12 and err < 1e-6, (k, err)
+        else:
+            np.testing.assert_array_equal(back[k], v, err_msg=k)
+    assert np.abs(back["peds"] - t["peds"]).max() > 0  # lossy indeed: the bound above is what holds
+    assert len(blob) < len(t["peds"].tobytes()) / 4  # smaller than the pedestrians in float32, uncompressed
+
+
+@pytest.mark.parametrize("task", ["navigation", "guiding"])
+def test_metrics_of_a_read_back_trajectory_match(task):
+    sc, t = crowd_episode(task)
     back = decode_trajectory(encode_trajectory(t))
+    world = sc.params.world
+    kw = {"task": task, "dt": world.dt, "robot_radius": world.robot.radius, "start": sc.start}
+    want, got = episode_metrics(t, **kw), episode_metrics(back, **kw)
+    assert got.keys() == want.keys()
+    for k in want:
+        np.testing.assert_allclose(got[k], want[k], rtol=1e-6, atol=1e-5, equal_nan=True, err_msg=k)
+
+
+def test_first_format_trajectories_are_read_and_foreign_bytes_refused():
+    """A store of the first format (compressed float64 .npz per trajectory) reads as it was written."""
+    import io
+
+    t = trajectory(7)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **t)
+    back = decode_trajectory(buf.getvalue())
     assert back.keys() == t.keys() and all(np.array_equal(back[k], t[k]) for k in t)
+    with pytest.raises(ValueError, match="neither this code's format"):
+        decode_trajectory(b"\x00\x01garbage")
+
+
+def test_size_counts_the_trajectories(tmp_path: Path):
+    blobs = [encode_trajectory(trajectory(i + 2)) for i in range(3)]
+    with make(tmp_path) as store:
+        for i, blob in enumerate(blobs):
+            store.add(row(i), blob)
+        store.add(row(3), None)
+        size = store.size()
+    assert size["trajectories"] == 3 and size["trajectory_bytes"] == sum(map(len, blobs))
+    assert size["file_bytes"] >= (tmp_path / FILENAME).stat().st_size > 0
 
 
 def test_a_duplicate_episode_is_refused(tmp_path: Path):
