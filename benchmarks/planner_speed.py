@@ -57,7 +57,8 @@ class PlannerCase:
     """A planner to time: its registry name, constructor keywords, and targets per step [ms] (median, p99).
 
     ``label`` names the row (and the ``--planners`` choice) when one planner is timed with other keywords;
-    ``perception_range`` [m] overrides the episode's (the lidar's 8 m): humans beyond it are not observed.
+    ``perception_range`` [m] overrides the episode's (the lidar's 8 m): humans beyond it are not observed;
+    ``baseline`` names the case whose times this one's are divided by, when both run.
     """
 
     name: str
@@ -66,6 +67,7 @@ class PlannerCase:
     note: str = ""
     label: str = ""
     perception_range: float | None = None
+    baseline: str = ""  # key of the case this one is compared to (a ratio of their times in the same run)
 
     @property
     def key(self) -> str:
@@ -77,6 +79,14 @@ PLANNERS: dict[str, PlannerCase] = {
     for case in (
         PlannerCase("reference", note="built-in turn-and-drive planner"),
         PlannerCase("mpc", targets_ms=(10.0, 50.0), note="casadi/ipopt MPC, 20 × 0.2 s horizon, Kalman tracker"),
+        PlannerCase(
+            "mpc",
+            kwargs={"solver": "rti"},
+            targets_ms=(1.5, 10.0),
+            note="the same MPC, one hpipm QP per step (SQP real-time iteration)",
+            label="mpc-rti",
+            baseline="mpc",
+        ),
         PlannerCase(
             "mpc",
             kwargs={"tracker": {"detection_range": math.inf}},
@@ -227,7 +237,7 @@ def table(planners: list[dict[str, Any]], tracker: dict[str, Any] | None, clock:
         if "own_stats" in r:
             s = r["own_stats"]
             notes.append(
-                f"ipopt median {fmt(s['solve_ms'].get('median'))} ms (wall), iterations median "
+                f"solver median {fmt(s['solve_ms'].get('median'))} ms (wall), iterations median "
                 f"{fmt(s['iterations'].get('median'), 0)} max {fmt(s['iterations'].get('max'), 0)}, "
                 f"cold restarts {s['restarts']}, fallbacks {s['fallbacks']}, "
                 f"tracks median {fmt(s['tracks'].get('median'), 0)} max {fmt(s['tracks'].get('max'), 0)}"
@@ -263,6 +273,15 @@ def targets(planners: list[dict[str, Any]], tracker: dict[str, Any] | None, cloc
             f"{'MET' if ok else 'MISSED'}: {r['planner']} median {t['median']:.2f} ms (target <= {med:g}), "
             f"p99 {t['p99']:.2f} ms (target <= {p99:g}) [{clock}]"
         )
+    keyed = {r["planner"]: r for r in planners}
+    for r in planners:
+        base = keyed.get(PLANNERS[r["planner"]].baseline if r["planner"] in PLANNERS else "")
+        if base is not None:
+            t, b = r["act_ms"][clock], base["act_ms"][clock]
+            out.append(
+                f"RATIO: {r['planner']} / {base['planner']}: median {t['median'] / b['median']:.2f}, "
+                f"p99 {t['p99'] / b['p99']:.2f}, build {r['build_ms'] / base['build_ms']:.2f} [{clock}, same run]"
+            )
     if tracker is not None:
         t = tracker["update_ms"][clock]
         ok = t["median"] <= tracker["target_ms"]

@@ -178,8 +178,9 @@ def encode_trajectory(trajectory: Mapping[str, np.ndarray]) -> bytes:
     other array is stored raw. The bytes of each array are shuffled (all first bytes, then all second
     bytes, ...) and the whole is compressed with lzma. :func:`decode_trajectory` returns every array in
     its shape and dtype, floats within ``FIXED_POINT_STEP / 2`` (and float32's rounding) of the
-    recorded values and everything else exact. An episode of ``paper.toml`` (20 pedestrians, 200-1800 steps) takes about 50 KB,
-    about a fifth of compressed float64 ``.npz`` (``benchmarks/store_size.py``).
+    recorded values and everything else exact. With 20 pedestrians that is about 53 bytes per step
+    (45 KB for an 850-step episode, 76 KB for a 3-minute one), 5.7× less than the first format's
+    compressed float64 ``.npz`` (``benchmarks/store_size.py``; encoding takes about 0.2 ms per step).
     """
     header, payload = [], []
     for key, value in trajectory.items():
