@@ -2,7 +2,9 @@
 
 Each step, :class:`MPCPlanner` updates its :class:`~baselines.tracking.Tracker`
 with noisy detections of the observed humans and solves one nonlinear
-program with ipopt (multiple shooting over ``horizon`` steps of ``dt``):
+program (multiple shooting over ``horizon`` steps of ``dt``, variables and
+constraints ordered stage by stage) with ipopt or by one SQP real-time
+iteration (``MPCConfig.solver``, see *Solvers* below):
 
 * model: the robot's own :func:`hybridnav.sim.robot.unicycle_step`, evaluated
   with ``casadi.sin``/``cos`` (:func:`casadi_step`): the MPC predicts with the
@@ -28,7 +30,32 @@ The NLP is built once per planner (every episode-dependent number is a
 parameter) and warm-started from the previous solution, shifted by the
 time since it was solved, primal and dual (ipopt's ``warm_start_init_point``);
 a warm start that has not converged after ``warm_max_iter`` iterations is
-restarted cold from the same primal guess. A solve that fails, ends over
+restarted cold from the same primal guess.
+
+Solvers (``MPCConfig.solver``):
+
+* ``"ipopt"`` (default): interior point to convergence, as above.
+* ``"rti"``: casadi's ``sqpmethod`` with the exact Hessian and hpipm (a
+  Riccati-based QP solver that exploits the stage structure), one full QP
+  step per control step (``max_iter=1``, no line search) from the shifted
+  previous primal and dual solution; a cold start (the first step, or after a
+  brake) iterates up to ``max_iter`` SQP steps. Real-time iterations do not
+  converge within a step but track the solution over steps; the collision
+  check and the fallback guard each command as they do ipopt's.
+
+Measured 2026-12-15 on the 2-core machine under load (load average 4–7,
+other jobs running), ``benchmarks/planner_speed.py --planners mpc,mpc-rti
+--episodes 3`` (random scenario, 20 pedestrians, CPU ms per ``act``): ipopt
+median 4.55, p99 46.6, build 3.5 s; rti median 3.18, p99 9.1, build 0.64 s
+(ratios 0.70, 0.20, 0.18 in the same run); on a quieter machine (load 3–4)
+the rti solve took 0.5–1.9 ms median per episode against ipopt's 2.9–3.9.
+Success and collisions on the same held-out ``paper.toml`` episodes:
+``benchmarks/mpc_success.py`` (numbers with counts and Fisher tests in
+``benchmarks/README.md``); too few episodes ran to show that rti is no worse,
+so ipopt stays the default. Tried and left out: fatrop (4 ms median, no
+faster than ipopt, its warm start did not take and it hit the head-on walker),
+sqpmethod with osqp (hit the walker: ADMM's inexact QP solutions) and with
+qrqp (20–200 ms per QP). A solve that fails, ends over
 ``max_solve_time`` (if set), or whose first step would drive the robot's
 body into a predicted pedestrian's (moving out of an overlap is allowed)
 gives a fallback command instead: the previous plan shifted on (when it is
@@ -124,15 +151,16 @@ class MPCConfig:
         w_slack_sq: [1/m²] quadratic weight of the slacks.
         slack_decay: [-] the slack weights at step k are scaled by ``slack_decay**k``, in (0, 1].
         wait_tolerance: [m] a subgoal this close to the robot means wait (hold position).
-        max_iter: [-] ipopt iteration limit of a cold solve (bounds the work: roughly 1.5–3 ms per
-            iteration on a 2-core machine; a warm-started solve takes 1–3, a hard cold one 10–30).
+        max_iter: [-] iteration limit of a cold solve: ipopt's iterations (roughly 1.5–3 ms each on a
+            2-core machine; a warm-started solve takes 1–3, a hard cold one 10–30), or SQP steps with
+            ``solver="rti"``.
         max_solve_time: [s] wall-clock budget of one solve (ipopt's ``max_wall_time``); a solve over
             it is not used. ``None`` (default): no budget, so that episodes do not depend on the
             machine's load and replay bit for bit; set it for real-time use.
         tol: [-] ipopt's convergence tolerance.
         mu_init: [-] ipopt's initial barrier parameter on warm-started solves (``"monotone"`` only).
         mu_strategy: ipopt's barrier update, ``"adaptive"`` or ``"monotone"``.
-        warm_max_iter: [-] iterations of a warm-started solve; if it has not converged by then, the
+        warm_max_iter: [-] iterations of a warm-started ipopt solve (rti: one QP); if it has not converged, the
             solve restarts cold from the same primal guess (within ``max_iter`` more iterations).
             Warm starts converge in 1–3 iterations, but in hard cases (a close pass between
             people) they need 40–70 where a cold start needs 15–25.
@@ -403,11 +431,11 @@ class MPCPlanner:
 
     Attributes:
         stats: one dict per :meth:`act` call of the current episode:
-            ``step``, ``time`` [s] (the whole call), ``solve_time`` [s] (ipopt's call, wall
+            ``step``, ``time`` [s] (the whole call), ``solve_time`` [s] (the solver's call, wall
             clock), ``solve_cpu_time`` [s] (the same, process CPU time),
             ``tracker_time`` [s], ``iterations`` (both attempts), ``restarted`` (the warm
-            start failed and a cold solve followed), ``status`` (ipopt's return
-            status, or ``"exception"``), ``fallback`` (bool), ``reason``
+            start failed and a cold solve followed), ``status`` (the solver's return
+            status, ``"exception: ..."`` or ``"non-finite input"``), ``fallback`` (bool), ``reason``
             (``""``, ``"solver"``, ``"budget"``, ``"collision"``),
             ``slack_max`` and ``n_tracks``.
         tracker: the pedestrian tracker.
