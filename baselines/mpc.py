@@ -83,7 +83,7 @@ import casadi as ca
 import numpy as np
 
 from baselines.tracking import Tracker, TrackerConfig, TrackSet
-from hybridnav.planners import Command, EpisodeInfo, Observation
+from hybridnav.interface import Command, EpisodeInfo, Observation
 from hybridnav.settings import checked_init
 from hybridnav.sim.robot import RobotConfig, unicycle_step, wrap_angle
 

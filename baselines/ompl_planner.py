@@ -46,7 +46,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from hybridnav.planners import Command, EpisodeInfo, Observation, Planner
+from hybridnav.interface import Command, EpisodeInfo, Observation, Planner
 from hybridnav.settings import check_names
 from hybridnav.sim.clearance import ClearanceGrid, label_components, segment_in_mask
 from hybridnav.sim.maps import Map

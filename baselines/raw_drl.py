@@ -8,13 +8,9 @@ the goal: the human and robot-obstacle blocks and the VIP block are masked
 
 from __future__ import annotations
 
-from typing import Any
-
-from hybridnav.agents.policy import SDRLPlanner
+from hybridnav.agents.policy import shipped_agent
 
 __all__ = ["RawDRLPlanner"]
 
-
-def RawDRLPlanner(**kwargs: Any) -> SDRLPlanner:
-    """The shipped ``sdrl-raw`` agent as a planner (``make_planner("sdrl-raw")``)."""
-    return SDRLPlanner(agent="sdrl-raw", **kwargs)
+RawDRLPlanner = shipped_agent("sdrl-raw")
+"""The shipped ``sdrl-raw`` agent as a planner (``make_planner("sdrl-raw")``)."""

@@ -2,7 +2,7 @@
 
 The MPC baseline does not see the world's true pedestrian velocities. It
 sees *detections*: the positions of the pedestrians in
-:attr:`Observation.humans <hybridnav.planners.Observation>`, with Gaussian
+:attr:`Observation.humans <hybridnav.interface.Observation>`, with Gaussian
 noise, random dropouts and a limited range and field of view
 (:func:`detect`). A :class:`Tracker` turns these into tracks: one filterpy
 ``KalmanFilter`` per pedestrian with the constant-velocity state
@@ -29,7 +29,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
-from hybridnav.planners import Humans
+from hybridnav.interface import Humans
 from hybridnav.settings import checked_init
 
 __all__ = ["GATES", "Detections", "Prediction", "Track", "TrackSet", "Tracker", "TrackerConfig", "detect"]
@@ -308,7 +308,7 @@ class Tracker:
         return detect(humans, robot_pose, self.config, self.rng)
 
     def step(self, obs) -> None:
-        """Detect the humans of ``obs`` (an :class:`~hybridnav.planners.Observation`) and update with them."""
+        """Detect the humans of ``obs`` (an :class:`~hybridnav.interface.Observation`) and update with them."""
         self.update(self.detect(obs.humans, obs.robot_pose))
 
     def update(self, detections: Detections) -> None:

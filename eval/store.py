@@ -579,3 +579,24 @@ def _arrow_type(pa: Any, name: str) -> Any:
     if sql.startswith("TEXT"):
         return pa.string()
     return pa.float64()
+
+
+def read_episode(source: str | Path, key: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The row and trajectory of stored episode ``key`` in run folder ``source`` (``hybridnav render --from``).
+
+    Raises :class:`StoreError` (a ``RuntimeError``) when ``source`` holds no readable store, and ``KeyError``
+    naming the valid keys when ``key`` is not one of its episodes or has no trajectory.
+    """
+    with Store.open(source) as store:
+        rows = store.rows()
+        row = next((r for r in rows if r["key"] == key), None)
+        if row is None:
+            keys = [r["key"] for r in rows]
+            raise KeyError(
+                f"{key!r} is not an episode of {store.path}; allowed: one of its "
+                f"{len(keys)} keys, e.g. {keys[:3]} (the `key` column of episodes.csv)"
+            )
+        try:
+            return row, store.trajectory(key)
+        except KeyError as e:
+            raise KeyError(f"{e.args[0]} (an episode stopped by its wall-clock limit has none)") from None

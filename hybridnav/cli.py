@@ -11,13 +11,17 @@ episode stored by ``hybridnav benchmark``::
 A subcommand is a function ``_add_<name>(subparsers)`` that adds its parser
 and sets the default ``handler`` to a function ``(args) -> int`` (the exit
 code), bound to its parser for error messages; :func:`main` parses and calls
-it. To add one, write ``_add_<name>`` and list it in ``_SUBCOMMANDS``.
+it. To add one, write ``_add_<name>`` and list it in ``_SUBCOMMANDS``; a
+package above hybridnav contributes one through the ``hybridnav.commands``
+entry-point group instead (``eval`` adds ``hybridnav benchmark`` so, and the
+store ``render --from`` reads through ``hybridnav.stores``): hybridnav never
+imports ``eval``.
 
 Options that are a setting of a configuration dataclass (``TrainConfig``,
-``ScenarioParams``) are built from its fields (:func:`_add_fields`): the
+``ScenarioParams``) are built from its fields (:func:`add_fields`): the
 field's default, its documentation as the help text, choices from the
 module that defines them. Every option's help ends with its default, taken
-from the option itself (:class:`_Formatter`), so a default is written once.
+from the option itself (:class:`Formatter`), so a default is written once.
 
 Like ``python -m``, the command makes the current folder importable (after
 the installed packages): a planner ``"my_planners:MyPlanner"`` defined in
@@ -30,11 +34,11 @@ import argparse
 import dataclasses
 import math
 import os
-import re
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
@@ -42,9 +46,9 @@ from tqdm import tqdm
 
 from hybridnav import scenarios
 from hybridnav.episode import MAX_TIME, Episode, run_episode
+from hybridnav.options import Formatter, add_fields, add_parser, field_error, int_at_least, positive_float
 from hybridnav.planners import available_planners, make_planner
-from hybridnav.settings import field_docs
-from hybridnav.sim import maps
+from hybridnav.sim import catalog
 from hybridnav.sim.awareness import CROWD_BEHAVIOURS
 from hybridnav.tasks import TASKS
 
@@ -53,131 +57,14 @@ __all__ = ["build_parser", "main"]
 Handler = Callable[[argparse.Namespace], int]
 
 
-class _Formatter(argparse.HelpFormatter):
-    """Help that ends every option's text with its default (unless it has none: ``None``, a flag, empty)."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        text = action.help or ""
-        default = action.default
-        none = default is None or default is False or default == () or default == argparse.SUPPRESS
-        if none or not action.option_strings or "%(default)" in text:
-            return text
-        shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
-        return f"{text} (default: {str(shown).replace('%', '%%')})"
-
-
-def _parser(subparsers: argparse._SubParsersAction, name: str, **kwargs: Any) -> argparse.ArgumentParser:
-    return subparsers.add_parser(name, formatter_class=_Formatter, **kwargs)
-
-
-# ------------------------------------------------------------------ argument types
-def _int_at_least(low: int) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"invalid int value: {text!r}; allowed: an integer >= {low}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"{value} is too small; allowed: an integer >= {low}")
-        return value
-
-    return parse
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}; allowed: a number > 0") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} is invalid; allowed: a number > 0")
-    return value
-
-
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}; allowed: a finite number")
-    return value
-
-
-def _names(choices: Sequence[str]) -> Callable[[str], tuple[str, ...]]:
-    """A comma-separated list of names from ``choices``."""
-
-    def parse(text: str) -> tuple[str, ...]:
-        names = tuple(n.strip() for n in text.split(",") if n.strip())
-        bad = [n for n in names if n not in choices]
-        if bad or not names:
-            raise argparse.ArgumentTypeError(
-                f"{text!r} is invalid; allowed: comma-separated names from {list(choices)}"
-            )
-        return names
-
-    return parse
-
-
 def _map_name(text: str) -> str:
     if text.endswith((".yaml", ".yml")):
         return text  # loaded (and its errors named) when the scenario is made
     try:
-        maps.get(text)
+        catalog.get(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
     return text
-
-
-def _add_fields(
-    parser: argparse.ArgumentParser,
-    cls: type,
-    names: Sequence[str],
-    *,
-    flags: Mapping[str, str] | None = None,
-    choices: Mapping[str, Sequence[str]] | None = None,
-    types: Mapping[str, Callable[[str], Any]] | None = None,
-) -> None:
-    """An option per field ``names`` of dataclass ``cls``: ``--<field-name>`` (or ``flags[name]``).
-
-    Default: the field's. Help: its documentation (:func:`hybridnav.settings.field_docs`). Type: by
-    the default's type (``int``, ``float``, ``str``; a ``bool`` that is ``False`` is a flag, a tuple a
-    comma-separated list of ``choices[name]``) unless ``types`` gives one; ``choices[name]`` limits a value.
-    """
-    docs, flags, choices, types = field_docs(cls), flags or {}, choices or {}, types or {}
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for name in names:
-        f = fields[name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        flag = flags.get(name, "--" + name.replace("_", "-"))
-        kwargs: dict[str, Any] = {"dest": name, "default": default, "help": _plain(docs[name])}
-        if isinstance(default, bool):
-            kwargs["action"] = "store_true"
-        elif isinstance(default, tuple):
-            kwargs |= {"type": _names(choices[name]), "metavar": "A,B,..."}
-        else:
-            by_type = {int: _int_at_least(0), float: _finite_float}
-            kwargs["type"] = types.get(name) or by_type.get(type(default), str)
-            if name in choices:
-                kwargs["choices"] = choices[name]
-        parser.add_argument(flag, **kwargs)
-
-
-_ROLE = re.compile(r"(?::\w+:`~?([^`]+)`|``([^`]+)``)")
-
-
-def _plain(text: str) -> str:
-    """Documentation text without its reStructuredText markup (``code``, :role:`target`)."""
-    return _ROLE.sub(lambda m: m.group(1) or m.group(2), text)
-
-
-def _field_error(message: str, cls: type) -> str:
-    """A ``<Class>.<field>=... is invalid`` message of ``cls`` prefixed with the option of that field."""
-    prefix = f"{cls.__name__}."
-    if message.startswith(prefix):
-        name = message[len(prefix) :].partition("=")[0]
-        return f"argument --{name.replace('_', '-')}: {message}"
-    return message
 
 
 # ------------------------------------------------------------------ render
@@ -242,7 +129,6 @@ def _run_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -
 
 def _stored_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> _Drawable:
     """The episode ``--key`` of the store in ``--from``: its map, frames, title and a summary (no error now)."""
-    from eval.store import Store, StoreError
     from hybridnav.sim import render
 
     options = _EPISODE_OPTIONS | {"lidar": "--lidar"}
@@ -256,20 +142,15 @@ def _stored_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser
         parser.error(f"argument --from: {', '.join(given)} cannot be combined with it (the stored episode has its own)")
     if args.key is None:
         parser.error("argument --from: needs --key <episode key> (the `key` column of the run's episodes.csv)")
+    readers = list(entry_points(group=STORES_GROUP))
+    if not readers:
+        parser.error("argument --from: no results store is installed here (pip install 'hybridnav[eval]')")
     try:
-        with Store.open(args.source) as store:
-            row = next((r for r in store.rows() if r["key"] == args.key), None)
-            if row is None:
-                keys = [r["key"] for r in store.rows()]
-                parser.error(
-                    f"argument --key: {args.key!r} is not an episode of {store.path}; allowed: one of its "
-                    f"{len(keys)} keys, e.g. {keys[:3]} (the `key` column of episodes.csv)"
-                )
-            trajectory = store.trajectory(args.key)
-    except StoreError as e:
-        parser.error(f"argument --from: {e}")
+        row, trajectory = readers[0].load()(args.source, args.key)
     except KeyError as e:
-        parser.error(f"argument --key: {e.args[0]} (an episode stopped by its wall-clock limit has none)")
+        parser.error(f"argument --key: {e.args[0]}")
+    except (OSError, ValueError, RuntimeError) as e:
+        parser.error(f"argument --from: {e}")
     the_map = scenarios.scenario_map(row["map"], int(row["seed"]))
     radius = scenarios.ScenarioParams().world.robot.radius
     frames = render.frames_from_trajectory(trajectory, radius)
@@ -313,7 +194,7 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _add_render(subparsers: argparse._SubParsersAction) -> None:
-    p = _parser(
+    p = add_parser(
         subparsers,
         "render",
         help="run one episode with a planner (or read a stored one) and write a GIF/MP4/PNG",
@@ -322,7 +203,7 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
         "`hybridnav benchmark` (--from, --key).",
     )
     p.add_argument("--scenario", choices=scenarios.SCENARIOS, default="crowd", help="scenario")
-    _add_fields(
+    add_fields(
         p,
         scenarios.ScenarioParams,
         _SCENARIO_FIELDS,
@@ -331,10 +212,10 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
         types={"map": _map_name},
     )
     p.add_argument("--planner", default="reference", help="planner name, see `hybridnav planners`")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="scenario seed, >= 0")
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="scenario seed, >= 0")
     p.add_argument(
         "--steps",
-        type=_int_at_least(1),
+        type=int_at_least(1),
         default=None,
         help=f"stop after this many steps of 0.1 s (default: run to the episode's end, at most {MAX_TIME:g} s)",
     )
@@ -347,14 +228,14 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="draw the lidar's beams (left out by default: they are half of a GIF's bytes; a stored episode has none)",
     )
-    p.add_argument("--fps", type=_positive_float, default=10.0, help="animation frames per second")
+    p.add_argument("--fps", type=positive_float, default=10.0, help="animation frames per second")
     p.add_argument(
         "--stride",
-        type=_int_at_least(1),
+        type=int_at_least(1),
         default=None,
         help=f"draw every k-th step (default: the smallest k that draws at most {MAX_GIF_FRAMES} frames)",
     )
-    p.add_argument("--trail", type=_int_at_least(0), default=30, help="trail length in steps")
+    p.add_argument("--trail", type=int_at_least(0), default=30, help="trail length in steps")
     p.add_argument(
         "--from",
         dest="source",
@@ -376,7 +257,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     try:
         config = TrainConfig(**settings)
     except ValueError as e:
-        parser.error(_field_error(str(e), TrainConfig))
+        parser.error(field_error(str(e), TrainConfig))
     out = Path(args.out) if args.out else Path("runs") / "train" / f"{config.agent}__seed{config.seed}"
     train(config, out, resume=not args.fresh, progress=not args.no_progress)
     print(f"trained {config.agent} for {config.steps} steps; weights and logs in {out}")
@@ -387,7 +268,7 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     from hybridnav.agents.config import NETWORKS, TrainConfig  # no torch: that is imported when training
     from hybridnav.agents.observation import VARIANTS
 
-    p = _parser(
+    p = add_parser(
         subparsers,
         "train",
         help="train a semantic DRL agent (PPO + curriculum)",
@@ -396,7 +277,7 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     )
     plain = [f.name for f in dataclasses.fields(TrainConfig) if f.name != "reward"]
     choices = {"agent": VARIANTS, "network": NETWORKS, "scenarios": scenarios.SCENARIOS, "tasks": TASKS}
-    _add_fields(p, TrainConfig, plain, choices=choices)
+    add_fields(p, TrainConfig, plain, choices=choices)
     p.add_argument("--out", default=None, help="run folder (default: runs/train/<agent>__seed<seed>)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming a run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -411,136 +292,28 @@ def _planners(args: argparse.Namespace) -> int:
 
 
 def _add_planners(subparsers: argparse._SubParsersAction) -> None:
-    p = _parser(subparsers, "planners", help="list the planners make_planner knows")
+    p = add_parser(subparsers, "planners", help="list the planners make_planner knows")
     p.set_defaults(handler=_planners)
 
 
-# ------------------------------------------------------------------ benchmark
-def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    """``hybridnav benchmark``: run a protocol into a store, then export, plot and report from the store alone."""
-    from eval import protocol as protocols
-    from eval.runner import default_workers, run_protocol
-    from eval.store import Store, StoreError
-
-    try:
-        protocol = protocols.load(args.protocol)
-    except ValueError as e:
-        parser.error(f"argument --protocol: {e}")
-    try:
-        planners = protocols.parse_planners_text(args.planners) if args.planners is not None else None
-    except ValueError as e:
-        parser.error(f"argument --planners: {e}")
-    if planners is not None and not planners:
-        parser.error("argument --planners: empty; allowed: comma-separated planner names (see `hybridnav planners`)")
-    if args.address is not None and args.backend != "ray":
-        parser.error("argument --address: needs --backend ray")
-    out = Path(args.out) if args.out else Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}_{protocol.name}"
-    try:
-        summary = run_protocol(
-            protocol,
-            out,
-            workers=args.workers,
-            backend=args.backend,
-            address=args.address,
-            episodes=args.episodes,
-            planners=planners,
-            episode_wall_limit=args.episode_wall_limit,
-            force=args.force,
-            progress=not args.no_progress,
-        )
-    except ValueError as e:
-        parser.error(f"argument --planners: {e}" if str(e).startswith(("planner", protocols.SELECTED)) else str(e))
-    except StoreError as e:
-        parser.error(f"argument --out: {e}")
-    except KeyboardInterrupt:
-        print(f"interrupted; the finished episodes are in {out}; rerun the same command to resume", file=sys.stderr)
-        return 130
-    where = "Ray" if args.backend == "ray" else f"{args.workers or default_workers()} local workers"
-    print(
-        f"benchmark {protocol.name}: {summary.total} episodes of {len(summary.planners)} planners "
-        f"({summary.done_before} stored before, {summary.ran} run now, {summary.errors} errors) "
-        f"in {summary.wall_s:.1f} s on {where}"
-    )
-    with Store.open(out) as store:
-        rows, meta = store.rows(), store.meta()
-        size = store.size()
-        per = size["file_bytes"] / max(len(rows), 1)
-        print(f"  store:    {store.path} ({size['file_bytes'] / 1e6:.1f} MB, {per / 1e3:.1f} KB per episode)")
-        print(f"  episodes: {store.export_csv(out / 'episodes.csv')}")
-        try:
-            print(f"  parquet:  {store.export_parquet(out / 'episodes.parquet')}")
-        except ImportError:
-            print("  parquet:  skipped (needs pyarrow: pip install 'hybridnav[eval]')")
-        try:
-            from eval.plots import make_figures
-            from eval.report import write_report
-        except ImportError as e:
-            print(f"  figures and report: skipped ({e})")
-            return 0
-        figures = make_figures(rows, store.trajectory, meta, out / "figures")
-        print(f"  figures:  {out / 'figures'} ({len(figures)} PNG)")
-        print(f"  report:   {write_report(rows, meta, figures, out)}")
-    return 0
-
-
-def _add_benchmark(subparsers: argparse._SubParsersAction) -> None:
-    from eval.protocol import BUILTIN_PROTOCOLS
-    from eval.runner import BACKENDS, WALL_LIMIT_FACTOR
-
-    p = _parser(
-        subparsers,
-        "benchmark",
-        help="run a benchmark protocol (planners × scenarios × tasks × seeds) and write its report",
-        description="Run a benchmark protocol into a results store (a rerun into the same --out resumes it), "
-        "then export episodes.csv/.parquet and write figures and report.md from the store.",
-    )
-    p.add_argument(
-        "--protocol",
-        default=BUILTIN_PROTOCOLS[0],
-        help=f"a built-in protocol {list(BUILTIN_PROTOCOLS)} or a .toml file",
-    )
-    p.add_argument(
-        "--planners",
-        default=None,
-        help="comma-separated planners to run: names (`hybridnav planners`), labels of the protocol, or TOML tables "
-        'with settings, \'{ name = "mpc", label = "mpc-h12", horizon = 12 }\' (default: every planner of the '
-        "protocol that can be made here)",
-    )
-    p.add_argument(
-        "--episodes", type=_int_at_least(1), default=None, help="at most N episodes per cell (default: the protocol's)"
-    )
-    p.add_argument("--workers", type=_int_at_least(1), default=None, help="worker processes (default: CPU count)")
-    p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0], help="local process pool or Ray")
-    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
-    p.add_argument("--out", default=None, help="run folder (default: runs/<timestamp>_<protocol>)")
-    p.add_argument(
-        "--episode-wall-limit",
-        type=_positive_float,
-        default=None,
-        help="wall-clock seconds after which an episode is stopped and recorded as error "
-        f"(default: {WALL_LIMIT_FACTOR:g} × the protocol's timeout)",
-    )
-    p.add_argument("--force", action="store_true", help="discard a store of another protocol or code version in --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(handler=partial(_benchmark, parser=p))
-
-
 # ------------------------------------------------------------------ entry point
-_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
-    _add_render,
-    _add_train,
-    _add_planners,
-    _add_benchmark,
-)
+_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_render, _add_train, _add_planners)
+COMMANDS_GROUP = "hybridnav.commands"
+"""Entry-point group of subcommands other packages contribute (``eval``: ``benchmark``), each ``add(subparsers)``."""
+STORES_GROUP = "hybridnav.stores"
+"""Entry-point group of the readers ``render --from`` uses: ``read(source, key) -> (row, trajectory)``
+(``eval``: :func:`eval.store.read_episode`); raises ``KeyError`` for the key, ``OSError``, ``ValueError`` or
+``RuntimeError`` for the source."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``hybridnav`` argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
-        prog="hybridnav", description="Crowd navigation for mobile service robots.", formatter_class=_Formatter
+        prog="hybridnav", description="Crowd navigation for mobile service robots.", formatter_class=Formatter
     )
     subparsers = parser.add_subparsers(dest="command", title="commands", required=True)
-    for add in _SUBCOMMANDS:
+    contributed = sorted(entry_points(group=COMMANDS_GROUP), key=lambda ep: ep.name)
+    for add in (*_SUBCOMMANDS, *(ep.load() for ep in contributed)):
         add(subparsers)
     return parser
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybridnav.planners import EpisodeInfo, Humans, Observation, Planner
+from hybridnav.interface import EpisodeInfo, Humans, Observation, Planner
 from hybridnav.scenarios import Scenario
 from hybridnav.sim.geometry import lines_of_sight
 

@@ -1,18 +1,23 @@
-"""The planner interface: :class:`Planner`, :class:`Observation`, :class:`Command`, and the registry.
+"""The planner registry and the built-in reference planner.
 
-Anything with ``reset(info)`` and ``act(obs) -> Command`` is a planner.
-Planners are made by name with :func:`make_planner`: built-ins and
-planners registered with :func:`register_planner`, planners that other
-packages (hybridnav's ``baselines``, or a user's own) declare in the
-``hybridnav.planners`` entry-point group, or ``"package.module:ClassName"``.
-``"<global>+<local>"`` names a global planner that hands a local planner its
-subgoals (e.g. ``"ompl+mpc"``): the global part is looked up as
-``"<global>+"`` and called with the local planner.
+Planners are made by name with :func:`make_planner`: the built-in
+``"reference"``, planners registered with :func:`register_planner`, planners
+that packages declare in the ``hybridnav.planners`` entry-point group (the
+shipped agents from :mod:`hybridnav.agents.policy`, the ``baselines``, or a
+user's own), or ``"package.module:ClassName"``. ``"<global>+<local>"`` names
+a global planner that hands a local planner its subgoals (e.g.
+``"ompl+mpc"``): the global part is looked up as ``"<global>+"`` and called
+with the local planner. The registry imports nothing above the planner
+interface: every shipped planner comes in through its entry point.
 
 A ``"package.module:Name"`` must be a class with ``reset`` and ``act``
 methods, or a factory registered as a planner; anything else (``os:abort``,
 ``sys:exit``) is refused before it is called. Importing the module runs its
 code: a planner name, like a protocol file that lists it, is trusted code.
+
+The interface itself lives in :mod:`hybridnav.interface`; its names are
+re-exported here because the README's "Writing a planner" imports them from
+this module next to :func:`make_planner`.
 """
 
 from __future__ import annotations
@@ -22,12 +27,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
+from hybridnav.interface import Command, EpisodeInfo, Humans, Observation, Planner
 from hybridnav.settings import checked_init
-from hybridnav.sim.maps import Map
 from hybridnav.sim.robot import RobotConfig, wrap_angle
 
 __all__ = [
@@ -42,93 +47,6 @@ __all__ = [
     "register_planner",
     "registered_factories",
 ]
-
-
-@dataclass(frozen=True)
-class Command:
-    """A velocity command: linear ``v`` [m/s] and angular ``w`` [rad/s]."""
-
-    v: float
-    w: float
-
-
-@dataclass(frozen=True)
-class EpisodeInfo:
-    """What a planner may know before an episode starts."""
-
-    scenario: str
-    task: str
-    seed: int
-    map: Map  # the static map (walls, pillars)
-    goal: np.ndarray  # [m] the end goal
-    dt: float  # [s] control period
-    max_time: float  # [s] the episode's time limit
-    robot: RobotConfig  # radius and command limits
-
-
-@dataclass(frozen=True, eq=False)
-class Humans:
-    """The perceived dynamic agents (people and robots), one row each.
-
-    ``kind`` and ``state`` hold :class:`~hybridnav.sim.pedestrians.PedType` and
-    :class:`~hybridnav.sim.pedestrians.SocialState` values; ``id`` is stable
-    over an episode.
-    """
-
-    pos: np.ndarray  # (N, 2) [m]
-    vel: np.ndarray  # (N, 2) [m/s]
-    radius: np.ndarray  # (N,) [m]
-    kind: np.ndarray  # (N,)
-    state: np.ndarray  # (N,)
-    safety_distance: np.ndarray  # (N,) [m]
-    id: np.ndarray  # (N,)
-
-    def __len__(self) -> int:
-        return len(self.pos)
-
-
-@dataclass(frozen=True, eq=False)
-class Observation:
-    """What a planner sees at one step (world frame unless stated).
-
-    Attributes:
-        time: episode time [s].
-        step: step index.
-        robot_pose: ``(x, y, theta)`` [m, m, rad].
-        robot_velocity: ``(v, w)`` [m/s, rad/s], the last applied command.
-        robot_radius: [m].
-        goal: the end goal ``(x, y)`` [m].
-        subgoal: where the task wants the robot now ``(x, y)`` [m] (its own position: wait).
-        flag: the task flag 0..5 (see :mod:`hybridnav.tasks`).
-        lidar_ranges: ``(B,)`` [m].
-        lidar_angles: ``(B,)`` beam angles relative to the heading [rad].
-        lidar_range_max: [m].
-        humans: the perceived agents: within perception range and in line of sight (walls and pillars hide them).
-        vip: row of the VIP in ``humans``, or ``None``.
-    """
-
-    time: float
-    step: int
-    robot_pose: np.ndarray
-    robot_velocity: np.ndarray
-    robot_radius: float
-    goal: np.ndarray
-    subgoal: np.ndarray
-    flag: int
-    lidar_ranges: np.ndarray
-    lidar_angles: np.ndarray
-    lidar_range_max: float
-    humans: Humans
-    vip: int | None
-
-
-@runtime_checkable
-class Planner(Protocol):
-    """A planner: told about the episode once, then asked for a command every step."""
-
-    def reset(self, info: EpisodeInfo) -> None: ...
-
-    def act(self, obs: Observation) -> Command: ...
 
 
 @checked_init
@@ -169,22 +87,7 @@ class ReferencePlanner:
         return Command(v, w)
 
 
-def _shipped_agent(name: str) -> Callable[..., Planner]:
-    """A factory for a shipped semantic agent (imports torch only when called)."""
-
-    def factory(**kwargs: Any) -> Planner:
-        from hybridnav.agents.policy import SDRLPlanner
-
-        return SDRLPlanner(agent=name, **kwargs)
-
-    factory.__doc__ = f"The shipped agent {name!r} (hybridnav.agents.policy.SDRLPlanner)."
-    return factory
-
-
-_REGISTRY: dict[str, Callable[..., Planner]] = {
-    "reference": ReferencePlanner,
-    **{name: _shipped_agent(name) for name in ("sdrl-complete", "sdrl-safe", "sdrl-nosafe")},
-}
+_REGISTRY: dict[str, Callable[..., Planner]] = {"reference": ReferencePlanner}
 _BUILTIN = frozenset(_REGISTRY)
 ENTRY_POINT_GROUP = "hybridnav.planners"
 

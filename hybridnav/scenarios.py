@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from hybridnav.sim import maps
+from hybridnav.sim import catalog, maps
 from hybridnav.sim.awareness import CROWD_BEHAVIOURS
 from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialState
 from hybridnav.sim.world import World, WorldConfig
@@ -236,12 +236,12 @@ def _streams(seed: int) -> list[np.random.SeedSequence]:
 
 
 def scenario_map(the_map: str | Path | maps.Map, seed: int) -> maps.Map:
-    """The map a scenario of ``seed`` runs on: ``the_map`` as :func:`hybridnav.sim.maps.get` makes it.
+    """The map a scenario of ``seed`` runs on: ``the_map`` as :func:`hybridnav.sim.catalog.get` makes it.
 
     A generated map (``"indoor"``) draws its layout from the scenario's own
     layout stream, so the same seed always gives the same floor.
     """
-    return maps.get(the_map, seed=int(_streams(seed)[3].generate_state(1)[0]))
+    return catalog.get(the_map, seed=int(_streams(seed)[3].generate_state(1)[0]))
 
 
 # ------------------------------------------------------------------ placement

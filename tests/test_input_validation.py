@@ -15,7 +15,7 @@ import pytest
 
 from hybridnav import scenarios
 from hybridnav.agents.env import CrowdEnv
-from hybridnav.sim import maps
+from hybridnav.sim import catalog, maps
 from hybridnav.sim.rosmap import load_ros_map, write_ros_map
 
 
@@ -60,7 +60,7 @@ def test_a_nan_start_heading_is_refused_rather_than_blamed_on_the_planner():
 @pytest.mark.parametrize("name", ["open 1.2.3x5", "open 1.2x", "open x5", "open -3x5", "open 3x5x7"])
 def test_a_malformed_open_room_name_is_named(name: str):
     with pytest.raises(ValueError) as info:
-        maps.get(name)
+        catalog.get(name)
     assert f"map: unknown map {name!r}; allowed:" in str(info.value) and "'open WxH'" in str(info.value)
 
 
@@ -68,8 +68,8 @@ def test_a_malformed_open_room_name_is_named(name: str):
     ("name", "size"), [("open 12.5x8", (12.5, 8.0)), ("open .5x2.", (0.5, 2.0)), ("open 1e+02x5", (100.0, 5.0))]
 )
 def test_the_names_open_room_gives_still_load(name: str, size: tuple[float, float]):
-    assert maps.get(name).size == size
-    assert maps.get(maps.open_room(*size).name).size == size  # the name a room carries loads back
+    assert catalog.get(name).size == size
+    assert catalog.get(maps.open_room(*size).name).size == size  # the name a room carries loads back
 
 
 def test_a_ros_yaml_number_read_as_a_string_is_accepted(tmp_path):

@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from hybridnav import scenarios
+from hybridnav import register_env, scenarios
 from hybridnav.agents.observation import VARIANTS, ObservationEncoder
 from hybridnav.agents.reward import Reward, RewardConfig
 from hybridnav.episode import MAX_TIME, Episode
@@ -459,3 +459,6 @@ def serve_batch(conn: Connection, shared: Any, rows: tuple[int, int], size: int,
         conn.send(("error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}"))
     finally:
         conn.close()
+
+
+register_env()  # gymnasium.make("hybridnav/Crowd-v0") works once this module is imported

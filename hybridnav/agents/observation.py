@@ -56,7 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from hybridnav.planners import EpisodeInfo, Observation
+from hybridnav.interface import EpisodeInfo, Observation
 from hybridnav.sim.lidar import LidarConfig
 from hybridnav.sim.pedestrians import BODY_RADIUS, SAFETY_RADIUS, STATE_FACTOR, PedType, SocialState
 
@@ -425,7 +425,7 @@ def _encode_frame(
 
 
 class ObservationEncoder:
-    """Encodes an :class:`~hybridnav.planners.Observation` into the agents' float32 vector.
+    """Encodes an :class:`~hybridnav.interface.Observation` into the agents' float32 vector.
 
     Args:
         variant: one of :data:`VARIANTS`.

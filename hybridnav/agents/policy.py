@@ -5,12 +5,13 @@ An agent is two files side by side: ``<name>.pt``, the policy's state dict
 unpickles code; a file that cannot be read, does not fit its network or
 holds a non-finite value is refused, naming it), and ``<name>.json``, its metadata (observation variant,
 network settings, training run, evaluation numbers). :class:`SDRLPlanner`
-runs such an agent behind the :class:`~hybridnav.planners.Planner` interface.
+runs such an agent behind the :class:`~hybridnav.interface.Planner` interface.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,10 +25,10 @@ from hybridnav.agents.config import NETWORKS
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.network import SARLExtractor
 from hybridnav.agents.observation import ObservationEncoder
-from hybridnav.planners import Command, EpisodeInfo, Observation
+from hybridnav.interface import Command, EpisodeInfo, Observation
 from hybridnav.settings import checked_init
 
-__all__ = ["WEIGHTS_DIR", "SDRLPlanner", "load_policy", "make_policy", "save_policy"]
+__all__ = ["WEIGHTS_DIR", "SDRLPlanner", "load_policy", "make_policy", "save_policy", "shipped_agent"]
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 """Where the shipped agents live."""
@@ -148,3 +149,19 @@ class SDRLPlanner:
             action = int(torch.distributions.Categorical(logits=logits).sample())
         v, w = DISCRETE_ACTIONS[action]
         return Command(float(v), float(w))
+
+
+def shipped_agent(name: str) -> Callable[..., SDRLPlanner]:
+    """A planner factory for the shipped agent ``name`` (in :data:`WEIGHTS_DIR`): ``factory(**kwargs)``."""
+
+    def factory(**kwargs: Any) -> SDRLPlanner:
+        return SDRLPlanner(agent=name, **kwargs)
+
+    factory.__doc__ = f"The shipped agent {name!r} as a planner (``make_planner({name!r})``)."
+    return factory
+
+
+# The hybridnav.planners entry points of the shipped semantic agents (pyproject.toml).
+sdrl_complete = shipped_agent("sdrl-complete")
+sdrl_safe = shipped_agent("sdrl-safe")
+sdrl_nosafe = shipped_agent("sdrl-nosafe")

@@ -1,6 +1,6 @@
 """Generated indoor maps: rooms off a corridor, doors of 1–2 m, pillars and clutter, connected for the robot.
 
-:func:`indoor` draws a layout from a seed (``maps.get("indoor", seed=...)``;
+:func:`indoor` draws a layout from a seed (``catalog.get("indoor", seed=...)``;
 scenarios with ``map="indoor"`` draw a new one for every scenario seed):
 
 1. a corridor 1.8–3 m wide runs the length of the floor (along x or y),

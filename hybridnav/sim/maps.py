@@ -3,17 +3,17 @@
 A :class:`Map` is a set of wall *segments* (zero-thickness walls and the
 edges of solid polygons), solid *circles* (pillars) and, for maps loaded from
 an occupancy grid, the grid itself (to tell solid space from free space).
-Built-in maps are made by name with :func:`get`; any ROS ``map_server`` map
-(``.yaml`` + ``.pgm``) loads with :func:`load_ros_map` (see
-:mod:`hybridnav.sim.rosmap`).
+This module defines :class:`Map` and the built-in rooms (:data:`MAPS`); it
+imports no other map module. Maps by name, generated indoor floors
+(:mod:`hybridnav.sim.indoor`) and ROS ``map_server`` maps
+(:mod:`hybridnav.sim.rosmap`) all come from :func:`hybridnav.sim.catalog.get`,
+which uses these and is used by none of them.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from hybridnav.sim.geometry import (
     polygon_segments,
 )
 
-__all__ = ["MAPS", "Map", "OccupancyGrid", "get", "open_room", "station"]
+__all__ = ["MAPS", "Map", "OccupancyGrid", "open_room", "station"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,33 +186,3 @@ def station() -> Map:
 
 MAPS: dict[str, Callable[[], Map]] = {"open": open_room, "station": station}
 """Built-in maps by name."""
-
-
-def get(name: str | Path | Map, seed: int = 0) -> Map:
-    """A map by name, a ROS ``.yaml`` path, or a :class:`Map` (returned as it is).
-
-    Names: ``"open"``, ``"open WxH"``, ``"station"``, and the generated
-    ``"indoor"`` / ``"indoor WxH"`` (:func:`hybridnav.sim.indoor.indoor`),
-    whose layout is drawn from ``seed``.
-    """
-    if isinstance(name, Map):
-        return name
-    text = str(name)
-    if text in MAPS:
-        return MAPS[text]()
-    number = r"((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"  # what f"{x:g}" writes: 20, 12.5, 1e+06
-    sized = re.fullmatch(f"(open|indoor) {number}x{number}", text)
-    if text == "indoor" or (sized and sized[1] == "indoor"):
-        from hybridnav.sim.indoor import indoor
-
-        return indoor(seed, *((float(sized[2]), float(sized[3])) if sized else ()))
-    if sized:  # the name an open_room(width, height) carries
-        return open_room(float(sized[2]), float(sized[3]))
-    if text.endswith((".yaml", ".yml")):
-        from hybridnav.sim.rosmap import load_ros_map
-
-        return load_ros_map(text)
-    raise ValueError(
-        f"map: unknown map {text!r}; allowed: {sorted([*MAPS, 'indoor'])}, 'open WxH', 'indoor WxH' (W, H in m) "
-        f"or a path to a ROS map .yaml file"
-    )

@@ -24,7 +24,7 @@ from hybridnav.agents.observation import (
 )
 from hybridnav.episode import Episode
 from hybridnav.planners import EpisodeInfo, Humans, Observation
-from hybridnav.sim import maps
+from hybridnav.sim import catalog
 from hybridnav.sim.pedestrians import BODY_RADIUS, SAFETY_RADIUS, STATE_FACTOR, PedType, SocialState
 from hybridnav.sim.robot import RobotConfig
 
@@ -39,7 +39,7 @@ ROBOT_R = 0.3
 
 
 def info(max_time: float = 180.0, dt: float = 0.1) -> EpisodeInfo:
-    return EpisodeInfo("random", "navigation", 0, maps.get("open"), np.zeros(2), dt, max_time, RobotConfig())
+    return EpisodeInfo("random", "navigation", 0, catalog.get("open"), np.zeros(2), dt, max_time, RobotConfig())
 
 
 def humans(*rows) -> Humans:

@@ -20,7 +20,7 @@ from baselines.ompl_planner import (
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
 from hybridnav.planners import Humans, ReferencePlanner, make_planner
-from hybridnav.sim import maps
+from hybridnav.sim import catalog, maps
 from hybridnav.sim.clearance import ClearanceGrid
 from hybridnav.sim.geometry import polygon_segments
 from hybridnav.sim.rosmap import write_ros_map
@@ -90,7 +90,7 @@ def test_ros_grid_maps_plan_through_their_gaps(tmp_path):
     solid[:, [0, -1]] = True
     solid[:, 49:51] = True
     solid[40:52, 49:51] = False
-    the_map = maps.get(str(write_ros_map(tmp_path / "gap.yaml", solid, 0.1)))
+    the_map = catalog.get(str(write_ros_map(tmp_path / "gap.yaml", solid, 0.1)))
     grid = ClearanceGrid.from_map(the_map, 0.05, 1.0)
     i, j = np.meshgrid(np.arange(0, grid.shape[0], 3), np.arange(0, grid.shape[1], 3))
     centres = grid.centres(i.ravel(), j.ravel())

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hybridnav import scenarios
-from hybridnav.sim import maps
+from hybridnav.sim import catalog, maps
 from hybridnav.sim.clearance import ClearanceGrid, label_components
 from hybridnav.sim.geometry import point_segment_distances
 from hybridnav.sim.indoor import ROBOT_CLEARANCE, indoor
@@ -62,7 +62,7 @@ def test_sizes_and_seeds_are_validated():
         indoor(0, 20.0, 1000)
     with pytest.raises(ValueError, match=r"seed=-1"):
         indoor(-1)
-    assert maps.get("indoor 12x30", seed=3).bounds == (0.0, 0.0, 12.0, 30.0)
+    assert catalog.get("indoor 12x30", seed=3).bounds == (0.0, 0.0, 12.0, 30.0)
 
 
 def test_scenarios_draw_a_new_layout_per_seed_with_free_start_and_goal():

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from hybridnav import scenarios
-from hybridnav.sim import maps, render
+from hybridnav.sim import catalog, maps, render
 from hybridnav.sim.pedestrians import Pedestrians, PedType, SocialState
 from hybridnav.sim.rosmap import write_ros_map
 from hybridnav.sim.world import World
@@ -96,7 +96,7 @@ def test_ros_map_with_occupancy_grid(tmp_path: Path):
     solid = np.zeros((40, 50), dtype=bool)
     solid[[0, -1], :] = solid[:, [0, -1]] = True
     solid[15:25, 20:30] = True
-    the_map = maps.get(write_ros_map(tmp_path / "room.yaml", solid, 0.1))
+    the_map = catalog.get(write_ros_map(tmp_path / "room.yaml", solid, 0.1))
     world = World(the_map, (1.0, 1.0, 0.0), Pedestrians.empty(), np.random.default_rng(0))
     ax = axes()
     render.draw_frame(ax, the_map, render.Frame.from_world(world))

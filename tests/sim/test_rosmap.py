@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from hybridnav.sim import maps
+from hybridnav.sim import catalog
 from hybridnav.sim.geometry import ray_segment
 from hybridnav.sim.rosmap import grid_segments, load_ros_map, read_pgm, write_ros_map
 
@@ -111,7 +111,7 @@ def test_lidar_ray_hits_block_face(room: Path) -> None:
 
 
 def test_maps_get_yaml(room: Path) -> None:
-    a, b = load_ros_map(room), maps.get(str(room))
+    a, b = load_ros_map(room), catalog.get(str(room))
     assert b.name == a.name and b.bounds == a.bounds
     np.testing.assert_array_equal(b.segments, a.segments)
     np.testing.assert_array_equal(b.grid.solid, a.grid.solid)
