@@ -31,7 +31,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from hybridnav.sim.pedestrians import PedType
-from hybridnav.tasks import TaskConfig
+from hybridnav.tasks import TaskConfig, TaskFlag
 
 __all__ = [
     "INTIMATE",
@@ -77,8 +77,7 @@ VIP_REARM = 0.25  # [m] after a lost event, ρ must come back to ≤ hi − this
 
 _BY_TYPE = (PedType.ADULT, PedType.CHILD, PedType.ELDER)  # per-type intrusion columns (the people)
 _PERSON = np.array([k in (PedType.ADULT, PedType.CHILD, PedType.ELDER) for k in PedType], dtype=bool)
-_PHASE_START_FLAGS = (2, 4)
-_CLEARING_FLAG = 5
+_PHASE_START_FLAGS = (TaskFlag.FOLLOWING_GUIDE, TaskFlag.GUIDE_TO_GOAL)
 
 METRICS: dict[str, str] = {
     "success": "1 if the episode ended in success, else 0 [-]",
@@ -155,7 +154,14 @@ def success_from_trajectory(
     xy, goal = _xy(trajectory)[-1], np.asarray(trajectory["goal"], dtype=float)[:2]
     at_goal = bool(np.hypot(*(xy - goal)) < goal_radius)
     flag = int(np.asarray(trajectory["flag"])[-1])
-    return at_goal and {"navigation": True, "guiding": flag == 2, "following": flag == _CLEARING_FLAG}[task]
+    return (
+        at_goal
+        and {
+            "navigation": True,
+            "guiding": flag == TaskFlag.FOLLOWING_GUIDE,
+            "following": flag == TaskFlag.CLEARING_GOAL,
+        }[task]
+    )
 
 
 def time_to_goal(trajectory: Mapping[str, np.ndarray], success: bool) -> float:
@@ -287,7 +293,7 @@ def task_phase(trajectory: Mapping[str, np.ndarray]) -> slice | None:
     began = np.flatnonzero(np.isin(flag, _PHASE_START_FLAGS))
     if not len(began):
         return None
-    cleared = np.flatnonzero(flag[began[0] :] == _CLEARING_FLAG)
+    cleared = np.flatnonzero(flag[began[0] :] == TaskFlag.CLEARING_GOAL)
     return slice(int(began[0]), int(began[0] + cleared[0]) if len(cleared) else len(flag))
 
 

@@ -107,7 +107,7 @@ class Episode:
             robot_radius=r.config.radius,
             goal=self.task.goal.copy(),
             subgoal=np.array(self.subgoal, dtype=float),
-            flag=int(self.flag),
+            flag=self.flag,
             lidar_ranges=w.scan().copy(),  # the world caches its scan: a planner must not write into it
             lidar_angles=lidar.angles,
             lidar_range_max=lidar.range_max,

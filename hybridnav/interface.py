@@ -15,6 +15,7 @@ import numpy as np
 
 from hybridnav.sim.maps import Map
 from hybridnav.sim.robot import RobotConfig
+from hybridnav.tasks import TaskFlag
 
 __all__ = ["Command", "EpisodeInfo", "Humans", "Observation", "Planner"]
 
@@ -74,7 +75,7 @@ class Observation:
         robot_radius: [m].
         goal: the end goal ``(x, y)`` [m].
         subgoal: where the task wants the robot now ``(x, y)`` [m] (its own position: wait).
-        flag: the task flag 0..5 (see :mod:`hybridnav.tasks`).
+        flag: the task flag (:class:`~hybridnav.tasks.TaskFlag`, 0..5).
         lidar_ranges: ``(B,)`` [m].
         lidar_angles: ``(B,)`` beam angles relative to the heading [rad].
         lidar_range_max: [m].
@@ -89,7 +90,7 @@ class Observation:
     robot_radius: float
     goal: np.ndarray
     subgoal: np.ndarray
-    flag: int
+    flag: TaskFlag
     lidar_ranges: np.ndarray
     lidar_angles: np.ndarray
     lidar_range_max: float

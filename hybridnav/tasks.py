@@ -37,22 +37,54 @@ flag  VIP state                                    robot's current goal
 5     clearing goal                                the goal
 ====  ===========================================  ======================
 
-"Wait" is expressed as the robot's own position as the subgoal.
+"Wait" is expressed as the robot's own position as the subgoal. The flags
+are the :class:`TaskFlag` values; everything that reads or writes a flag
+(the reward, the observation, the metrics) uses them.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
 from hybridnav.sim.pedestrians import SocialState
 from hybridnav.sim.world import World
 
-__all__ = ["OUTCOMES", "TASKS", "FollowingTask", "GuidingTask", "NavigationTask", "Task", "TaskConfig", "make_task"]
+__all__ = [
+    "OUTCOMES",
+    "TASKS",
+    "FollowingTask",
+    "GuidingTask",
+    "NavigationTask",
+    "Task",
+    "TaskConfig",
+    "TaskFlag",
+    "make_task",
+]
 
 TASKS = ("navigation", "guiding", "following")
+
+
+class TaskFlag(IntEnum):
+    """The task flag: what the task asks of the robot now (the table above), named after the VIP's state."""
+
+    NAVIGATION = 0
+    """No VIP: drive to the goal."""
+    REQUESTING_GUIDE = 1
+    """Guiding: the VIP asks for a guide, or follows farther than ``start_distance``: drive to the VIP."""
+    FOLLOWING_GUIDE = 2
+    """Guiding: the VIP follows within ``start_distance``: drive to the goal."""
+    REQUESTING_FOLLOWER = 3
+    """Following: the VIP asks for a follower: drive to the VIP, wait within reach."""
+    GUIDE_TO_GOAL = 4
+    """Following: the VIP walks to the goal: as :attr:`REQUESTING_FOLLOWER`."""
+    CLEARING_GOAL = 5
+    """Following: the VIP is delivered and clears the goal: drive to the goal."""
+
+
 OUTCOMES = ("success", "collision", "timeout", "vip_lost", "error")
 """Episode outcomes. ``vip_lost``: the VIP got farther than ``lost_distance``
 after the task began, or (following) reached the goal with the robot out of reach."""
@@ -119,9 +151,9 @@ class Task:
         """Advance the VIP's state machine before the world steps; returns the VIP's extra acceleration."""
         return None
 
-    def flag_and_subgoal(self, world: World) -> tuple[int, np.ndarray]:
+    def flag_and_subgoal(self, world: World) -> tuple[TaskFlag, np.ndarray]:
         """The task flag and the robot's current goal [m]."""
-        return 0, self.goal
+        return TaskFlag.NAVIGATION, self.goal
 
     def outcome(self, world: World) -> tuple[str | None, str]:
         """``(outcome, reason)`` once the episode is over, ``(None, "")`` while it runs (collisions aside)."""
@@ -192,18 +224,18 @@ class GuidingTask(Task):
         magnitude = float(np.clip(-c.keep_gain * (rho - c.keep_distance), -c.keep_max, c.keep_max))
         return self._extra(world, magnitude * away)
 
-    def flag_and_subgoal(self, world: World) -> tuple[int, np.ndarray]:
+    def flag_and_subgoal(self, world: World) -> tuple[TaskFlag, np.ndarray]:
         if world.peds.state[self.vip] == SocialState.FOLLOWING_GUIDE and (
             self.vip_distance(world) <= self.config.start_distance
         ):
-            return 2, self.goal
-        return 1, world.peds.pos[self.vip].copy()
+            return TaskFlag.FOLLOWING_GUIDE, self.goal
+        return TaskFlag.REQUESTING_GUIDE, world.peds.pos[self.vip].copy()
 
     def outcome(self, world: World) -> tuple[str | None, str]:
         if self._lost(world):
             return "vip_lost", f"VIP farther than {self.config.lost_distance} m from the robot"
         flag, _ = self.flag_and_subgoal(world)
-        if flag == 2 and self._robot_at_goal(world):
+        if flag == TaskFlag.FOLLOWING_GUIDE and self._robot_at_goal(world):
             return "success", "robot reached the goal with the VIP following within reach"
         return None, ""
 
@@ -256,11 +288,11 @@ class FollowingTask(Task):
                 return point
         return self.goal.copy()
 
-    def flag_and_subgoal(self, world: World) -> tuple[int, np.ndarray]:
+    def flag_and_subgoal(self, world: World) -> tuple[TaskFlag, np.ndarray]:
         state = world.peds.state[self.vip]
         if state == SocialState.CLEARING_GOAL:
-            return 5, self.goal
-        flag = 3 if state == SocialState.REQUESTING_FOLLOWER else 4
+            return TaskFlag.CLEARING_GOAL, self.goal
+        flag = TaskFlag.REQUESTING_FOLLOWER if state == SocialState.REQUESTING_FOLLOWER else TaskFlag.GUIDE_TO_GOAL
         if self.vip_distance(world) <= self.config.start_distance:
             return flag, world.robot.position  # wait
         return flag, world.peds.pos[self.vip].copy()

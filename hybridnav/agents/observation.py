@@ -59,6 +59,7 @@ from numba import njit
 from hybridnav.interface import EpisodeInfo, Observation
 from hybridnav.sim.lidar import LidarConfig
 from hybridnav.sim.pedestrians import BODY_RADIUS, SAFETY_RADIUS, STATE_FACTOR, PedType, SocialState
+from hybridnav.tasks import TaskFlag
 
 __all__ = [
     "BLOCK_FIELDS",
@@ -222,7 +223,7 @@ class Segment:
 
 SEGMENTS = (
     Segment("time", (Field("time", "-", 0.0, 1.0, "step / max_steps"),)),
-    Segment("flag", (Field("flag", "-", 0.0, 5.0, "task flag 0..5 (hybridnav.tasks)"),)),
+    Segment("flag", (Field("flag", "-", 0.0, float(max(TaskFlag)), "task flag 0..5 (hybridnav.tasks.TaskFlag)"),)),
     Segment("vip", VIP_FIELDS),
     Segment(
         "lidar",

@@ -52,6 +52,7 @@ import numpy as np
 
 from hybridnav.episode import Episode
 from hybridnav.sim.pedestrians import PedType
+from hybridnav.tasks import TaskFlag
 
 __all__ = ["TERMS", "Reward", "RewardConfig"]
 
@@ -59,7 +60,7 @@ TERMS = ("goal", "collision", "too_close", "safety", "progress", "smooth")
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
 
 _IS_PERSON = np.array([k in (PedType.ADULT, PedType.CHILD, PedType.ELDER) for k in PedType], dtype=bool)
-_WAIT_FLAGS = (3, 4)
+_WAIT_FLAGS = (TaskFlag.REQUESTING_FOLLOWER, TaskFlag.GUIDE_TO_GOAL)
 _WAIT_EPS = 1e-9  # [m] a subgoal this close to the robot is the task's "wait"
 
 
@@ -224,11 +225,11 @@ class Reward:
     def _condition(self, episode: Episode) -> bool:
         """The task's condition for positive progress (always true for navigation, flag 0)."""
         c, flag = self.config, episode.flag
-        if flag == 0:
+        if flag == TaskFlag.NAVIGATION:
             return True
         rho = episode.task.vip_distance(episode.world)
-        if flag == 1:
+        if flag == TaskFlag.REQUESTING_GUIDE:
             return rho >= c.guide_approach_min
-        if flag == 2:
+        if flag == TaskFlag.FOLLOWING_GUIDE:
             return rho <= c.guide_lead_max
         return rho >= c.follow_min
