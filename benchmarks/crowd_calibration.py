@@ -81,7 +81,7 @@ def _run(job: tuple[str, str, str, int]) -> dict:
 
 def _hybrid(name: str, kwargs: dict):
     """``ompl+<local>`` with settings for the local planner."""
-    from baselines.ompl_planner import OMPLGlobalPlanner
+    from baselines.ompl.planner import OMPLGlobalPlanner
 
     return OMPLGlobalPlanner(local=make_planner(name.partition("+")[2], **kwargs))
 

@@ -35,7 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.mpc import SOLVERS, MPCPlanner
+from baselines.mpc import MPCPlanner
+from baselines.mpc_config import SOLVERS
 from eval import protocol as protocols
 from eval.stats import fisher_success, holm
 from hybridnav.episode import run_episode

@@ -16,8 +16,8 @@ from typing import Any
 
 from eval import protocol as protocols
 from eval.metrics import METRICS
-from eval.runner import HARNESS_ERROR
 from eval.stats import group_rows, pairwise_success, summarize, wilson
+from eval.worker import HARNESS_ERROR
 from hybridnav.tasks import OUTCOMES, TASKS
 
 __all__ = [

@@ -362,7 +362,7 @@ def test_planners_text_round_trip():
     [
         ("from baselines.mpc import MPCPlanner; MPCPlanner(horizon_steps=3)", "horizon"),
         ("from baselines.mpc import MPCPlanner; MPCPlanner(tracker={'dropot': 0.1})", "dropout"),
-        ("from baselines.ompl_planner import OMPLPlanner; OMPLPlanner(lookahed=1.0)", "lookahead"),
+        ("from baselines.ompl.planner import OMPLPlanner; OMPLPlanner(lookahed=1.0)", "lookahead"),
         ("from hybridnav.planners import make_planner; make_planner('ompl+reference', lookahed=1.0)", "lookahead"),
         ("from hybridnav.planners import ReferencePlanner; ReferencePlanner(turn_gian=1.0)", "turn_gain"),
         ("from hybridnav.agents.policy import SDRLPlanner; SDRLPlanner(determinstic=False)", "deterministic"),

@@ -9,7 +9,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from baselines.mpc import SOLVERS, MPCConfig, MPCPlanner, casadi_step
+from baselines.mpc import MPCPlanner, casadi_step
+from baselines.mpc_config import SOLVERS, MPCConfig
 from baselines.tracking import TrackerConfig
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode

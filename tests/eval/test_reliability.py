@@ -27,8 +27,9 @@ import pytest
 
 from eval import protocol as protocols
 from eval.report import write_report
-from eval.runner import HARNESS_ERROR, run_protocol
+from eval.runner import run_protocol
 from eval.store import SOURCE_PACKAGES, Store, code_version, source_digest
+from eval.worker import HARNESS_ERROR
 from hybridnav import scenarios
 from hybridnav.agents.policy import WEIGHTS_DIR
 from hybridnav.sim.rosmap import write_ros_map

@@ -8,15 +8,9 @@ import itertools
 import numpy as np
 import pytest
 
-from baselines.ompl_planner import (
-    ALGORITHMS,
-    GlobalPlannerSettings,
-    OMPLGlobalPlanner,
-    OMPLPathPlanner,
-    OMPLPlanner,
-    OMPLPlannerSettings,
-    PathSettings,
-)
+from baselines.ompl.paths import OMPLPathPlanner
+from baselines.ompl.planner import OMPLGlobalPlanner, OMPLPlanner
+from baselines.ompl.settings import ALGORITHMS, GlobalPlannerSettings, OMPLPlannerSettings, PathSettings
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
 from hybridnav.planners import Humans, ReferencePlanner, make_planner
