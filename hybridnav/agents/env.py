@@ -2,8 +2,8 @@
 
 A thin layer (docs/design.md, section 1: one step is defined once): an :class:`~hybridnav.episode.Episode`
 (world + task, the one definition of a simulation step), the observation
-encoder and the reward. Registered as ``hybridnav/Crowd-v0`` by
-``import hybridnav``:
+encoder and the reward. Registered as ``hybridnav/Crowd-v0`` when this module is imported, and by
+``import hybridnav`` after ``import gymnasium`` (:func:`hybridnav.register_env`):
 
 >>> import gymnasium, hybridnav
 >>> env = gymnasium.make("hybridnav/Crowd-v0", scenario="random", task="following", observation="complete")
