@@ -2,10 +2,10 @@
 
 A thin layer (docs/design.md, section 1: one step is defined once): an :class:`~hybridnav.episode.Episode`
 (world + task, the one definition of a simulation step), the observation
-encoder and the reward. Registered as ``hybridnav/Crowd-v0`` when this module is imported, and by
-``import hybridnav`` after ``import gymnasium`` (:func:`hybridnav.register_env`):
+encoder and the reward. Registered as ``hybridnav/Crowd-v0`` when this module is imported
+(``import hybridnav`` alone does not import gymnasium):
 
->>> import gymnasium, hybridnav
+>>> import gymnasium, hybridnav.agents.env
 >>> env = gymnasium.make("hybridnav/Crowd-v0", scenario="random", task="following", observation="complete")
 >>> obs, info = env.reset(seed=0)
 
@@ -27,13 +27,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from hybridnav import register_env, scenarios
+from hybridnav import scenarios
 from hybridnav.agents.observation import VARIANTS, ObservationEncoder
 from hybridnav.agents.reward import Reward, RewardConfig
 from hybridnav.episode import MAX_TIME, Episode
 from hybridnav.tasks import TASKS
 
-__all__ = ["ACTIONS", "ACTION_NAMES", "DISCRETE_ACTIONS", "CrowdEnv", "EnvBatch", "serve_batch"]
+__all__ = ["ACTIONS", "ACTION_NAMES", "DISCRETE_ACTIONS", "ENV_ID", "CrowdEnv", "EnvBatch", "serve_batch"]
 
 ACTION_NAMES = ("forward", "stop", "left", "right", "strong_left", "strong_right")
 """Names of the discrete actions, in action-index order (paper: six discrete actions)."""
@@ -461,4 +461,12 @@ def serve_batch(conn: Connection, shared: Any, rows: tuple[int, int], size: int,
         conn.close()
 
 
-register_env()  # gymnasium.make("hybridnav/Crowd-v0") works once this module is imported
+ENV_ID = "hybridnav/Crowd-v0"
+"""The gymnasium id of :class:`CrowdEnv`, registered when this module is imported."""
+if ENV_ID not in gym.registry:
+    gym.register(
+        id=ENV_ID,
+        entry_point="hybridnav.agents.env:CrowdEnv",
+        # The env's own time limit: MAX_TIME = 180 s at dt = 0.1 s (Episode ends with "timeout" at the same step).
+        max_episode_steps=1800,
+    )

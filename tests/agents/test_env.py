@@ -13,7 +13,6 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import hybridnav
 from hybridnav.agents.env import ACTION_NAMES, ACTIONS, DISCRETE_ACTIONS, CrowdEnv
 from hybridnav.agents.observation import OBS_SIZE, VARIANTS
 from hybridnav.scenarios import SCENARIOS
@@ -207,8 +206,7 @@ def test_render_rgb_array():
 
 
 # ------------------------------------------------------------------ registration
-def test_gymnasium_make_after_import_hybridnav():
-    assert hybridnav is not None
+def test_gymnasium_make_after_importing_the_env_module():
     env = gymnasium.make(ENV_ID, scenario="random", task="following", observation="complete")
     assert env.spec.max_episode_steps == 1800
     obs, info = env.reset(seed=0)
