@@ -310,7 +310,7 @@ def plot_learning_curve(out: Path) -> Path | None:
     ax[2].set_ylim(-0.02, 1.02)
     for a in ax:
         a.set_xlabel("env steps")
-        a.legend(fontsize=7, loc="lower right")
+        a.legend(fontsize=7, loc="best")
     ax[2].set_title("held-out: the last stage's scenarios, maps and tasks", fontsize=8)
     path = out / "learning_curve.png"
     fig.savefig(path, dpi=80)
