@@ -155,6 +155,8 @@ class World:
         # attentive and oblivious presets, updated every step for the aware one.
         self._robot_gain = np.full(n, sf.robot_factor if crowd_behaviour == "attentive" else 0.0)
         self._robot_brake = np.zeros(n, dtype=np.bool_)
+        # The attentive preset keeps the wall decay of the model before indoor maps (bit-for-bit replay).
+        self._wall_range = sf.attentive_wall_range if crowd_behaviour == "attentive" else sf.wall_range
         self.awareness: AwarenessState | None = None
         if crowd_behaviour == "aware":
             aware_rng = np.random.Generator(bits.jumped(2)) if hasattr(bits, "jumped") else rng
@@ -168,6 +170,7 @@ class World:
             self._robot_brake = np.asarray(self.config.awareness.type_brakes, dtype=np.bool_)[pedestrians.kind]
         # Routes: waypoints still to walk after the current one (None: the current one is the destination).
         self._route: list[np.ndarray | None] = [None] * n
+        self._routed = np.zeros(n, dtype=bool)  # which entries of _route are not None (an index for every step)
         self._steer_target: list[np.ndarray | None] = [None] * n
         for i in np.flatnonzero(~pedestrians.controlled):
             self._walk_to(int(i), pedestrians.goal[i].copy())
@@ -230,7 +233,7 @@ class World:
             self._cos_half_fov,
             sf.out_of_view_weight,
             sf.wall_strength,
-            sf.attentive_wall_range if self.crowd_behaviour == "attentive" else sf.wall_range,
+            self._wall_range,
             self._robot_gain,
             self._robot_brake,
             sf.group_strength,
@@ -248,7 +251,7 @@ class World:
         slow = np.einsum("ij,ij->i", p.vel, p.vel) < (0.2 * p.speed) ** 2
         self._stuck = np.where(slow & walking, self._stuck + dt, 0.0)
         stuck = self._stuck > sf.stuck_time
-        if n_arrived or self._routed:
+        if n_arrived or self._routed.any():
             self._arrived &= ~self._advance_routes(self._arrived)
         if self._arrived.any() or stuck.any():
             self._new_waypoints(walking & (self._arrived | stuck))
@@ -288,14 +291,11 @@ class World:
         """Pedestrian ``i`` heads for ``route[0]``, then the rest of ``route`` ``(K, 2)``, the last its destination."""
         self.peds.goal[i] = route[0]
         self._route[i] = route[1:] if len(route) > 1 else None
+        self._routed[i] = self._route[i] is not None
 
     def is_routed(self, i: int) -> bool:
         """Whether pedestrian ``i`` walks a route (its current waypoint is a corner, not its destination)."""
-        return self._route[i] is not None
-
-    @property
-    def _routed(self) -> bool:
-        return any(r is not None for r in self._route)
+        return bool(self._routed[i])
 
     def _advance_routes(self, arrived: np.ndarray) -> np.ndarray:
         """Routed pedestrians head for their next waypoint once it is in clear view or they reached the corner.
@@ -304,7 +304,7 @@ class World:
         """
         p = self.peds
         advanced = np.zeros(len(p), dtype=bool)
-        routed = np.array([i for i, route in enumerate(self._route) if route is not None], dtype=np.int64)
+        routed = np.flatnonzero(self._routed)
         if not len(routed):
             return advanced
         nxt = np.array([self._route[i][0] for i in routed])
@@ -329,7 +329,7 @@ class World:
             return
         last = self._steer_target[i]
         at_corner = math.dist(p.pos[i], p.goal[i]) < self._reach[i]
-        if last is None or math.dist(last, target) > 1.0 or (at_corner and self._route[i] is None):
+        if last is None or math.dist(last, target) > 1.0 or (at_corner and not self._routed[i]):
             self._steer_target[i] = target.copy()
             self._walk_to(i, target)
 
