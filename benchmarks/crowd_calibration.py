@@ -26,6 +26,7 @@ import json
 import multiprocessing as mp
 from collections import defaultdict
 from pathlib import Path
+from typing import NamedTuple
 
 from tqdm import tqdm
 
@@ -118,6 +119,17 @@ def main() -> None:
     summarize(rows_path, args.out / "calibration.png")
 
 
+class Result(NamedTuple):
+    """One preset, cell and planner: successes of n episodes, Wilson 95 % interval, collisions, by the robot."""
+
+    successes: int
+    n: int
+    lo: float
+    hi: float
+    collisions: int
+    by_robot: int
+
+
 def summarize(rows_path: Path, figure: Path) -> None:
     """Print the calibration table and the pairwise tests; draw success per preset, cell and planner."""
     rows = [json.loads(line) for line in rows_path.read_text().splitlines()]
@@ -133,7 +145,7 @@ def summarize(rows_path: Path, figure: Path) -> None:
         coll = [r for r in g if r["outcome"] == "collision"]
         by_robot = sum(r["collision_by_robot"] == 1.0 for r in coll)
         lo, hi = wilson(s, n)
-        table[b, c, p] = (s, n, lo, hi)
+        table[b, c, p] = Result(s, n, lo, hi, len(coll), by_robot)
         print(f"| {b} | {c} | {p} | {n} | {s / n:.0%} [{lo:.0%}, {hi:.0%}] | {len(coll)} | {by_robot} |")
     print("\n| preset | cell | pair | success | Holm-adjusted Fisher p |")
     print("|---|---|---|---|---|")
@@ -146,11 +158,11 @@ def summarize(rows_path: Path, figure: Path) -> None:
             sy, ny = table[b, c, y][:2]
             print(f"| {b} | {c} | {x} vs {y} | {sx}/{nx} vs {sy}/{ny} | {p_adj:.2g} |")
     print()
-    print(matrix(table, groups))
+    print(matrix(table))
     _figure(table, figure)
 
 
-def matrix(table: dict, groups: dict) -> str:
+def matrix(table: dict[tuple, Result]) -> str:
     """Per preset: planners × cells, success [%] with n and the collisions the robot caused (of all collisions)."""
     out = []
     cells = [c for c in CELLS if any(k[1] == c for k in table)]
@@ -164,16 +176,14 @@ def matrix(table: dict, groups: dict) -> str:
                 if (b, c, p) not in table:
                     row.append("–")
                     continue
-                s, n, _, _ = table[b, c, p]
-                coll = [r for r in groups[b, c, p] if r["outcome"] == "collision"]
-                by_robot = sum(r["collision_by_robot"] == 1.0 for r in coll)
-                row.append(f"{100 * s / n:.0f} ({n}; {by_robot}/{len(coll)})")
+                t = table[b, c, p]
+                row.append(f"{100 * t.successes / t.n:.0f} ({t.n}; {t.by_robot}/{t.collisions})")
             out.append(f"| {p} | " + " | ".join(row) + " |")
         out.append("")
     return "\n".join(out)
 
 
-def _figure(table: dict, path: Path) -> None:
+def _figure(table: dict[tuple, Result], path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -187,10 +197,10 @@ def _figure(table: dict, path: Path) -> None:
             ax = axes[i, j]
             planners = [p for p in _planners(c) if (b, c, p) in table]
             vals = [table[b, c, p] for p in planners]
-            rates = [s / n for s, n, _, _ in vals]
+            rates = [v.successes / v.n for v in vals]
             err = [
-                [r - lo for r, (_, _, lo, _) in zip(rates, vals, strict=False)],
-                [hi - r for r, (_, _, _, hi) in zip(rates, vals, strict=False)],
+                [r - v.lo for r, v in zip(rates, vals, strict=True)],
+                [v.hi - r for r, v in zip(rates, vals, strict=True)],
             ]
             ax.bar(range(len(planners)), rates, yerr=err, color="tab:blue", capsize=3)
             ax.set_xticks(range(len(planners)), planners, rotation=30, ha="right", fontsize=8)
