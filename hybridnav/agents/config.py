@@ -75,6 +75,9 @@ class TrainConfig:
     """Evaluate on held-out seeds every this many steps."""
     eval_episodes: int = 30
     """Held-out episodes per evaluation (split over the tasks)."""
+    waypoints: bool = True
+    """Beyond the paper: the agent sees (and is rewarded for progress towards) the next waypoint of a route on
+    the static map where walls hide the task's subgoal (hybridnav.agents.observation.ObservationEncoder)."""
 
     def __post_init__(self) -> None:
         if self.agent not in VARIANTS:

@@ -157,6 +157,9 @@ class CrowdEnv(gym.Env):
       world, see :mod:`hybridnav.sim.render`).
     * ``maps``: map names every episode draws one of (``("open", "indoor")``:
       the open room or a generated floor), instead of ``scenario_params["map"]``.
+    * ``waypoints``: beyond the paper: the observation's goal is the next
+      waypoint of a route to the task's subgoal where walls hide it, and the
+      progress reward is towards it (:class:`~hybridnav.agents.observation.ObservationEncoder`).
 
     ``reset(options=...)`` takes ``"scenario"``, ``"task"`` and
     ``"scenario_seed"`` to run one particular episode (evaluation).
@@ -180,6 +183,7 @@ class CrowdEnv(gym.Env):
         scenario_params: Mapping[str, Any] | None = None,
         render_mode: str | None = None,
         maps: Sequence[str] | None = None,
+        waypoints: bool = False,
     ) -> None:
         self.scenarios = _names(scenario, scenarios.SCENARIOS, "scenario")
         self.tasks = _names(task, TASKS, "task")
@@ -220,7 +224,9 @@ class CrowdEnv(gym.Env):
         self.render_mode = render_mode
         self.robot_config = world.robot
         #: The observation encoder and the reward (reset with every episode).
-        self.encoder = ObservationEncoder(variant=observation, history=history, lidar_range=world.lidar.range_max)
+        self.encoder = ObservationEncoder(
+            variant=observation, history=history, lidar_range=world.lidar.range_max, waypoints=waypoints
+        )
         self.reward_function = Reward(reward_config if reward_config is not None else RewardConfig())
         self.observation_space = spaces.Box(
             low=np.asarray(self.encoder.low, dtype=np.float32),
@@ -302,7 +308,7 @@ class CrowdEnv(gym.Env):
         v, w = self.command(action)
         episode.step(v, w)
         obs = self.encoder.encode(episode.observe())
-        reward, terms = self.reward_function(episode)
+        reward, terms = self.reward_function(episode, self.encoder.subgoal)
         outcome = episode.outcome
         info = {
             "reward_terms": dict(terms),

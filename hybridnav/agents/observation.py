@@ -19,6 +19,11 @@ paper is silent:
   (rotating the robot's position about itself would give a constant). While
   the task says *wait* (subgoal = the robot's position) there is no goal
   direction: the frame is the robot's heading and ``θ_goal = 0``.
+  With ``waypoints`` (beyond the paper; the agents trained by
+  :mod:`hybridnav.agents.train` use it) the "subgoal" is the next waypoint
+  towards the task's subgoal where walls hide it, the farthest corner in clear
+  view of a route on the static map (:class:`~hybridnav.sim.routing.Waypoints`,
+  the arena-rosnav split of global and local planning, built in).
 * **Nearest first by centre distance** ``ρ`` (the authors sort by ``ρ``).
   People (adult, child, elder) fill the 5 human blocks, machines (forklift,
   service robot, random robot) the 2 robot-obstacle blocks.
@@ -59,6 +64,7 @@ from numba import njit
 from hybridnav.interface import EpisodeInfo, Observation
 from hybridnav.sim.lidar import LidarConfig
 from hybridnav.sim.pedestrians import BODY_RADIUS, SAFETY_RADIUS, STATE_FACTOR, PedType, SocialState
+from hybridnav.sim.routing import Waypoints
 from hybridnav.tasks import TaskFlag
 
 __all__ = [
@@ -132,7 +138,7 @@ SELF_FIELDS = (
     Field("robot_theta", "rad", -_PI, _PI, "robot heading, world frame"),
     Field("robot_w", "rad/s", -_INF, _INF, "robot turn rate (last applied command)"),
     Field("robot_radius", "m", 0.0, _INF, "robot radius"),
-    Field("goal_rho", "m", 0.0, _INF, "distance robot → current goal (the task's subgoal)"),
+    Field("goal_rho", "m", 0.0, _INF, "distance robot → current goal (the task's subgoal, or its next waypoint)"),
     Field("goal_theta", "rad", -_PI, _PI, "bearing of the current goal, robot frame (0 ahead, + left)"),
 )
 """The robot's self state, the first 9 values of every block."""
@@ -435,13 +441,25 @@ class ObservationEncoder:
             the first one.
         lidar_range: the lidar's maximum range [m], the upper bound of the
             lidar values (an observation with a longer range is refused).
+        waypoints: beyond the paper: the goal values (and the goal-direction
+            frame) are of the next waypoint towards the task's subgoal, not of
+            the subgoal itself, where walls hide it: the farthest corner in
+            clear view of a route on the static map
+            (:class:`~hybridnav.sim.routing.Waypoints`). On an open room the
+            two are the same.
 
     Call :meth:`reset` at the start of every episode, then :meth:`encode`
     each step. :attr:`low` / :attr:`high` are the bounds of a gymnasium
     ``Box`` (``±inf`` where a value has no natural bound).
     """
 
-    def __init__(self, variant: str = "complete", history: int = 1, lidar_range: float = LidarConfig().range_max):
+    def __init__(
+        self,
+        variant: str = "complete",
+        history: int = 1,
+        lidar_range: float = LidarConfig().range_max,
+        waypoints: bool = False,
+    ):
         if variant not in VARIANTS:
             raise ValueError(f"ObservationEncoder variant={variant!r} is invalid; allowed: one of {list(VARIANTS)}")
         if isinstance(history, bool) or not isinstance(history, (int, np.integer)) or history < 1:
@@ -451,6 +469,10 @@ class ObservationEncoder:
         self.variant = variant
         self.history = int(history)
         self.lidar_range = float(lidar_range)
+        self.waypoints = bool(waypoints)
+        self._waypoints: Waypoints | None = None
+        #: The subgoal of the last frame encoded (the next waypoint with ``waypoints``).
+        self.subgoal: np.ndarray | None = None
         self.max_steps: int | None = None
         self._mask = _MASKS[variant]
         self._frames = np.zeros((self.history, OBS_SIZE), dtype=np.float32)
@@ -476,8 +498,9 @@ class ObservationEncoder:
         return self._high.copy()
 
     def reset(self, info: EpisodeInfo) -> None:
-        """Start an episode: ``max_steps = round(max_time / dt)``; the frame history is cleared."""
+        """Start an episode: ``max_steps = round(max_time / dt)``; the frame history and the route are cleared."""
         self.max_steps = max(1, round(info.max_time / info.dt))
+        self._waypoints = Waypoints(info.map, info.robot.radius) if self.waypoints else None
         self._fresh = True
 
     def encode(self, obs: Observation) -> np.ndarray:
@@ -496,6 +519,7 @@ class ObservationEncoder:
                 f"lidar_range={self.lidar_range} m; pass lidar_range={obs.lidar_range_max}"
             )
         h = obs.humans
+        self.subgoal = obs.subgoal if self._waypoints is None else self._waypoints(obs.robot_pose[:2], obs.subgoal)
         frame = np.empty(OBS_SIZE, dtype=np.float32)
         _encode_frame(
             frame,
@@ -504,7 +528,7 @@ class ObservationEncoder:
             obs.robot_pose,
             obs.robot_velocity,
             float(obs.robot_radius),
-            obs.subgoal,
+            self.subgoal,
             ranges,
             h.pos,
             h.vel,

@@ -112,7 +112,9 @@ class SDRLPlanner:
         agent: a shipped agent's name (``sdrl-complete``, ``sdrl-safe``,
             ``sdrl-nosafe``, ``sdrl-raw``) or the path of a ``.pt``/``.json`` pair.
         deterministic: take the most likely action (else sample).
-        policy, variant, history: a live policy instead of a file (training's evaluation).
+        policy, variant, history, waypoints: a live policy instead of a file (training's evaluation);
+            ``waypoints``: its observation's (:class:`~hybridnav.agents.observation.ObservationEncoder`; an
+            agent file says in its metadata, absent meaning no).
     """
 
     agent: str | Path = "sdrl-complete"
@@ -120,6 +122,7 @@ class SDRLPlanner:
     policy: ActorCriticPolicy | None = field(default=None, repr=False)
     variant: str | None = None
     history: int = 1
+    waypoints: bool = False
 
     def __post_init__(self) -> None:
         if self.policy is None:
@@ -128,9 +131,10 @@ class SDRLPlanner:
                 path = WEIGHTS_DIR / path
             self.policy, self.metadata = load_policy(path)
             self.variant, self.history = self.metadata["variant"], self.metadata["history"]
+            self.waypoints = bool(self.metadata.get("waypoints", False))
         elif self.variant is None:
             raise ValueError("SDRLPlanner: a live policy needs its observation variant")
-        self.encoder = ObservationEncoder(self.variant, self.history)
+        self.encoder = ObservationEncoder(self.variant, self.history, waypoints=self.waypoints)
 
     def reset(self, info: EpisodeInfo) -> None:
         self.encoder.reset(info)

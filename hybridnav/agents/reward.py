@@ -38,6 +38,9 @@ follow, let it clear the goal).
 Progress is measured by the robot's own motion towards the *current*
 subgoal: ``|p_{t-1} − g_t| − |p_t − g_t|``, both distances to the same
 subgoal, so a subgoal switch (a flag change) or a walking VIP cause no spike.
+An agent that sees the next waypoint instead of the subgoal (the observation's
+``waypoints``) is rewarded for progress towards that waypoint: ``reward(episode,
+subgoal=waypoint)``.
 While the task says *wait* (flags 3 and 4 with the VIP within reach: the
 subgoal is the robot's own position) the paper's goal is "none" and the
 progress term is ``wait_progress`` (0).
@@ -166,7 +169,8 @@ class Reward:
         self._prev_command = (r.v, r.w)
         self.initial_distance = math.hypot(r.x - episode.subgoal[0], r.y - episode.subgoal[1])
 
-    def __call__(self, episode: Episode) -> tuple[float, dict[str, float]]:
+    def __call__(self, episode: Episode, subgoal: np.ndarray | None = None) -> tuple[float, dict[str, float]]:
+        """The reward of the step just taken; progress is towards ``subgoal`` (default: the task's)."""
         if self._prev is None:
             raise RuntimeError("Reward called before reset(episode)")
         c, world = self.config, episode.world
@@ -177,7 +181,7 @@ class Reward:
             "collision": c.collision if episode.outcome == "collision" else 0.0,
             "too_close": c.too_close if len(scan) and scan.min() < c.too_close_factor * robot.config.radius else 0.0,
             "safety": self._safety(episode),
-            "progress": self._progress(episode),
+            "progress": self._progress(episode, episode.subgoal if subgoal is None else subgoal),
             "smooth": self._smooth(robot),
         }
         self._prev = (robot.x, robot.y)
@@ -207,10 +211,10 @@ class Reward:
         weight = c.safety_weight + c.safety_weight_per_metre * d_safe
         return -float(np.sum(weight * np.exp(1.0 - d / d_safe)) + c.safety_speed_weight * abs(robot.v) * len(d))
 
-    def _progress(self, episode: Episode) -> float:
+    def _progress(self, episode: Episode, subgoal: np.ndarray) -> float:
         c, world = self.config, episode.world
         x, y = world.robot.x, world.robot.y
-        gx, gy = episode.subgoal[0], episode.subgoal[1]
+        gx, gy = subgoal[0], subgoal[1]
         now = math.hypot(x - gx, y - gy)
         if episode.flag in _WAIT_FLAGS and now <= _WAIT_EPS:
             return c.wait_progress

@@ -90,6 +90,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         reward_config=config.reward,
         scenario_params={"n_pedestrians": stage.n_pedestrians},
         maps=stage.maps,
+        waypoints=config.waypoints,
     )
     return VecMonitor(env)
 
@@ -179,7 +180,7 @@ class CurriculumCallback(BaseCallback):
         return True
 
     def _evaluate(self) -> None:
-        planner = SDRLPlanner(policy=self.model.policy, variant=self.config.agent)
+        planner = SDRLPlanner(policy=self.model.policy, variant=self.config.agent, waypoints=self.config.waypoints)
         self.model.policy.set_training_mode(False)
         # Always the last stage's conditions: one learning curve over the whole run.
         final = self.stages[-1]
@@ -212,6 +213,7 @@ class CurriculumCallback(BaseCallback):
         return {
             "variant": self.config.agent,
             "history": 1,
+            "waypoints": self.config.waypoints,
             "network": self.config.network,
             "steps": self.num_timesteps,
             "wall_time_s": round(time.time() - self.started, 1),
@@ -250,6 +252,9 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
     else:
         model = make_model(config, env)
     formats = ["csv"] + (["tensorboard"] if _has_tensorboard() else [])
+    progress_log = out / "logs" / "progress.csv"
+    if progress_log.exists():  # a resumed run: SB3's CSV logger starts its file afresh, so keep the old one
+        progress_log.rename(progress_log.with_name(f"progress-{model.num_timesteps}.csv"))
     model.set_logger(configure(str(out / "logs"), formats))
     if callback.stage:
         callback.init_callback(model)
@@ -282,13 +287,15 @@ def plot_learning_curve(out: Path) -> Path | None:
     The held-out evaluations (``eval.csv``) run the last stage's conditions throughout, so their curves
     compare across stages; the stage is drawn beside them.
     """
-    progress = out / "logs" / "progress.csv"
-    if not progress.exists():
+    # A resumed run's earlier parts (progress-<steps at the resume>.csv) first, the running one last.
+    parts = sorted((out / "logs").glob("progress-*.csv"), key=lambda f: int(f.stem.split("-")[1]))
+    logs = [f for f in [*parts, out / "logs" / "progress.csv"] if f.exists()]
+    if not logs:
         return None
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    rows = list(csv.DictReader(progress.open()))
+    rows = [row for log in logs for row in csv.DictReader(log.open())]
     evals = list(csv.DictReader((out / "eval.csv").open())) if (out / "eval.csv").exists() else []
 
     def col(table: list[dict], name: str, x: str = "time/total_timesteps") -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,8 @@ room every destination is in clear view and nothing is routed.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -21,10 +23,11 @@ from hybridnav.sim.clearance import ClearanceGrid, grid_path
 from hybridnav.sim.geometry import point_clearance, segment_clear
 from hybridnav.sim.maps import Map
 
-__all__ = ["MARGIN", "RESOLUTION", "Router", "clear_views", "in_clear_view", "router"]
+__all__ = ["MARGIN", "REPLAN_DISTANCE", "RESOLUTION", "Router", "Waypoints", "clear_views", "in_clear_view", "router"]
 
 RESOLUTION = 0.1  # [m] cell size of the routing grid
 MARGIN = 0.1  # [m] routes keep this much more than the body radius from walls
+REPLAN_DISTANCE = 1.0  # [m] a moving target is routed again once it is this far from where it was routed to
 
 
 def in_clear_view(the_map: Map, a: np.ndarray, b: np.ndarray, radius: float) -> bool:
@@ -124,6 +127,54 @@ def _pull_taut(points, ax, ay, clearance, segments, circles):
         px, py = points[j, 0], points[j, 1]
         k = j
     return np.flatnonzero(keep)
+
+
+class Waypoints:
+    """The next point a body heads for on its way to a (possibly moving) target: the target itself where it
+    is in clear view, else the farthest corner in clear view of a route to it.
+
+    The route is kept while the target stays within :data:`REPLAN_DISTANCE` of where it was routed to and
+    some corner of it is in view; otherwise it is planned again from where the body is. On an open room
+    every target is in clear view and the waypoint is the target.
+
+    Args:
+        the_map: the static map.
+        radius: the body's radius [m].
+    """
+
+    def __init__(self, the_map: Map, radius: float):
+        self.map = the_map
+        self.radius = float(radius)
+        self._route: np.ndarray | None = None  # (K, 2), its last row the target it was planned for
+
+    def __call__(self, pos: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The waypoint ``(2,)`` [m] for a body at ``pos`` heading for ``target`` (``target`` when unreachable)."""
+        pos = np.asarray(pos, dtype=float).reshape(2)
+        target = np.asarray(target, dtype=float).reshape(2)
+        if in_clear_view(self.map, pos, target, self.radius):
+            self._route = None
+            return target
+        fresh = self._route is None or math.dist(self._route[-1], target) > REPLAN_DISTANCE
+        if fresh:
+            self._route = router(self.map, self.radius).route(pos, target)
+        seen = self._in_view(pos)
+        if not len(seen) and not fresh:  # strayed from the route: plan again from here
+            self._route = router(self.map, self.radius).route(pos, target)
+            seen = self._in_view(pos)
+        if self._route is None:
+            return target
+        # A fresh route's first corner is in view but for the grid's rounding: head for it then.
+        return self._route[seen[-1] if len(seen) else 0].copy()
+
+    def _in_view(self, pos: np.ndarray) -> np.ndarray:
+        """Indices of the route's points in clear view from ``pos`` (none without a route)."""
+        route = self._route
+        if route is None:
+            return np.zeros(0, dtype=np.intp)
+        radii = np.full(len(route), self.radius)
+        return np.flatnonzero(
+            clear_views(np.tile(pos, (len(route), 1)), route, radii, self.map.segments, self.map.circles)
+        )
 
 
 def router(the_map: Map, radius: float) -> Router:

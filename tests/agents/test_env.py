@@ -17,6 +17,7 @@ from hybridnav.agents.env import ACTION_NAMES, ACTIONS, DISCRETE_ACTIONS, CrowdE
 from hybridnav.agents.observation import OBS_SIZE, VARIANTS
 from hybridnav.scenarios import SCENARIOS
 from hybridnav.sim.robot import RobotConfig
+from hybridnav.sim.routing import in_clear_view
 from hybridnav.sim.world import WorldConfig
 from hybridnav.tasks import TASKS
 
@@ -30,7 +31,7 @@ def rollout(env: CrowdEnv, seed: int, steps: int, action_seed: int = 0) -> list[
     obs, info = env.reset(seed=seed)
     out = [(obs, info)]
     for _ in range(steps):
-        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         out.append((obs, reward, terminated, truncated, info))
         if terminated or truncated:
             out.append(env.reset())
@@ -148,7 +149,7 @@ def test_reward_terms_sum_to_the_reward(task):
     env.reset(seed=2)
     env.action_space.seed(2)
     for _ in range(120):
-        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         terms = info["reward_terms"]
         assert terms and all(isinstance(k, str) for k in terms)
         assert math.isclose(sum(terms.values()), reward, rel_tol=1e-9, abs_tol=1e-12)
@@ -263,3 +264,23 @@ def test_episodes_draw_their_map_from_maps():
         CrowdEnv(maps=("open",), scenario_params={"map": "station"})
     with pytest.raises(ValueError, match=r"unknown map 'moon'"):
         CrowdEnv(maps=("open", "moon"))
+
+
+def test_waypoints_change_nothing_in_the_open_room_and_lead_around_walls_indoors():
+    kwargs = dict(scenario="crowd", task="mixed", scenario_params={"n_pedestrians": 5}, max_time=20.0)
+    assert_same(rollout(CrowdEnv(**kwargs, waypoints=True), 1, 300), rollout(CrowdEnv(**kwargs), 1, 300))
+    env = CrowdEnv(scenario="random", task="navigation", maps=("indoor",), waypoints=True, max_time=20.0)
+    hidden = 0
+    for seed in range(5):
+        env.reset(seed=seed)
+        e = env.episode
+        for _ in range(50):
+            _, _, terminated, truncated, info = env.step(0)
+            pos, sub, wp = e.world.robot.pose[:2], e.subgoal, env.encoder.subgoal
+            if not np.array_equal(wp, sub):
+                hidden += 1
+                assert in_clear_view(e.world.map, pos, wp, e.world.robot.config.radius)
+                assert not in_clear_view(e.world.map, pos, sub, e.world.robot.config.radius)
+            if terminated or truncated:
+                break
+    assert hidden > 0

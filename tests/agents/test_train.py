@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -72,8 +73,13 @@ def test_reload_gives_the_same_actions(tiny_run: Path):
 
 def test_resume_continues_the_step_count(tiny_run: Path):
     config = TrainConfig(steps=768, n_envs=2, n_steps=128, batch_size=128, eval_every=256, eval_episodes=3)
+    before = list(csv.DictReader((tiny_run / "logs" / "progress.csv").open()))
     train(config, tiny_run, resume=True, progress=False)
     assert json.loads((tiny_run / "final.json").read_text())["steps"] >= 768
+    # The first part's log is kept beside the resumed part's, not overwritten.
+    kept = list((tiny_run / "logs").glob("progress-*.csv"))
+    assert len(kept) == 1 and list(csv.DictReader(kept[0].open())) == before
+    assert (tiny_run / "logs" / "progress.csv").exists()
 
 
 def test_weights_are_plain_tensors(tiny_run: Path):
@@ -115,3 +121,9 @@ def test_shipped_agent_beats_a_random_policy(name: str):
     planner = make_planner(name)
     trained = np.mean([run_episode(scenarios.make("random", seed=s), planner).outcome == "success" for s in seeds])
     assert trained > _random_success(seeds, "navigation")
+
+
+def test_trained_agents_record_and_use_their_waypoints(tiny_run: Path):
+    assert json.loads((tiny_run / "final.json").read_text())["waypoints"] is True
+    assert SDRLPlanner(tiny_run / "final").encoder.waypoints
+    assert not SDRLPlanner("sdrl-complete").encoder.waypoints  # trained before waypoints: metadata without them

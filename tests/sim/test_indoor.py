@@ -13,7 +13,7 @@ from hybridnav.sim.clearance import ClearanceGrid, label_components
 from hybridnav.sim.geometry import point_segment_distances
 from hybridnav.sim.indoor import ROBOT_CLEARANCE, indoor
 from hybridnav.sim.pedestrians import Pedestrians, PedType, SocialState
-from hybridnav.sim.routing import in_clear_view, router
+from hybridnav.sim.routing import Waypoints, in_clear_view, router
 from hybridnav.sim.world import World
 
 
@@ -168,3 +168,46 @@ def test_no_pedestrian_ends_a_step_inside_a_wall_on_generated_floors():
 def test_no_pedestrian_ends_a_step_inside_a_wall_on_10000_generated_floors():
     for seed in range(10_000):
         crowd_stays_out_of_walls(seed, 50)
+
+
+class PursuitPlanner:
+    """Turn towards the target, drive when facing it: the target a :class:`Waypoints` gives, or the task's own."""
+
+    def __init__(self, waypoints: bool):
+        self.waypoints = waypoints
+
+    def reset(self, info):
+        self.route = Waypoints(info.map, info.robot.radius) if self.waypoints else None
+        self.v_max, self.w_max = info.robot.v_max, info.robot.w_max
+
+    def act(self, obs):
+        from hybridnav.interface import Command
+
+        x, y, th = obs.robot_pose
+        target = obs.subgoal if self.route is None else self.route(obs.robot_pose[:2], obs.subgoal)
+        err = (np.arctan2(target[1] - y, target[0] - x) - th + np.pi) % (2 * np.pi) - np.pi
+        return Command(self.v_max * max(0.0, np.cos(err)) ** 4, float(np.clip(2.0 * err, -self.w_max, self.w_max)))
+
+
+def test_waypoints_lead_a_robot_through_the_doors_of_generated_floors():
+    from hybridnav.episode import run_episode
+
+    outcomes = {True: [], False: []}
+    for seed in range(10):
+        for waypoints in outcomes:
+            sc = scenarios.make("random", 10_000 + seed, task="navigation", map="indoor", n_pedestrians=0)
+            outcomes[waypoints].append(run_episode(sc, PursuitPlanner(waypoints)).outcome)
+    assert outcomes[True].count("success") >= 9, outcomes[True]
+    assert outcomes[False].count("success") <= 2, outcomes[False]  # straight at the goal: into the walls
+
+
+def test_waypoints_are_the_target_in_clear_view_and_a_visible_corner_behind_a_wall():
+    m = maps.station()
+    a, b = np.array([5.0, 5.0]), np.array([25.0, 18.0])
+    way = Waypoints(m, 0.32)
+    assert np.array_equal(way(a, np.array([8.0, 6.0])), [8.0, 6.0])
+    corner = way(a, b)
+    assert not np.array_equal(corner, b) and in_clear_view(m, a, corner, 0.32)
+    assert np.array_equal(way(a, b + 0.5), corner)  # a target that moved less than REPLAN_DISTANCE keeps the route
+    closed = maps.Map("box", m.bounds, np.vstack([m.segments, [[0, 18, 3, 18], [3, 18, 3, 20]]]))
+    assert np.array_equal(Waypoints(closed, 0.32)(a, np.array([1.5, 19.0])), [1.5, 19.0])  # unreachable: the target
