@@ -149,7 +149,7 @@ def test_reward_terms_sum_to_the_reward(task):
     env.reset(seed=2)
     env.action_space.seed(2)
     for _ in range(120):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
         terms = info["reward_terms"]
         assert terms and all(isinstance(k, str) for k in terms)
         assert math.isclose(sum(terms.values()), reward, rel_tol=1e-9, abs_tol=1e-12)
@@ -275,7 +275,7 @@ def test_waypoints_change_nothing_in_the_open_room_and_lead_around_walls_indoors
         env.reset(seed=seed)
         e = env.episode
         for _ in range(50):
-            _, _, terminated, truncated, info = env.step(0)
+            _, _, terminated, truncated, _ = env.step(0)
             pos, sub, wp = e.world.robot.pose[:2], e.subgoal, env.encoder.subgoal
             if not np.array_equal(wp, sub):
                 hidden += 1
