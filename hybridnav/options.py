@@ -107,8 +107,9 @@ def add_fields(
     """An option per field ``names`` of dataclass ``cls``: ``--<field-name>`` (or ``flags[name]``).
 
     Default: the field's. Help: its documentation (:func:`hybridnav.settings.field_docs`). Type: by
-    the default's type (``int``, ``float``, ``str``; a ``bool`` that is ``False`` is a flag, a tuple a
-    comma-separated list of ``choices[name]``) unless ``types`` gives one; ``choices[name]`` limits a value.
+    the default's type (``int``, ``float``, ``str``; a ``bool`` is a flag, with ``--no-<name>`` where it is
+    ``True``; a tuple a comma-separated list of ``choices[name]``) unless ``types`` gives one; ``choices[name]``
+    limits a value.
     """
     docs, flags, choices, types = field_docs(cls), flags or {}, choices or {}, types or {}
     fields = {f.name: f for f in dataclasses.fields(cls)}
@@ -117,8 +118,8 @@ def add_fields(
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
         flag = flags.get(name, "--" + name.replace("_", "-"))
         kwargs: dict[str, Any] = {"dest": name, "default": default, "help": plain(docs[name])}
-        if isinstance(default, bool):
-            kwargs["action"] = "store_true"
+        if isinstance(default, bool):  # a flag; one that is on by default also gets its --no-<name>
+            kwargs["action"] = argparse.BooleanOptionalAction if default else "store_true"
         elif isinstance(default, tuple):
             kwargs |= {"type": name_list(choices[name]), "metavar": "A,B,..."}
         else:
