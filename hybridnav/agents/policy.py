@@ -156,10 +156,14 @@ class SDRLPlanner:
 
 
 def shipped_agent(name: str) -> Callable[..., SDRLPlanner]:
-    """A planner factory for the shipped agent ``name`` (in :data:`WEIGHTS_DIR`): ``factory(**kwargs)``."""
+    """A planner factory for the shipped agent ``name`` (in :data:`WEIGHTS_DIR`): ``factory(**kwargs)``.
+
+    ``agent=<path>`` runs another training of the same agent under its name (a seed of the ablation,
+    ``eval/protocols/ablation.toml``).
+    """
 
     def factory(**kwargs: Any) -> SDRLPlanner:
-        return SDRLPlanner(agent=name, **kwargs)
+        return SDRLPlanner(**{"agent": name, **kwargs})
 
     factory.__doc__ = f"The shipped agent {name!r} as a planner (``make_planner({name!r})``)."
     return factory

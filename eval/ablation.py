@@ -1,0 +1,143 @@
+"""The agents' ablation from a benchmark run: per-seed and pooled success, planned tests, distance by type, VIP.
+
+A run of ``eval/protocols/ablation.toml`` names each trained agent
+``<agent>/<seed>`` (``sdrl-complete/seed1``: the agent ``sdrl-complete`` of
+training seed 1); :func:`ablation_markdown` pools the seeds of an agent and
+answers the agents issue's questions:
+
+* success per cell, agent and seed, and pooled over the seeds (Wilson 95 %);
+* the planned comparisons :data:`COMPARISONS` on the pooled counts, Fisher's
+  exact test, Holm-adjusted over the comparisons of a cell;
+* the safety-zone intrusion ratio per pedestrian type, pooled over the
+  navigation cells (do the semantic agents keep more distance from children
+  and elders?), bootstrap 95 %;
+* Fig. 4's claims as numbers: the robot–VIP distance standard deviation and
+  the robot–VIP speed correlation in the guiding and following cells.
+
+Run: ``python -m eval.ablation runs/ablation`` writes ``runs/ablation/ablation.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from eval.stats import bootstrap_mean, fisher_success, holm, wilson
+from eval.store import Store, StoreError
+from hybridnav.sim.pedestrians import PedType
+
+__all__ = ["COMPARISONS", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main"]
+
+SEED_SEPARATOR = "/"
+"""Between an agent and its training seed in a planner label: ``sdrl-complete/seed1``."""
+COMPARISONS = (("sdrl-complete", "sdrl-raw"), ("sdrl-complete", "sdrl-nosafe"), ("sdrl-safe", "sdrl-nosafe"))
+"""The planned comparisons of the ablation (agents issue): semantics vs none, the safety zone's share, the state's."""
+PERSON_TYPES = tuple(k.name.lower() for k in (PedType.ADULT, PedType.CHILD, PedType.ELDER))
+"""The pedestrian types of the intrusion table (``intrusion_<type>`` metrics, :mod:`eval.metrics`)."""
+
+Row = Mapping[str, Any]
+
+
+def agent_of(label: str) -> str:
+    """The agent of a planner label (``sdrl-complete/seed1`` → ``sdrl-complete``; a plain label is its own)."""
+    return label.split(SEED_SEPARATOR, 1)[0]
+
+
+def _pct(k: int, n: int) -> str:
+    lo, hi = wilson(k, n)
+    return f"{k}/{n} = {100 * k / n:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]" if n else "—"
+
+
+def _mean(values: Sequence[float]) -> str:
+    mean, lo, hi = bootstrap_mean(list(values))
+    return "—" if mean != mean else f"{mean:.3f} [{lo:.3f}, {hi:.3f}]"
+
+
+def _success(rows: Sequence[Row]) -> tuple[int, int]:
+    return sum(r.get("outcome") == "success" for r in rows), len(rows)
+
+
+def ablation_markdown(rows: Sequence[Row]) -> str:
+    """The ablation tables (Markdown) of a run's episode rows."""
+    cells = list(dict.fromkeys(r["cell"] for r in rows))
+    labels = list(dict.fromkeys(r["planner"] for r in rows))
+    agents = list(dict.fromkeys(agent_of(p) for p in labels))
+    by: dict[tuple[str, str], list[Row]] = {}
+    for r in rows:
+        by.setdefault((r["cell"], r["planner"]), []).append(r)
+
+    def pooled(cell: str, agent: str) -> list[Row]:
+        return [r for p in labels if agent_of(p) == agent for r in by.get((cell, p), [])]
+
+    out = ["# Ablation of the agents", "", "## Success per seed and pooled (Wilson 95 %)", ""]
+    out += ["| cell | agent | " + " | ".join(["seeds", "pooled"]) + " |", "|---|---|---|---|"]
+    for cell in cells:
+        for agent in agents:
+            seeds = [p for p in labels if agent_of(p) == agent and (cell, p) in by]
+            per_seed = ", ".join(
+                f"{p.partition(SEED_SEPARATOR)[2] or p}: {_pct(*_success(by[(cell, p)]))}" for p in seeds
+            )
+            out.append(f"| {cell} | {agent} | {per_seed} | {_pct(*_success(pooled(cell, agent)))} |")
+
+    out += ["", "## Planned comparisons (pooled seeds; Fisher exact, Holm over a cell's comparisons)", ""]
+    out += ["| cell | a | b | success a | success b | odds ratio | p | p (Holm) |", "|---|---|---|---|---|---|---|---|"]
+    for cell in cells:
+        tests = []
+        for a, b in COMPARISONS:
+            (sa, na), (sb, nb) = _success(pooled(cell, a)), _success(pooled(cell, b))
+            if na and nb:
+                tests.append((a, b, sa, na, sb, nb, *fisher_success(sa, na, sb, nb)))
+        for (a, b, sa, na, sb, nb, odds, p), p_holm in zip(tests, holm([t[-1] for t in tests]), strict=True):
+            out.append(f"| {cell} | {a} | {b} | {sa}/{na} | {sb}/{nb} | {odds:.3g} | {p:.3g} | {p_holm:.3g} |")
+
+    task = {r["cell"]: r.get("task") for r in rows}
+    nav = [c for c in cells if task[c] == "navigation"]
+    out += [
+        "",
+        f"## Safety-zone intrusion ratio per pedestrian type (navigation cells: {', '.join(nav) or 'none'})",
+        "",
+    ]
+    out += ["| agent | " + " | ".join(PERSON_TYPES) + " |", "|---|" + "---|" * len(PERSON_TYPES)]
+    for agent in agents:
+        navrows = [r for c in nav for r in pooled(c, agent)]
+        out.append(
+            f"| {agent} | " + " | ".join(_mean([r.get(f"intrusion_{k}") for r in navrows]) for k in PERSON_TYPES) + " |"
+        )
+
+    vip = [c for c in cells if task[c] in ("guiding", "following")]
+    if vip:
+        out += ["", "## The VIP tasks (Fig. 4): robot–VIP distance std [m] and speed correlation [-]", ""]
+        out += ["| cell | agent | task success | vip_distance_std | vip_speed_corr |", "|---|---|---|---|---|"]
+        for cell in vip:
+            for agent in agents:
+                rs = pooled(cell, agent)
+                ok = sum(bool(r.get("task_success")) for r in rs)
+                out.append(
+                    f"| {cell} | {agent} | {_pct(ok, len(rs))} | {_mean([r.get('vip_distance_std') for r in rs])} | "
+                    f"{_mean([r.get('vip_speed_corr') for r in rs])} |"
+                )
+    return "\n".join(out) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eval.ablation", description=__doc__.split("\n")[0])
+    parser.add_argument("run", type=Path, help="a benchmark run folder (hybridnav benchmark --out)")
+    args = parser.parse_args(argv)
+    try:
+        with Store.open(args.run) as store:
+            rows = store.rows()
+    except StoreError as err:
+        parser.error(str(err))
+    if not rows:
+        parser.error(f"run {args.run}: no episodes stored")
+    path = args.run / "ablation.md"
+    path.write_text(ablation_markdown(rows))
+    sys.stdout.write(f"wrote {path}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

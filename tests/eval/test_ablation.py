@@ -1,0 +1,59 @@
+"""The agents' ablation tables (eval.ablation) from synthetic episode rows with known counts."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from scipy import stats as sps
+
+from eval.ablation import ablation_markdown, agent_of, main
+
+
+def rows_of(planner: str, cell: str, task: str, successes: int, n: int, **metrics) -> list[dict]:
+    return [
+        {"planner": planner, "cell": cell, "task": task, "outcome": "success" if k < successes else "collision"}
+        | {m: (v(k) if callable(v) else v) for m, v in metrics.items()}
+        for k in range(n)
+    ]
+
+
+@pytest.fixture
+def rows() -> list[dict]:
+    out = []
+    for agent, seeds in (("sdrl-complete", (18, 16)), ("sdrl-raw", (10, 6)), ("sdrl-nosafe", (12, 12))):
+        for s, k in enumerate(seeds):
+            out += rows_of(f"{agent}/seed{s}", "random", "navigation", k, 20, intrusion_child=0.1 * (s + 1))
+            out += rows_of(f"{agent}/seed{s}", "guiding", "guiding", k // 2, 20, vip_distance_std=1.5, task_success=1)
+    return out
+
+
+def test_labels_name_the_agent_before_the_seed():
+    assert agent_of("sdrl-complete/seed2") == "sdrl-complete"
+    assert agent_of("mpc") == "mpc"
+
+
+def test_seeds_are_pooled_and_the_planned_comparisons_tested(rows):
+    md = ablation_markdown(rows)
+    assert "| random | sdrl-complete | seed0: 18/20 = 90 %" in md
+    assert "seed1: 16/20 = 80 %" in md and "| 34/40 = 85 %" in md
+    line = next(x for x in md.splitlines() if x.startswith("| random | sdrl-complete | sdrl-raw |"))
+    p = sps.fisher_exact([[34, 6], [16, 24]]).pvalue
+    assert "| 34/40 | 16/40 |" in line and f"{p:.3g}" in line
+    # Holm over the cell's two testable comparisons (sdrl-safe is absent): the smaller p doubled.
+    p_nosafe = sps.fisher_exact([[34, 6], [24, 16]]).pvalue
+    assert line.endswith(f"| {min(1.0, 2 * min(p, p_nosafe)):.3g} |")
+    assert not re.search(r"\| sdrl-safe \| sdrl-nosafe \|", md)
+
+
+def test_intrusion_per_type_and_vip_numbers_pool_the_seeds(rows):
+    md = ablation_markdown(rows)
+    row = next(x for x in md.splitlines() if x.startswith("| sdrl-complete | ") and "[" in x)
+    assert row.split(" | ")[2].startswith("0.150")  # children: mean of 0.1 (seed 0) and 0.2 (seed 1)
+    assert "| guiding | sdrl-raw | 40/40 = 100 %" in md and "| 1.500 [1.500, 1.500] |" in md
+
+
+def test_the_command_names_a_folder_without_results(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "nothing")])
+    assert "nothing: no results store there (expected a folder with results.sqlite)" in capsys.readouterr().err
