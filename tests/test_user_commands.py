@@ -321,10 +321,10 @@ def test_protocol_planner_tables_validate_and_keep_plain_hashes(tmp_path: Path):
     """Item 5: tables need a label, a label is not a planner's name; plain protocols keep their hashes and keys."""
     assert {name: protocols.load(name).hash for name in protocols.BUILTIN_PROTOCOLS} == {
         # The hashes before planner settings existed (with the metric list of the per-type intrusion columns:
-        # the metric names are part of a protocol's hash).
+        # the metric names are part of a protocol's hash); agents: with its indoor cell (the agents issue).
         "quick": "45bb841015bd003f",
         "paper": "c1a6a0c68ce5acf0",
-        "agents": "90213fbe3a2447cf",
+        "agents": "cb36f355c3dbdca8",
     }
     text = TINY_PROTOCOL.replace(
         'planners = ["reference"]', 'planners = [{ name = "reference", label = "ref-h", turn_gain = 2.0 }, "reference"]'
