@@ -123,7 +123,12 @@ def test_shipped_agent_beats_a_random_policy(name: str):
     assert trained > _random_success(seeds, "navigation")
 
 
-def test_trained_agents_record_and_use_their_waypoints(tiny_run: Path):
+def test_trained_agents_record_and_use_their_waypoints(tiny_run: Path, tmp_path: Path):
     assert json.loads((tiny_run / "final.json").read_text())["waypoints"] is True
     assert SDRLPlanner(tiny_run / "final").encoder.waypoints
-    assert not SDRLPlanner("sdrl-complete").encoder.waypoints  # trained before waypoints: metadata without them
+    # An agent trained before waypoints existed has none in its metadata: it sees the task's subgoal.
+    meta = json.loads((tiny_run / "final.json").read_text())
+    del meta["waypoints"]
+    (tmp_path / "old.json").write_text(json.dumps(meta))
+    (tmp_path / "old.pt").write_bytes((tiny_run / "final.pt").read_bytes())
+    assert not SDRLPlanner(tmp_path / "old").encoder.waypoints
