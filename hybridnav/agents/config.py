@@ -62,8 +62,10 @@ class TrainConfig:
     """sarl (the paper's) or mlp (the authors' plain MLP), hybridnav.agents.policy.NETWORKS."""
     max_time: float = 180.0
     """Episode time limit [s] (the paper's; shorter limits make guiding and following infeasible)."""
-    reward: dict = field(default_factory=lambda: {"progress_away": -0.05 * np.e})
-    """RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still."""
+    reward: dict = field(default_factory=lambda: {"progress_away": -0.05 * np.e, "progress_per_metre": 1.5})
+    """RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still;
+    progress paid per metre (1.5/m: about the paper's per-step reward at full speed), since the paper's per-step
+    reward pays creeping (hybridnav.agents.reward)."""
     advance: float = 0.8
     """Rolling success rate to advance a stage (authors: 0.9 for navigation alone; over mixed tasks,
     where even the reference planner fails a third of the following episodes, 0.9 is out of reach)."""

@@ -22,6 +22,14 @@ Per step, after ``episode.step(...)``,
   robot got closer and the task condition holds, −0.03 when the distance is
   unchanged, −0.014 otherwise (paper; the authors' code gives −0.05·e ≈
   −0.136 for moving away: ``progress_away=-0.05 * math.e``).
+  With ``progress_per_metre > 0`` (beyond the paper; the training default,
+  :class:`~hybridnav.agents.config.TrainConfig`) the positive reward is
+  ``progress_per_metre × (metres gained)`` instead: the paper's pays the same
+  per step however little the robot gained, so an agent earns most by
+  creeping to the goal, and its best actions are the slow turns ``left`` and
+  ``right`` (they steer *and* gain every step) — the zig-zag the first agents
+  learned. Paid per metre, the whole progress reward of an episode is fixed
+  by the distance, and the fastest straight drive earns it soonest.
 
 * ``smooth`` (beyond the paper): ``−smooth_w · |Δw| / w_max − smooth_v ·
   |Δv| / v_max`` for the change of the applied command since the last step
@@ -89,6 +97,8 @@ class RewardConfig:
         progress_still: progress term when the distance is unchanged [-] (paper, code: -0.03).
         progress_away: progress term otherwise [-] (paper: -0.014; code: -0.05 e ≈ -0.136).
         progress_tolerance: a distance change within ± this counts as unchanged [m].
+        progress_per_metre: > 0: the positive progress reward per metre gained instead of ``progress``
+            per step [1/m] (paper: 0, the per-step reward).
         wait_progress: progress term while the task says wait [-] (the paper's goal "none").
         guide_approach_min: guiding flag 1: positive progress only while ρ_vip ≥ this [m] (paper: 3).
         guide_lead_max: guiding flag 2: positive progress only while ρ_vip ≤ this [m] (paper: 4).
@@ -109,6 +119,7 @@ class RewardConfig:
     progress_still: float = -0.03
     progress_away: float = -0.014
     progress_tolerance: float = 1e-6
+    progress_per_metre: float = 0.0
     wait_progress: float = 0.0
     guide_approach_min: float = 3.0
     guide_lead_max: float = 4.0
@@ -129,6 +140,7 @@ class RewardConfig:
             "progress_still": (lambda x: x <= 0, "<= 0"),
             "progress_away": (lambda x: x <= 0, "<= 0"),
             "progress_tolerance": (lambda x: x >= 0, ">= 0 m"),
+            "progress_per_metre": (lambda x: x >= 0, ">= 0 1/m"),
             "wait_progress": (lambda x: True, "finite"),
             "guide_approach_min": (lambda x: x > 0, "> 0 m"),
             "guide_lead_max": (lambda x: x > 0, "> 0 m"),
@@ -221,6 +233,8 @@ class Reward:
         before = math.hypot(self._prev[0] - gx, self._prev[1] - gy)
         change = before - now  # > 0: closer to the same subgoal
         if change > c.progress_tolerance and self._condition(episode):
+            if c.progress_per_metre > 0:
+                return c.progress_per_metre * change
             return c.progress * math.exp(1.0 - world.steps / episode.max_steps)
         if abs(change) <= c.progress_tolerance:
             return c.progress_still

@@ -344,3 +344,19 @@ def test_smoothness_penalises_command_changes_and_nothing_else():
 def test_smoothness_weights_are_validated():
     with pytest.raises(ValueError, match=r"RewardConfig.smooth_w must be >= 0"):
         RewardConfig(smooth_w=-0.1)
+
+
+def test_progress_per_metre_pays_the_distance_gained_not_the_steps():
+    """Beyond the paper: with progress_per_metre the positive progress is proportional to the metres gained."""
+    per_metre = RewardConfig(progress_per_metre=1.5)
+    gains = {}
+    for v in (0.22, 0.15):
+        episode = navigation()
+        reward = started(episode, per_metre)
+        episode.step(v, 0.0)
+        gains[v] = reward(episode)[1]["progress"]
+    assert gains[0.22] == pytest.approx(1.5 * 0.22 * 0.1) and gains[0.15] == pytest.approx(1.5 * 0.15 * 0.1)
+    episode = navigation()
+    reward = started(episode, RewardConfig())
+    episode.step(0.15, 0.0)
+    assert reward(episode)[1]["progress"] == pytest.approx(FIRST)  # the paper's: the same for any gain
