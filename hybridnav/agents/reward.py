@@ -23,13 +23,18 @@ Per step, after ``episode.step(...)``,
   unchanged, −0.014 otherwise (paper; the authors' code gives −0.05·e ≈
   −0.136 for moving away: ``progress_away=-0.05 * math.e``).
   With ``progress_per_metre > 0`` (beyond the paper; the training default,
-  :class:`~hybridnav.agents.config.TrainConfig`) the positive reward is
-  ``progress_per_metre × (metres gained)`` instead: the paper's pays the same
-  per step however little the robot gained, so an agent earns most by
-  creeping to the goal, and its best actions are the slow turns ``left`` and
-  ``right`` (they steer *and* gain every step) — the zig-zag the first agents
-  learned. Paid per metre, the whole progress reward of an episode is fixed
-  by the distance, and the fastest straight drive earns it soonest.
+  :class:`~hybridnav.agents.config.TrainConfig`) the term is
+  ``progress_per_metre × (metres gained)`` instead, negative for metres lost
+  (and for metres gained while the task condition below fails), and
+  ``progress_still`` when the distance is unchanged: a potential-based
+  shaping (Ng et al. 1999) of the distance to the subgoal. The paper's
+  pays the same per step however little the robot gained, so an agent earns
+  most by creeping to the goal, and its best actions are the slow turns
+  ``left`` and ``right`` (they steer *and* gain every step) — the zig-zag the
+  first agents learned. Paid per metre, the progress of an episode is fixed
+  by the distance, and the fastest drive earns it soonest. (Per metre gained
+  but per step lost, with the code's −0.136, random exploration costs more
+  than turning on the spot, and a first trial froze within 100 k steps.)
 
 * ``smooth`` (beyond the paper): ``−smooth_w · |Δw| / w_max − smooth_v ·
   |Δv| / v_max`` for the change of the applied command since the last step
@@ -97,8 +102,8 @@ class RewardConfig:
         progress_still: progress term when the distance is unchanged [-] (paper, code: -0.03).
         progress_away: progress term otherwise [-] (paper: -0.014; code: -0.05 e ≈ -0.136).
         progress_tolerance: a distance change within ± this counts as unchanged [m].
-        progress_per_metre: > 0: the positive progress reward per metre gained instead of ``progress``
-            per step [1/m] (paper: 0, the per-step reward).
+        progress_per_metre: > 0: the progress term per metre gained (and lost, negative) instead of
+            ``progress`` and ``progress_away`` per step [1/m] (paper: 0, the per-step terms).
         wait_progress: progress term while the task says wait [-] (the paper's goal "none").
         guide_approach_min: guiding flag 1: positive progress only while ρ_vip ≥ this [m] (paper: 3).
         guide_lead_max: guiding flag 2: positive progress only while ρ_vip ≤ this [m] (paper: 4).
@@ -232,13 +237,12 @@ class Reward:
             return c.wait_progress
         before = math.hypot(self._prev[0] - gx, self._prev[1] - gy)
         change = before - now  # > 0: closer to the same subgoal
-        if change > c.progress_tolerance and self._condition(episode):
-            if c.progress_per_metre > 0:
-                return c.progress_per_metre * change
-            return c.progress * math.exp(1.0 - world.steps / episode.max_steps)
         if abs(change) <= c.progress_tolerance:
             return c.progress_still
-        return c.progress_away
+        gained = change > 0 and self._condition(episode)
+        if c.progress_per_metre > 0:
+            return c.progress_per_metre * (abs(change) if gained else -abs(change))
+        return c.progress * math.exp(1.0 - world.steps / episode.max_steps) if gained else c.progress_away
 
     def _condition(self, episode: Episode) -> bool:
         """The task's condition for positive progress (always true for navigation, flag 0)."""

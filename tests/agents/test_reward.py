@@ -356,6 +356,14 @@ def test_progress_per_metre_pays_the_distance_gained_not_the_steps():
         episode.step(v, 0.0)
         gains[v] = reward(episode)[1]["progress"]
     assert gains[0.22] == pytest.approx(1.5 * 0.22 * 0.1) and gains[0.15] == pytest.approx(1.5 * 0.15 * 0.1)
+    episode = navigation(start=(5.0, 5.0, math.pi))  # facing away from the goal
+    reward = started(episode, per_metre)
+    episode.step(0.22, 0.0)
+    assert reward(episode)[1]["progress"] == pytest.approx(-1.5 * 0.022)  # metres lost cost per metre too
+    episode = navigation(start=(5.0, 5.0, 0.0))
+    reward = started(episode, per_metre)
+    episode.step(0.0, 1.0)
+    assert reward(episode)[1]["progress"] == pytest.approx(-0.03)  # turning on the spot: unchanged
     episode = navigation()
     reward = started(episode, RewardConfig())
     episode.step(0.15, 0.0)
