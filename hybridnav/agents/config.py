@@ -52,8 +52,9 @@ class TrainConfig:
     """GAE lambda."""
     clip_range: float = 0.2
     """PPO clip range of the probability ratio."""
-    ent_coef: float = 0.005
-    """Entropy bonus (the authors' 1e-4 collapsed to one action in our short runs)."""
+    ent_coef: float = 0.01
+    """Entropy bonus (the authors' 1e-4, and 0.005 with the per-metre progress, collapsed to one action within
+    100 k steps in our runs)."""
     vf_coef: float = 0.2
     """Weight of the value loss."""
     n_epochs: int = 3
@@ -62,10 +63,16 @@ class TrainConfig:
     """sarl (the paper's) or mlp (the authors' plain MLP), hybridnav.agents.policy.NETWORKS."""
     max_time: float = 180.0
     """Episode time limit [s] (the paper's; shorter limits make guiding and following infeasible)."""
-    reward: dict = field(default_factory=lambda: {"progress_away": -0.05 * np.e, "progress_per_metre": 1.5})
+    reward: dict = field(
+        default_factory=lambda: {
+            "progress_away": -0.05 * np.e,
+            "progress_per_metre": 1.5,
+            "progress_away_per_metre": 3.0,
+        }
+    )
     """RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still;
-    progress paid per metre (1.5/m: about the paper's per-step reward at full speed), since the paper's per-step
-    reward pays creeping (hybridnav.agents.reward)."""
+    progress paid per metre (1.5/m gained: about the paper's per-step reward at full speed; 3/m lost), since the
+    paper's per-step reward pays creeping (hybridnav.agents.reward)."""
     advance: float = 0.8
     """Rolling success rate to advance a stage (authors: 0.9 for navigation alone; over mixed tasks,
     where even the reference planner fails a third of the following episodes, 0.9 is out of reach)."""

@@ -24,17 +24,20 @@ Per step, after ``episode.step(...)``,
   −0.136 for moving away: ``progress_away=-0.05 * math.e``).
   With ``progress_per_metre > 0`` (beyond the paper; the training default,
   :class:`~hybridnav.agents.config.TrainConfig`) the term is
-  ``progress_per_metre × (metres gained)`` instead, negative for metres lost
-  (and for metres gained while the task condition below fails), and
-  ``progress_still`` when the distance is unchanged: a potential-based
-  shaping (Ng et al. 1999) of the distance to the subgoal. The paper's
-  pays the same per step however little the robot gained, so an agent earns
-  most by creeping to the goal, and its best actions are the slow turns
-  ``left`` and ``right`` (they steer *and* gain every step) — the zig-zag the
-  first agents learned. Paid per metre, the progress of an episode is fixed
-  by the distance, and the fastest drive earns it soonest. (Per metre gained
-  but per step lost, with the code's −0.136, random exploration costs more
-  than turning on the spot, and a first trial froze within 100 k steps.)
+  ``progress_per_metre × (metres gained)`` instead, ``−progress_away_per_metre
+  × (metres lost)`` for metres lost (and for metres gained while the task
+  condition below fails), and ``progress_still`` when the distance is
+  unchanged. The paper's pays the same per step however little the robot
+  gained, so an agent earns most by creeping to the goal, and its best
+  actions are the slow turns ``left`` and ``right`` (they steer *and* gain
+  every step) — the zig-zag the first agents learned. Paid per metre, the
+  progress of an episode is fixed by the distance, and the fastest drive
+  earns it soonest. Trials (``benchmarks/results/``): per metre gained but
+  per step lost (the code's −0.136) froze within 100 k steps — random
+  exploration cost more than turning on the spot; per metre both ways at the
+  same rate (a potential-based shaping) taught driving in small circles,
+  which gains as much as it loses and never collides; losses dearer than
+  gains make circling cost.
 
 * ``smooth`` (beyond the paper): ``−smooth_w · |Δw| / w_max − smooth_v ·
   |Δv| / v_max`` for the change of the applied command since the last step
@@ -102,8 +105,10 @@ class RewardConfig:
         progress_still: progress term when the distance is unchanged [-] (paper, code: -0.03).
         progress_away: progress term otherwise [-] (paper: -0.014; code: -0.05 e ≈ -0.136).
         progress_tolerance: a distance change within ± this counts as unchanged [m].
-        progress_per_metre: > 0: the progress term per metre gained (and lost, negative) instead of
-            ``progress`` and ``progress_away`` per step [1/m] (paper: 0, the per-step terms).
+        progress_per_metre: > 0: the progress term per metre gained instead of ``progress`` per step,
+            and ``progress_away_per_metre`` per metre lost instead of ``progress_away`` [1/m] (paper: 0, the
+            per-step terms).
+        progress_away_per_metre: with ``progress_per_metre``: the cost per metre lost [1/m].
         wait_progress: progress term while the task says wait [-] (the paper's goal "none").
         guide_approach_min: guiding flag 1: positive progress only while ρ_vip ≥ this [m] (paper: 3).
         guide_lead_max: guiding flag 2: positive progress only while ρ_vip ≤ this [m] (paper: 4).
@@ -125,6 +130,7 @@ class RewardConfig:
     progress_away: float = -0.014
     progress_tolerance: float = 1e-6
     progress_per_metre: float = 0.0
+    progress_away_per_metre: float = 0.0
     wait_progress: float = 0.0
     guide_approach_min: float = 3.0
     guide_lead_max: float = 4.0
@@ -146,6 +152,7 @@ class RewardConfig:
             "progress_away": (lambda x: x <= 0, "<= 0"),
             "progress_tolerance": (lambda x: x >= 0, ">= 0 m"),
             "progress_per_metre": (lambda x: x >= 0, ">= 0 1/m"),
+            "progress_away_per_metre": (lambda x: x >= 0, ">= 0 1/m"),
             "wait_progress": (lambda x: True, "finite"),
             "guide_approach_min": (lambda x: x > 0, "> 0 m"),
             "guide_lead_max": (lambda x: x > 0, "> 0 m"),
@@ -241,7 +248,7 @@ class Reward:
             return c.progress_still
         gained = change > 0 and self._condition(episode)
         if c.progress_per_metre > 0:
-            return c.progress_per_metre * (abs(change) if gained else -abs(change))
+            return c.progress_per_metre * abs(change) if gained else -c.progress_away_per_metre * abs(change)
         return c.progress * math.exp(1.0 - world.steps / episode.max_steps) if gained else c.progress_away
 
     def _condition(self, episode: Episode) -> bool:

@@ -348,7 +348,7 @@ def test_smoothness_weights_are_validated():
 
 def test_progress_per_metre_pays_the_distance_gained_not_the_steps():
     """Beyond the paper: with progress_per_metre the positive progress is proportional to the metres gained."""
-    per_metre = RewardConfig(progress_per_metre=1.5)
+    per_metre = RewardConfig(progress_per_metre=1.5, progress_away_per_metre=3.0)
     gains = {}
     for v in (0.22, 0.15):
         episode = navigation()
@@ -359,7 +359,7 @@ def test_progress_per_metre_pays_the_distance_gained_not_the_steps():
     episode = navigation(start=(5.0, 5.0, math.pi))  # facing away from the goal
     reward = started(episode, per_metre)
     episode.step(0.22, 0.0)
-    assert reward(episode)[1]["progress"] == pytest.approx(-1.5 * 0.022)  # metres lost cost per metre too
+    assert reward(episode)[1]["progress"] == pytest.approx(-3.0 * 0.022)  # metres lost cost per metre too
     episode = navigation(start=(5.0, 5.0, 0.0))
     reward = started(episode, per_metre)
     episode.step(0.0, 1.0)
