@@ -16,7 +16,7 @@ import numpy as np
 
 from hybridnav.interface import EpisodeInfo, Humans, Observation, Planner
 from hybridnav.scenarios import Scenario
-from hybridnav.sim.geometry import lines_of_sight
+from hybridnav.sim.geometry import visible_points
 
 __all__ = ["Episode", "EpisodeResult", "run_episode"]
 
@@ -86,8 +86,7 @@ class Episode:
     def observe(self) -> Observation:
         """The structured observation of the current step."""
         w, r, p = self.world, self.world.robot, self.world.peds
-        near = np.flatnonzero(np.hypot(p.pos[:, 0] - r.x, p.pos[:, 1] - r.y) <= self.perception_range)
-        near = near[lines_of_sight(r.x, r.y, p.pos[near], w.map.segments, w.map.circles)]
+        near = visible_points(r.x, r.y, p.pos, self.perception_range, w.map.segments, w.map.circles)
         vip = self.task.vip
         humans = Humans(
             pos=p.pos[near],

@@ -28,9 +28,11 @@ import numpy as np
 from gymnasium import spaces
 
 from hybridnav import scenarios
-from hybridnav.agents.observation import VARIANTS, ObservationEncoder
-from hybridnav.agents.reward import Reward, RewardConfig
+from hybridnav.agents.observation import N_BEAMS, VARIANTS, ObservationEncoder, encode_batch
+from hybridnav.agents.reward import TERMS, Reward, RewardConfig, outcome_code, reward_batch
 from hybridnav.episode import MAX_TIME, Episode
+from hybridnav.sim.batch import Stacks
+from hybridnav.sim.lidar import cast_rays_batch
 from hybridnav.tasks import TASKS
 
 __all__ = ["ACTIONS", "ACTION_NAMES", "DISCRETE_ACTIONS", "ENV_ID", "CrowdEnv", "EnvBatch", "serve_batch"]
@@ -294,26 +296,23 @@ class CrowdEnv(gym.Env):
         return obs, {"scenario": name, "task": task, "scenario_seed": sc_seed, "flag": int(episode.flag)}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        episode = self.advance(action)
+        obs = self.encoder.encode(episode.observe())
+        reward, terms = self.reward_function(episode)
+        info = step_info(episode, terms)
+        truncated = episode.outcome == "timeout"
+        terminated = episode.done and not truncated
+        return obs, float(reward), terminated, truncated, info
+
+    def advance(self, action: Any) -> Episode:
+        """The first part of :meth:`step`: the episode stepped with the action's command (no observation, no reward)."""
         episode = self.episode
         if episode is None:
             raise RuntimeError("CrowdEnv.step called before reset")
         if episode.done:
             raise RuntimeError(f"CrowdEnv.step called after the episode ended ({episode.outcome}); call reset")
-        v, w = self.command(action)
-        episode.step(v, w)
-        obs = self.encoder.encode(episode.observe())
-        reward, terms = self.reward_function(episode)
-        outcome = episode.outcome
-        info = {
-            "reward_terms": dict(terms),
-            "outcome": outcome,
-            "reason": episode.reason,
-            "flag": int(episode.flag),
-            "is_success": outcome == "success",
-        }
-        truncated = outcome == "timeout"
-        terminated = outcome is not None and not truncated
-        return obs, float(reward), terminated, truncated, info
+        episode.step(*self.command(action))
+        return episode
 
     def command(self, action: Any) -> tuple[float, float]:
         """The ``(v [m/s], w [rad/s])`` of an action (before the world clips it to the robot's limits)."""
@@ -361,42 +360,189 @@ class CrowdEnv(gym.Env):
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
+def step_info(episode: Episode, terms: dict[str, float]) -> dict[str, Any]:
+    """The ``info`` of :meth:`CrowdEnv.step` after ``episode`` stepped, with the reward ``terms``."""
+    outcome = episode.outcome
+    return {
+        "reward_terms": terms,
+        "outcome": outcome,
+        "reason": episode.reason,
+        "flag": int(episode.flag),
+        "is_success": outcome == "success",
+    }
+
+
 class EnvBatch:
-    """``n`` :class:`CrowdEnv` stepped in a loop with SB3's auto-reset, their observations written into ``obs``.
+    """``n`` :class:`CrowdEnv` stepped together with SB3's auto-reset, their observations written into ``obs``.
 
     The core of :class:`hybridnav.agents.vec_env.CrowdVecEnv`; it lives here
     so that the vec env's worker processes (:func:`serve_batch`) need not
     import stable-baselines3 (and torch).
+
+    ``batched=True`` (default): every env's episode steps on its own
+    (:meth:`CrowdEnv.advance`), then the lidar, the observation and the
+    reward of all of them are one numba call each over stacked arrays
+    (:func:`~hybridnav.sim.lidar.cast_rays_batch`,
+    :func:`~hybridnav.agents.observation.encode_batch`,
+    :func:`~hybridnav.agents.reward.reward_batch`): the envs' own arrays are
+    views of those stacks (:class:`~hybridnav.sim.batch.Stacks`), and each
+    stage runs the single env's own kernel per row, so the result is
+    :meth:`CrowdEnv.step`'s, bit for bit. ``batched=False`` calls
+    :meth:`CrowdEnv.step` of each env in a loop (the reference the batch
+    is measured and tested against).
     """
 
-    def __init__(self, n: int, obs: np.ndarray, env_kwargs: dict[str, Any]) -> None:
+    def __init__(self, n: int, obs: np.ndarray, env_kwargs: dict[str, Any], batched: bool = True) -> None:
         self.envs = [CrowdEnv(**env_kwargs) for _ in range(n)]
         self.obs = obs
         self.rewards = np.zeros(n, dtype=np.float32)
         self.dones = np.zeros(n, dtype=bool)
+        self.batched = batched
+        self._stacks = Stacks(n)
+        # Per env: the robot (x, y, theta, v, w) and the task after the step, and its episode's constants.
+        self._robot = np.zeros((n, 5))
+        self._flag = np.zeros(n, dtype=np.int64)
+        self._subgoal = np.zeros((n, 2))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._outcome = np.zeros(n, dtype=np.int64)
+        self._vip = np.full(n, -1, dtype=np.int64)
+        self._max_steps = np.ones(n, dtype=np.int64)  # the episode's
+        self._encoder_steps = np.ones(n, dtype=np.int64)  # the encoder's (time = step / this)
+        self._perception = np.zeros(n)
+        self._limits = np.zeros((3, n))  # robot radius, v_max, w_max
+        self._reward = np.zeros(n)
+        self._terms = np.zeros((n, len(TERMS)))
+        self._scans = np.zeros((n, N_BEAMS))
 
     def reset(self, seeds: Sequence[int | None], options: Sequence[dict]) -> list[dict]:
         infos = []
         for i, env in enumerate(self.envs):
             self.obs[i], info = env.reset(seed=seeds[i], options=options[i] or None)
+            self._bind(i)
             infos.append(info)
         return infos
 
+    def _bind(self, i: int) -> None:
+        """Env ``i``'s new episode into row ``i`` of the stacks (its arrays become views of them)."""
+        if not self.batched:
+            return
+        env = self.envs[i]
+        episode = env.episode
+        world, s = episode.world, self._stacks
+        for name in ("pos", "vel", "kind", "state"):
+            s.bind(name, i, world.peds, name)
+        s.bind("radius", i, world, "_radius")
+        s.put("segments", i, world.map.segments)
+        s.put("circles", i, world.map.circles)
+        s.bind("frames", i, env.encoder, "_frames")
+        s.bind("prev", i, env.reward_function, "_prev")
+        s.bind("prev_command", i, env.reward_function, "_prev_command")
+        self._vip[i] = -1 if episode.task.vip is None else episode.task.vip
+        self._max_steps[i] = episode.max_steps
+        self._encoder_steps[i] = env.encoder.max_steps
+        self._perception[i] = episode.perception_range
+        rc = world.robot.config
+        self._limits[:, i] = rc.radius, rc.v_max, rc.w_max
+
     def step(self, actions: np.ndarray) -> tuple[list[dict], dict[int, dict]]:
         """Step every env with its action, resetting those that end; returns ``(infos, reset_infos)``."""
-        infos = []
+        if not self.batched:
+            results = [env.step(actions[i]) for i, env in enumerate(self.envs)]
+            return self._finish([r[0] for r in results], [r[1] for r in results], [r[4] for r in results])
+        episodes = [env.advance(actions[i]) for i, env in enumerate(self.envs)]
+        robots = [e.world.robot for e in episodes]
+        self._robot[:] = [(r.x, r.y, r.theta, r.v, r.w) for r in robots]
+        self._flag[:] = [e.flag for e in episodes]
+        self._subgoal[:] = [e.subgoal for e in episodes]
+        self._steps[:] = [e.world.steps for e in episodes]
+        self._outcome[:] = [outcome_code(e.outcome) for e in episodes]
+        s, counts, scans = self._stacks.arrays, self._stacks.counts, self._scans
+        lidar = episodes[0].world.config.lidar  # one config: the envs share their arguments
+        cast_rays_batch(
+            scans,
+            self._robot,
+            math.radians(lidar.angle_min_deg),
+            lidar.increment,
+            lidar.range_max,
+            s["pos"],
+            s["radius"],
+            counts["pos"],
+            s["circles"],
+            counts["circles"],
+            s["segments"],
+            counts["segments"],
+        )
+        for e, ranges in zip(episodes, scans, strict=True):
+            e.world.take_scan(ranges)
+        encode_batch(
+            self.obs,
+            s["frames"],
+            self._steps,
+            self._encoder_steps,
+            self._flag,
+            self._robot,
+            self._limits[0],
+            self._subgoal,
+            scans,
+            counts["pos"],
+            s["pos"],
+            s["vel"],
+            s["radius"],
+            s["kind"],
+            s["state"],
+            s["segments"],
+            counts["segments"],
+            s["circles"],
+            counts["circles"],
+            self._perception,
+            self._vip,
+            self.envs[0].encoder.mask,
+        )
+        reward_batch(
+            self._reward,
+            self._terms,
+            self.envs[0].reward_function.params,
+            self._outcome,
+            scans,
+            self._robot,
+            self._limits[0],
+            self._limits[1],
+            self._limits[2],
+            s["prev"],
+            s["prev_command"],
+            counts["pos"],
+            s["pos"],
+            s["kind"],
+            s["state"],
+            self._subgoal,
+            self._flag,
+            self._vip,
+            self._steps,
+            self._max_steps,
+        )
+        infos = [
+            step_info(e, dict(zip(TERMS, t, strict=True))) for e, t in zip(episodes, self._terms.tolist(), strict=True)
+        ]
+        return self._finish(None, self._reward, infos)
+
+    def _finish(
+        self, obs: list[np.ndarray] | None, rewards: Any, infos: list[dict]
+    ) -> tuple[list[dict], dict[int, dict]]:
+        """Store the step's observations (``None``: already in :attr:`obs`), rewards and ends; reset the ended envs."""
         reset_infos = {}
-        obs, rewards, dones = self.obs, self.rewards, self.dones
+        self.rewards[:] = rewards
         for i, env in enumerate(self.envs):
-            o, rewards[i], terminated, truncated, info = env.step(actions[i])
-            done = terminated or truncated
-            dones[i] = done
-            info["TimeLimit.truncated"] = truncated and not terminated
+            info = infos[i]
+            truncated = info["outcome"] == "timeout"
+            done = info["outcome"] is not None
+            self.dones[i] = done
+            info["TimeLimit.truncated"] = truncated
+            o = self.obs[i] if obs is None else obs[i]
             if done:
-                info["terminal_observation"] = o
+                info["terminal_observation"] = o.copy() if obs is None else o
                 o, reset_infos[i] = env.reset()
-            obs[i] = o
-            infos.append(info)
+                self._bind(i)
+            self.obs[i] = o
         return infos, reset_infos
 
     def call(self, what: str, name: str, indices: Sequence[int], args: tuple, kwargs: dict) -> list[Any]:
@@ -420,7 +566,9 @@ class EnvBatch:
             env.close()
 
 
-def serve_batch(conn: Connection, shared: Any, rows: tuple[int, int], size: int, env_kwargs: dict[str, Any]) -> None:
+def serve_batch(
+    conn: Connection, shared: Any, rows: tuple[int, int], size: int, env_kwargs: dict[str, Any], batched: bool = True
+) -> None:
     """A worker process of ``CrowdVecEnv``: an :class:`EnvBatch` of rows ``[lo, hi)`` of a shared observation batch.
 
     Commands come through ``conn`` as ``(command, payload)``: ``step``,
@@ -431,7 +579,7 @@ def serve_batch(conn: Connection, shared: Any, rows: tuple[int, int], size: int,
     obs = np.frombuffer(shared, dtype=np.float32).reshape(-1, size)[lo:hi]
     batch = None
     try:
-        batch = EnvBatch(hi - lo, obs, env_kwargs)
+        batch = EnvBatch(hi - lo, obs, env_kwargs, batched)
         conn.send(("ok", None))
         while True:
             cmd, payload = conn.recv()

@@ -57,6 +57,7 @@ import numpy as np
 from numba import njit
 
 from hybridnav.interface import EpisodeInfo, Observation
+from hybridnav.sim.geometry import visible_points
 from hybridnav.sim.lidar import LidarConfig
 from hybridnav.sim.pedestrians import BODY_RADIUS, SAFETY_RADIUS, STATE_FACTOR, PedType, SocialState
 from hybridnav.tasks import TaskFlag
@@ -78,6 +79,7 @@ __all__ = [
     "Field",
     "ObservationEncoder",
     "Segment",
+    "encode_batch",
     "index_table",
     "markdown_table",
 ]
@@ -263,6 +265,8 @@ def _mask(variant: str) -> np.ndarray:
 
 
 _MASKS = {v: _mask(v) for v in VARIANTS}
+for _m in _MASKS.values():
+    _m.flags.writeable = False
 
 # Offsets for the kernel, looked up by name in the layout (a renamed field fails here, at import).
 _T = SLICES["time"].start
@@ -425,6 +429,76 @@ def _encode_frame(
             out[k] = INVALID
 
 
+@njit(cache=True)
+def encode_batch(
+    out: np.ndarray,
+    frames: np.ndarray,
+    steps: np.ndarray,
+    max_steps: np.ndarray,
+    flag: np.ndarray,
+    robot: np.ndarray,
+    robot_radius: np.ndarray,
+    subgoal: np.ndarray,
+    scans: np.ndarray,
+    n_peds: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    kind: np.ndarray,
+    state: np.ndarray,
+    segments: np.ndarray,
+    n_segments: np.ndarray,
+    circles: np.ndarray,
+    n_circles: np.ndarray,
+    perception_range: np.ndarray,
+    vip: np.ndarray,
+    mask: np.ndarray,
+) -> None:
+    """The observations of ``B`` worlds at once: what :meth:`ObservationEncoder.encode` of each world's
+    :meth:`~hybridnav.episode.Episode.observe` gives, written into ``out`` ``(B, history × OBS_SIZE)``.
+
+    Per world ``b`` (stacked, padded arrays: :class:`hybridnav.sim.batch.Stacks`):
+    ``frames[b]`` ``(history, OBS_SIZE)`` its encoder's frames (newest first,
+    pushed here), ``steps``/``max_steps`` the step and the encoder's step
+    limit, ``robot[b]`` ``(x, y, theta, v, w)``, the task's ``flag`` and
+    ``subgoal``, the scan, the ``n_peds[b]`` pedestrians (all of them: the
+    perceived ones are chosen here, as ``Episode.observe`` does), the map and
+    the VIP's row (-1: none).
+    """
+    history = frames.shape[1]
+    for b in range(out.shape[0]):
+        x, y, n = robot[b, 0], robot[b, 1], n_peds[b]
+        near = visible_points(
+            x, y, pos[b, :n], perception_range[b], segments[b, : n_segments[b]], circles[b, : n_circles[b]]
+        )
+        row = -1
+        for k in range(near.shape[0]):
+            if near[k] == vip[b]:
+                row = k
+        kinds, states = kind[b, :n][near], state[b, :n][near]
+        for h in range(history - 1, 0, -1):
+            frames[b, h] = frames[b, h - 1]
+        _encode_frame(
+            frames[b, 0],
+            min(steps[b] / max_steps[b], 1.0),
+            float(flag[b]),
+            robot[b, :3],
+            robot[b, 3:5],
+            robot_radius[b],
+            subgoal[b],
+            scans[b],
+            pos[b, :n][near],
+            vel[b, :n][near],
+            radius[b, :n][near],
+            kinds,
+            states,
+            SAFETY_RADIUS[kinds] * STATE_FACTOR[states],
+            row,
+            mask,
+        )
+        out[b] = frames[b].reshape(-1)
+
+
 class ObservationEncoder:
     """Encodes an :class:`~hybridnav.interface.Observation` into the agents' float32 vector.
 
@@ -464,6 +538,11 @@ class ObservationEncoder:
     def size(self) -> int:
         """Length of the vector: ``OBS_SIZE × history``."""
         return OBS_SIZE * self.history
+
+    @property
+    def mask(self) -> np.ndarray:
+        """Which values of a frame the variant overwrites with :data:`INVALID`, bool ``(OBS_SIZE,)`` (read-only)."""
+        return self._mask
 
     @property
     def low(self) -> np.ndarray:

@@ -49,18 +49,24 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 
 from hybridnav.episode import Episode
-from hybridnav.sim.pedestrians import PedType
+from hybridnav.sim.pedestrians import SAFETY_RADIUS, STATE_FACTOR, PedType
 from hybridnav.tasks import TaskFlag
 
-__all__ = ["TERMS", "Reward", "RewardConfig"]
+__all__ = ["TERMS", "Reward", "RewardConfig", "outcome_code", "reward_batch", "reward_terms"]
 
 TERMS = ("goal", "collision", "too_close", "safety", "progress", "smooth")
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
 
 _IS_PERSON = np.array([k in (PedType.ADULT, PedType.CHILD, PedType.ELDER) for k in PedType], dtype=bool)
-_WAIT_FLAGS = (TaskFlag.REQUESTING_FOLLOWER, TaskFlag.GUIDE_TO_GOAL)
+_WAIT_FLAGS = (int(TaskFlag.REQUESTING_FOLLOWER), int(TaskFlag.GUIDE_TO_GOAL))
+_NAVIGATION, _REQUESTING_GUIDE, _FOLLOWING_GUIDE = (
+    int(TaskFlag.NAVIGATION),
+    int(TaskFlag.REQUESTING_GUIDE),
+    int(TaskFlag.FOLLOWING_GUIDE),
+)
 _WAIT_EPS = 1e-9  # [m] a subgoal this close to the robot is the task's "wait"
 
 
@@ -146,90 +152,213 @@ class RewardConfig:
                 raise ValueError(f"RewardConfig.{f.name} must be {allowed}, got {value!r}")
 
 
+_OUTCOME_CODES = {"success": 1, "collision": 2}  # the outcomes the reward reads, as the kernels' codes
+# Indices of the constants in Reward.params (the order of _params).
+(_GOAL, _COLLISION, _TOO_CLOSE, _TOO_CLOSE_FACTOR, _SW, _SW_M, _SW_V, _SW_ROBOTS, _PROGRESS, _STILL, _AWAY, _TOL,
+ _WAIT, _GUIDE_MIN, _LEAD_MAX, _FOLLOW_MIN, _SMOOTH_W, _SMOOTH_V) = range(18)  # fmt: skip
+
+
+def _params(c: RewardConfig) -> np.ndarray:
+    return np.array(
+        [
+            c.goal,
+            c.collision,
+            c.too_close,
+            c.too_close_factor,
+            c.safety_weight,
+            c.safety_weight_per_metre,
+            c.safety_speed_weight,
+            float(c.safety_includes_robots),
+            c.progress,
+            c.progress_still,
+            c.progress_away,
+            c.progress_tolerance,
+            c.wait_progress,
+            c.guide_approach_min,
+            c.guide_lead_max,
+            c.follow_min,
+            c.smooth_w,
+            c.smooth_v,
+        ]
+    )
+
+
+def outcome_code(outcome: str | None) -> int:
+    """The code of an episode's outcome that the reward kernels take (0: running, or no reward of its own)."""
+    return _OUTCOME_CODES.get(outcome, 0) if outcome is not None else 0
+
+
+@njit(cache=True)
+def reward_terms(
+    terms: np.ndarray,
+    c: np.ndarray,
+    outcome: int,
+    scan: np.ndarray,
+    robot: np.ndarray,
+    robot_radius: float,
+    v_max: float,
+    w_max: float,
+    prev: np.ndarray,
+    prev_command: np.ndarray,
+    pos: np.ndarray,
+    kind: np.ndarray,
+    state: np.ndarray,
+    subgoal: np.ndarray,
+    flag: int,
+    vip: int,
+    steps: int,
+    max_steps: int,
+) -> float:
+    """One step's reward: writes the terms (:data:`TERMS` order) into ``terms`` and returns their sum.
+
+    ``c``: :attr:`Reward.params`; ``robot``: ``(x, y, theta, v, w)``;
+    ``prev``/``prev_command``: the robot's position and command at the last
+    call, updated here; ``pos``/``kind``/``state``: the pedestrians; ``vip``:
+    the VIP's row (-1: none); ``outcome``: :func:`outcome_code`.
+    """
+    x, y, v, w = robot[0], robot[1], robot[3], robot[4]
+    terms[0] = c[_GOAL] if outcome == 1 else 0.0
+    terms[1] = c[_COLLISION] if outcome == 2 else 0.0
+    closest = np.inf
+    for k in range(scan.shape[0]):
+        closest = min(closest, scan[k])
+    terms[2] = c[_TOO_CLOSE] if scan.shape[0] and closest < c[_TOO_CLOSE_FACTOR] * robot_radius else 0.0
+    # safety: -sum (w + w_m d_safe) e^(1 - d/d_safe) + w_v |v| over the agents whose centre is within d_safe
+    total, count = 0.0, 0
+    for j in range(pos.shape[0]):
+        d = math.hypot(pos[j, 0] - x, pos[j, 1] - y)
+        d_safe = SAFETY_RADIUS[kind[j]] * STATE_FACTOR[state[j]]
+        if d < d_safe and (c[_SW_ROBOTS] != 0.0 or _IS_PERSON[kind[j]]):
+            total += (c[_SW] + c[_SW_M] * d_safe) * math.exp(1.0 - d / d_safe)
+            count += 1
+    terms[3] = -(total + c[_SW_V] * abs(v) * count) if count else 0.0
+    # progress towards the current subgoal, under the task's condition
+    gx, gy = subgoal[0], subgoal[1]
+    now = math.hypot(x - gx, y - gy)
+    if (flag == _WAIT_FLAGS[0] or flag == _WAIT_FLAGS[1]) and now <= _WAIT_EPS:
+        terms[4] = c[_WAIT]
+    else:
+        change = math.hypot(prev[0] - gx, prev[1] - gy) - now  # > 0: closer to the same subgoal
+        if flag == _NAVIGATION:
+            condition = True
+        else:
+            rho = math.hypot(pos[vip, 0] - x, pos[vip, 1] - y)
+            if flag == _REQUESTING_GUIDE:
+                condition = rho >= c[_GUIDE_MIN]
+            elif flag == _FOLLOWING_GUIDE:
+                condition = rho <= c[_LEAD_MAX]
+            else:
+                condition = rho >= c[_FOLLOW_MIN]
+        if change > c[_TOL] and condition:
+            terms[4] = c[_PROGRESS] * math.exp(1.0 - steps / max_steps)
+        elif abs(change) <= c[_TOL]:
+            terms[4] = c[_STILL]
+        else:
+            terms[4] = c[_AWAY]
+    terms[5] = -(c[_SMOOTH_W] * abs(w - prev_command[1]) / w_max + c[_SMOOTH_V] * abs(v - prev_command[0]) / v_max)
+    prev[0], prev[1] = x, y
+    prev_command[0], prev_command[1] = v, w
+    return 0.0 + terms[0] + terms[1] + terms[2] + terms[3] + terms[4] + terms[5]
+
+
+@njit(cache=True)
+def reward_batch(
+    rewards: np.ndarray,
+    terms: np.ndarray,
+    c: np.ndarray,
+    outcome: np.ndarray,
+    scans: np.ndarray,
+    robot: np.ndarray,
+    robot_radius: np.ndarray,
+    v_max: np.ndarray,
+    w_max: np.ndarray,
+    prev: np.ndarray,
+    prev_command: np.ndarray,
+    n_peds: np.ndarray,
+    pos: np.ndarray,
+    kind: np.ndarray,
+    state: np.ndarray,
+    subgoal: np.ndarray,
+    flag: np.ndarray,
+    vip: np.ndarray,
+    steps: np.ndarray,
+    max_steps: np.ndarray,
+) -> None:
+    """:func:`reward_terms` of ``B`` episodes at once (row ``b`` of each stacked, padded array is episode ``b``)."""
+    for b in range(rewards.shape[0]):
+        n = n_peds[b]
+        rewards[b] = reward_terms(
+            terms[b],
+            c,
+            outcome[b],
+            scans[b],
+            robot[b],
+            robot_radius[b],
+            v_max[b],
+            w_max[b],
+            prev[b],
+            prev_command[b],
+            pos[b, :n],
+            kind[b, :n],
+            state[b, :n],
+            subgoal[b],
+            flag[b],
+            vip[b],
+            steps[b],
+            max_steps[b],
+        )
+
+
 class Reward:
     """The dense reward of one episode; call :meth:`reset` at its start and the reward after every step.
 
     ``reward(episode) -> (total, terms)``: ``terms`` maps each name of
-    :data:`TERMS` to its value, and ``total == sum(terms.values())``.
+    :data:`TERMS` to its value, and ``total == sum(terms.values())``. The
+    arithmetic is :func:`reward_terms` (:func:`reward_batch` runs it for many
+    episodes at once).
     """
 
     def __init__(self, config: RewardConfig | None = None):
         self.config = config if config is not None else RewardConfig()
+        #: The constants in the order the kernels read them.
+        self.params = _params(self.config)
         self.initial_distance: float | None = None  # [m] robot → subgoal at reset
-        self._prev: tuple[float, float] | None = None  # robot position at the previous call
-        self._prev_command = (0.0, 0.0)  # (v, w) applied before the last step
+        self._prev = np.zeros(2)  # robot position at the previous call
+        self._prev_command = np.zeros(2)  # (v, w) applied before the last step
+        self._started = False
+        self._terms = np.zeros(len(TERMS))
 
     def reset(self, episode: Episode) -> None:
         """Start an episode: remember the robot's position and its distance to the current subgoal."""
         r = episode.world.robot
-        self._prev = (r.x, r.y)
-        self._prev_command = (r.v, r.w)
+        self._prev[:] = r.x, r.y
+        self._prev_command[:] = r.v, r.w
+        self._started = True
         self.initial_distance = math.hypot(r.x - episode.subgoal[0], r.y - episode.subgoal[1])
 
     def __call__(self, episode: Episode) -> tuple[float, dict[str, float]]:
-        if self._prev is None:
+        if not self._started:
             raise RuntimeError("Reward called before reset(episode)")
-        c, world = self.config, episode.world
-        robot = world.robot
-        scan = world.scan()
-        terms = {
-            "goal": c.goal if episode.outcome == "success" else 0.0,
-            "collision": c.collision if episode.outcome == "collision" else 0.0,
-            "too_close": c.too_close if len(scan) and scan.min() < c.too_close_factor * robot.config.radius else 0.0,
-            "safety": self._safety(episode),
-            "progress": self._progress(episode),
-            "smooth": self._smooth(robot),
-        }
-        self._prev = (robot.x, robot.y)
-        self._prev_command = (robot.v, robot.w)
-        return sum(terms.values()), terms
-
-    def _smooth(self, robot) -> float:
-        """``-smooth_w |Δw| / w_max - smooth_v |Δv| / v_max`` for the applied command's change over the step."""
-        c, limits = self.config, robot.config
-        dv, dw = robot.v - self._prev_command[0], robot.w - self._prev_command[1]
-        return -(c.smooth_w * abs(dw) / limits.w_max + c.smooth_v * abs(dv) / limits.v_max)
-
-    def _safety(self, episode: Episode) -> float:
-        """``-Σ (w + w_m d_safe) e^(1 - d/d_safe) + w_v |v|`` over the agents whose centre is within ``d_safe``."""
-        c, world = self.config, episode.world
-        peds, robot = world.peds, world.robot
-        if len(peds) == 0:
-            return 0.0
-        d = np.hypot(peds.pos[:, 0] - robot.x, peds.pos[:, 1] - robot.y)
-        d_safe = peds.safety_distance
-        inside = d < d_safe
-        if not c.safety_includes_robots:
-            inside &= _IS_PERSON[peds.kind]
-        if not inside.any():
-            return 0.0
-        d, d_safe = d[inside], d_safe[inside]
-        weight = c.safety_weight + c.safety_weight_per_metre * d_safe
-        return -float(np.sum(weight * np.exp(1.0 - d / d_safe)) + c.safety_speed_weight * abs(robot.v) * len(d))
-
-    def _progress(self, episode: Episode) -> float:
-        c, world = self.config, episode.world
-        x, y = world.robot.x, world.robot.y
-        gx, gy = episode.subgoal[0], episode.subgoal[1]
-        now = math.hypot(x - gx, y - gy)
-        if episode.flag in _WAIT_FLAGS and now <= _WAIT_EPS:
-            return c.wait_progress
-        before = math.hypot(self._prev[0] - gx, self._prev[1] - gy)
-        change = before - now  # > 0: closer to the same subgoal
-        if change > c.progress_tolerance and self._condition(episode):
-            return c.progress * math.exp(1.0 - world.steps / episode.max_steps)
-        if abs(change) <= c.progress_tolerance:
-            return c.progress_still
-        return c.progress_away
-
-    def _condition(self, episode: Episode) -> bool:
-        """The task's condition for positive progress (always true for navigation, flag 0)."""
-        c, flag = self.config, episode.flag
-        if flag == TaskFlag.NAVIGATION:
-            return True
-        rho = episode.task.vip_distance(episode.world)
-        if flag == TaskFlag.REQUESTING_GUIDE:
-            return rho >= c.guide_approach_min
-        if flag == TaskFlag.FOLLOWING_GUIDE:
-            return rho <= c.guide_lead_max
-        return rho >= c.follow_min
+        world, task = episode.world, episode.task
+        robot, peds = world.robot, world.peds
+        total = reward_terms(
+            self._terms,
+            self.params,
+            outcome_code(episode.outcome),
+            world.scan(),
+            np.array([robot.x, robot.y, robot.theta, robot.v, robot.w]),
+            robot.config.radius,
+            robot.config.v_max,
+            robot.config.w_max,
+            self._prev,
+            self._prev_command,
+            peds.pos,
+            peds.kind,
+            peds.state,
+            np.asarray(episode.subgoal, dtype=float),
+            int(episode.flag),
+            -1 if task.vip is None else task.vip,
+            world.steps,
+            episode.max_steps,
+        )
+        return total, dict(zip(TERMS, self._terms.tolist(), strict=True))

@@ -49,6 +49,11 @@ class CrowdVecEnv(VecEnv):
         start_method: multiprocessing start method of the workers
             (``None``: ``forkserver`` where available, else ``spawn``, as SB3's
             ``SubprocVecEnv``).
+        batched: step the lidar, observations and rewards of all
+            sub-environments in one numba call each (default; see
+            :class:`~hybridnav.agents.env.EnvBatch`), or call each
+            sub-environment's ``step`` in a loop (``False``: the reference the
+            batched path is tested and measured against).
         **env_kwargs: arguments of :class:`~hybridnav.agents.env.CrowdEnv`
             (the same for all sub-environments; picklable when ``workers > 1``).
 
@@ -58,7 +63,13 @@ class CrowdVecEnv(VecEnv):
     """
 
     def __init__(
-        self, n_envs: int, seed: int = 0, workers: int = 1, start_method: str | None = None, **env_kwargs: Any
+        self,
+        n_envs: int,
+        seed: int = 0,
+        workers: int = 1,
+        start_method: str | None = None,
+        batched: bool = True,
+        **env_kwargs: Any,
     ) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"CrowdVecEnv n_envs={n_envs!r} is invalid; allowed: an integer >= 1")
@@ -76,7 +87,7 @@ class CrowdVecEnv(VecEnv):
         size = probe.observation_space.shape[0]
         if workers == 1:
             self._obs = np.zeros((n_envs, size), dtype=np.float32)
-            self._batch: EnvBatch | None = EnvBatch(n_envs, self._obs, self.env_kwargs)
+            self._batch: EnvBatch | None = EnvBatch(n_envs, self._obs, self.env_kwargs, batched)
             self._conns: list[Connection] = []
             self._procs: list[mp.process.BaseProcess] = []
             self._rows = [(0, n_envs)]
@@ -92,7 +103,9 @@ class CrowdVecEnv(VecEnv):
             self._conns, self._procs = [], []
             for rows in self._rows:
                 parent, child = ctx.Pipe()
-                proc = ctx.Process(target=serve_batch, args=(child, shared, rows, size, self.env_kwargs), daemon=True)
+                proc = ctx.Process(
+                    target=serve_batch, args=(child, shared, rows, size, self.env_kwargs, batched), daemon=True
+                )
                 proc.start()
                 child.close()
                 self._conns.append(parent)

@@ -14,6 +14,8 @@ Python as well, which is how the tests hold them against analytic answers.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -22,7 +24,6 @@ __all__ = [
     "EMPTY_SEGMENTS",
     "as_circles",
     "as_segments",
-    "lines_of_sight",
     "point_clearance",
     "point_segment_distances",
     "points_in_polygon",
@@ -31,6 +32,7 @@ __all__ = [
     "ray_segment",
     "segment_clear",
     "segment_closest_point",
+    "visible_points",
 ]
 
 EMPTY_SEGMENTS = np.zeros((0, 4))
@@ -151,12 +153,23 @@ def point_clearance(x: float, y: float, segments: np.ndarray, circles: np.ndarra
 
 
 @njit(cache=True)
-def lines_of_sight(x: float, y: float, points: np.ndarray, segments: np.ndarray, circles: np.ndarray) -> np.ndarray:
-    """Which points ``(P, 2)`` are in line of sight of ``(x, y)`` (:func:`segment_clear` with no clearance)."""
-    out = np.empty(points.shape[0], dtype=np.bool_)
-    for k in range(points.shape[0]):
-        out[k] = segment_clear(x, y, points[k, 0], points[k, 1], 0.0, segments, circles)
-    return out
+def visible_points(
+    x: float, y: float, points: np.ndarray, max_range: float, segments: np.ndarray, circles: np.ndarray
+) -> np.ndarray:
+    """Rows of ``points`` ``(P, 2)`` within ``max_range`` [m] of ``(x, y)`` and in its line of sight, in row order.
+
+    Line of sight is :func:`segment_clear` with no clearance (walls and
+    pillars occlude, people do not).
+    """
+    out = np.empty(points.shape[0], dtype=np.int64)
+    k = 0
+    for j in range(points.shape[0]):
+        if math.hypot(points[j, 0] - x, points[j, 1] - y) <= max_range and segment_clear(
+            x, y, points[j, 0], points[j, 1], 0.0, segments, circles
+        ):
+            out[k] = j
+            k += 1
+    return out[:k]
 
 
 def as_segments(segments: np.ndarray | list, name: str = "segments") -> np.ndarray:

@@ -18,7 +18,7 @@ from numba import njit
 
 from hybridnav.sim.geometry import ray_circle, ray_segment, segment_closest_point
 
-__all__ = ["LidarConfig", "cast_rays"]
+__all__ = ["LidarConfig", "cast_rays", "cast_rays_batch"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -146,3 +146,40 @@ def cast_rays(
                 if t < ranges[k]:
                     ranges[k] = t
     return ranges
+
+
+@njit(cache=True)
+def cast_rays_batch(
+    out: np.ndarray,
+    robot: np.ndarray,
+    angle_min: float,
+    inc: float,
+    range_max: float,
+    circles_xy: np.ndarray,
+    circles_r: np.ndarray,
+    n_circles: np.ndarray,
+    static_circles: np.ndarray,
+    n_static: np.ndarray,
+    segments: np.ndarray,
+    n_segments: np.ndarray,
+) -> None:
+    """:func:`cast_rays` for ``B`` worlds at once: row ``b`` of ``out`` ``(B, n_beams)`` for pose ``robot[b, :3]``.
+
+    The obstacles are stacked and padded (:class:`hybridnav.sim.batch.Stacks`):
+    world ``b`` has ``n_circles[b]`` pedestrians, ``n_static[b]`` solid circles
+    and ``n_segments[b]`` wall segments.
+    """
+    for b in range(out.shape[0]):
+        out[b] = cast_rays(
+            robot[b, 0],
+            robot[b, 1],
+            robot[b, 2],
+            angle_min,
+            inc,
+            out.shape[1],
+            range_max,
+            circles_xy[b, : n_circles[b]],
+            circles_r[b, : n_circles[b]],
+            static_circles[b, : n_static[b]],
+            segments[b, : n_segments[b]],
+        )

@@ -361,12 +361,19 @@ class World:
     def scan(self) -> np.ndarray:
         """The robot's lidar ranges [m] at the current step (computed once per step, with the configured noise)."""
         if self._scan_step != self.steps or self._scan is None:
-            lc = self.config.lidar
-            ranges = self.cast()
-            if lc.noise_std > 0:
-                ranges = np.clip(ranges + self._noise_rng.normal(0.0, lc.noise_std, lc.n_beams), 0.0, lc.range_max)
-            self._scan, self._scan_step = ranges, self.steps
+            self.take_scan(self.cast())
         return self._scan
+
+    def take_scan(self, ranges: np.ndarray) -> None:
+        """Take ``ranges``, this step's :meth:`cast` (done by a batch kernel, say), as the step's scan.
+
+        The configured noise is added in place; :meth:`scan` returns ``ranges``
+        until the next step.
+        """
+        lc = self.config.lidar
+        if lc.noise_std > 0:
+            ranges[:] = np.clip(ranges + self._noise_rng.normal(0.0, lc.noise_std, lc.n_beams), 0.0, lc.range_max)
+        self._scan, self._scan_step = ranges, self.steps
 
     def clearances(self) -> tuple[float, int, float, int, int]:
         """Robot surface distances: see :func:`robot_clearance`."""

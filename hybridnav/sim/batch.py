@@ -1,0 +1,77 @@
+"""Stacked, padded arrays that the arrays of many objects are views of: :class:`Stacks`.
+
+The batched environment (:mod:`hybridnav.agents.vec_env`) steps ``B``
+worlds in one numba call per stage. Each world keeps its own objects and
+code (a world alone is stepped by the very same per-world kernels), but its
+arrays live in row ``b`` of arrays ``(B, N, ...)`` shared by the batch:
+:meth:`Stacks.bind` copies an object's array into row ``b`` and rebinds
+the object's attribute to the view ``stack[b, :n]``. A kernel that loops
+over the rows and the object that runs alone then read and write the same
+numbers, with no copies per step. ``N`` is the largest ``n`` bound so far
+(rows are padded; ``counts[name][b]`` says how many entries are real); a
+larger array grows the stack and rebinds every object bound to it.
+
+Objects bound so must change their arrays in place, never replace them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Stacks"]
+
+
+class Stacks:
+    """Named stacks of ``n_slots`` rows each; row ``b`` holds slot ``b``'s array, padded to the longest.
+
+    Args:
+        n_slots: rows of every stack (``B``).
+    """
+
+    def __init__(self, n_slots: int) -> None:
+        self.n_slots = n_slots
+        self.arrays: dict[str, np.ndarray] = {}
+        self.counts: dict[str, np.ndarray] = {}
+        self._owners: dict[str, list[tuple[Any, str] | None]] = {}
+
+    def _row(self, name: str, value: np.ndarray) -> np.ndarray:
+        """The stack ``name``, created or grown so that ``value`` fits a row."""
+        stack = self.arrays.get(name)
+        n = value.shape[0]
+        if stack is None or stack.shape[1] < n or stack.shape[2:] != value.shape[1:] or stack.dtype != value.dtype:
+            size = max(n, 0 if stack is None or stack.shape[2:] != value.shape[1:] else stack.shape[1])
+            grown = np.zeros((self.n_slots, size, *value.shape[1:]), dtype=value.dtype)
+            self.arrays[name] = grown
+            self.counts.setdefault(name, np.zeros(self.n_slots, dtype=np.int64))
+            owners = self._owners.setdefault(name, [None] * self.n_slots)
+            for b, owner in enumerate(owners):
+                if owner is not None:  # move the bound arrays into the new stack
+                    obj, attr = owner
+                    old = getattr(obj, attr)
+                    if old.shape[1:] == value.shape[1:] and old.dtype == value.dtype:
+                        grown[b, : len(old)] = old
+                        setattr(obj, attr, grown[b, : len(old)])
+                    else:
+                        owners[b] = None
+            stack = grown
+        return stack
+
+    def bind(self, name: str, slot: int, obj: Any, attr: str) -> None:
+        """Row ``slot`` of stack ``name`` takes ``obj.attr`` (an array ``(n, ...)``); ``obj.attr`` becomes its view."""
+        value = np.ascontiguousarray(getattr(obj, attr))
+        stack = self._row(name, value)
+        n = value.shape[0]
+        stack[slot, :n] = value
+        self.counts[name][slot] = n
+        self._owners[name][slot] = (obj, attr)
+        setattr(obj, attr, stack[slot, :n])
+
+    def put(self, name: str, slot: int, value: np.ndarray) -> None:
+        """Copy ``value`` ``(n, ...)`` into row ``slot`` of stack ``name`` (nothing is rebound: a shared array)."""
+        value = np.ascontiguousarray(value)
+        stack = self._row(name, value)
+        n = value.shape[0]
+        stack[slot, :n] = value
+        self.counts[name][slot] = n
