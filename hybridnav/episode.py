@@ -61,11 +61,25 @@ class Episode:
         )
 
     def step(self, v: float, w: float) -> None:
-        """Apply a command for one step and update the task and the outcome."""
+        """Apply a command for one step and update the task and the outcome.
+
+        The step is :meth:`begin_step`, the world's crowd step
+        (:meth:`~hybridnav.sim.world.World.step_crowd`) and :meth:`end_step`;
+        a batch of episodes runs the crowd steps of all in one kernel between
+        their own ``begin_step`` and ``end_step``.
+        """
+        self.begin_step(v, w)
+        self.end_step(self.world.step_crowd())
+
+    def begin_step(self, v: float, w: float) -> None:
+        """The part of :meth:`step` before the crowd moves: the task's update, the robot's move."""
         if self.done:
             raise RuntimeError("Episode.step called after the episode ended")
-        extra = self.task.update(self.world)
-        collision = self.world.step(v, w, extra)
+        self.world.begin_step(v, w, self.task.update(self.world))
+
+    def end_step(self, events: bool) -> None:
+        """The part of :meth:`step` after the crowd moved (``events``: what the crowd step returned)."""
+        collision = self.world.end_step(events)
         self.flag, self.subgoal = self.task.flag_and_subgoal(self.world)
         if collision is not None:
             self._end("collision", f"robot hit {collision.kind} {collision.index} (gap {collision.gap:.3f} m)")

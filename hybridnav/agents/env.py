@@ -33,6 +33,7 @@ from hybridnav.agents.reward import TERMS, Reward, RewardConfig, outcome_code, r
 from hybridnav.episode import MAX_TIME, Episode
 from hybridnav.sim.batch import Stacks
 from hybridnav.sim.lidar import cast_rays_batch
+from hybridnav.sim.world import crowd_step_batch
 from hybridnav.tasks import TASKS
 
 __all__ = ["ACTIONS", "ACTION_NAMES", "DISCRETE_ACTIONS", "ENV_ID", "CrowdEnv", "EnvBatch", "serve_batch"]
@@ -296,7 +297,8 @@ class CrowdEnv(gym.Env):
         return obs, {"scenario": name, "task": task, "scenario_seed": sc_seed, "flag": int(episode.flag)}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        episode = self.advance(action)
+        episode = self.running()
+        episode.step(*self.command(action))
         obs = self.encoder.encode(episode.observe())
         reward, terms = self.reward_function(episode)
         info = step_info(episode, terms)
@@ -304,14 +306,13 @@ class CrowdEnv(gym.Env):
         terminated = episode.done and not truncated
         return obs, float(reward), terminated, truncated, info
 
-    def advance(self, action: Any) -> Episode:
-        """The first part of :meth:`step`: the episode stepped with the action's command (no observation, no reward)."""
+    def running(self) -> Episode:
+        """The running episode (``RuntimeError`` before :meth:`reset` and after its end)."""
         episode = self.episode
         if episode is None:
             raise RuntimeError("CrowdEnv.step called before reset")
         if episode.done:
             raise RuntimeError(f"CrowdEnv.step called after the episode ended ({episode.outcome}); call reset")
-        episode.step(*self.command(action))
         return episode
 
     def command(self, action: Any) -> tuple[float, float]:
@@ -399,8 +400,10 @@ class EnvBatch:
         self.dones = np.zeros(n, dtype=bool)
         self.batched = batched
         self._stacks = Stacks(n)
-        # Per env: the robot (x, y, theta, v, w) and the task after the step, and its episode's constants.
-        self._robot = np.zeros((n, 5))
+        # Per env: the task after the step, and its episode's constants.
+        self._events = np.zeros(n, dtype=np.bool_)
+        self._n_groups = np.zeros(n, dtype=np.int64)
+        self._aware = np.zeros(n, dtype=np.bool_)
         self._flag = np.zeros(n, dtype=np.int64)
         self._subgoal = np.zeros((n, 2))
         self._steps = np.zeros(n, dtype=np.int64)
@@ -429,11 +432,21 @@ class EnvBatch:
         env = self.envs[i]
         episode = env.episode
         world, s = episode.world, self._stacks
-        for name in ("pos", "vel", "kind", "state"):
+        for name in ("pos", "vel", "goal", "speed", "kind", "state", "group", "timer", "controlled"):
             s.bind(name, i, world.peds, name)
-        s.bind("radius", i, world, "_radius")
+        for name in ("radius", "reach", "arrived", "stuck", "robot_gain", "robot_brake", "routed", "extra"):
+            s.bind(name, i, world, "_" + name)
+        for name in ("robot_state", "clearance", "sf_params"):
+            s.bind(name, i, world, "_" + name)
+        aware = world.awareness if world.awareness is not None else world._unaware
+        for name in ("facing", "seen", "memory", "delay_factor", "yield_factor"):
+            s.bind(name, i, aware, name)
         s.put("segments", i, world.map.segments)
         s.put("circles", i, world.map.circles)
+        s.put("grid_origin", i, world._grid_origin)
+        s.put("grid_shape", i, world._grid_shape)
+        self._n_groups[i] = world._n_groups
+        self._aware[i] = world._aware
         s.bind("frames", i, env.encoder, "_frames")
         s.bind("prev", i, env.reward_function, "_prev")
         s.bind("prev_command", i, env.reward_function, "_prev_command")
@@ -449,18 +462,62 @@ class EnvBatch:
         if not self.batched:
             results = [env.step(actions[i]) for i, env in enumerate(self.envs)]
             return self._finish([r[0] for r in results], [r[1] for r in results], [r[4] for r in results])
-        episodes = [env.advance(actions[i]) for i, env in enumerate(self.envs)]
-        robots = [e.world.robot for e in episodes]
-        self._robot[:] = [(r.x, r.y, r.theta, r.v, r.w) for r in robots]
+        episodes = [env.running() for env in self.envs]
+        for i, env in enumerate(self.envs):
+            episodes[i].begin_step(*env.command(actions[i]))
+        s, counts, scans = self._stacks.arrays, self._stacks.counts, self._scans
+        world = episodes[0].world  # one config: the envs share their arguments
+        a = world.awareness if world.awareness is not None else world._unaware
+        crowd_step_batch(
+            self._events,
+            counts["pos"],
+            s["pos"],
+            s["vel"],
+            s["goal"],
+            s["speed"],
+            s["radius"],
+            s["group"],
+            self._n_groups,
+            s["extra"],
+            s["robot_state"],
+            self._limits[0],
+            s["segments"],
+            counts["segments"],
+            s["circles"],
+            counts["circles"],
+            s["grid_origin"],
+            s["grid_shape"],
+            world.config.dt,
+            s["sf_params"],
+            s["robot_gain"],
+            s["robot_brake"],
+            s["reach"],
+            s["arrived"],
+            s["state"],
+            s["controlled"],
+            s["stuck"],
+            s["timer"],
+            s["routed"],
+            self._aware,
+            s["facing"],
+            s["seen"],
+            s["memory"],
+            s["delay_factor"],
+            s["yield_factor"],
+            a.tables,
+            a.forget_time,
+            s["clearance"],
+        )
+        for e, events in zip(episodes, self._events.tolist(), strict=True):
+            e.end_step(events)
         self._flag[:] = [e.flag for e in episodes]
         self._subgoal[:] = [e.subgoal for e in episodes]
         self._steps[:] = [e.world.steps for e in episodes]
         self._outcome[:] = [outcome_code(e.outcome) for e in episodes]
-        s, counts, scans = self._stacks.arrays, self._stacks.counts, self._scans
-        lidar = episodes[0].world.config.lidar  # one config: the envs share their arguments
+        lidar = world.config.lidar
         cast_rays_batch(
             scans,
-            self._robot,
+            s["robot_state"],
             math.radians(lidar.angle_min_deg),
             lidar.increment,
             lidar.range_max,
@@ -480,7 +537,7 @@ class EnvBatch:
             self._steps,
             self._encoder_steps,
             self._flag,
-            self._robot,
+            s["robot_state"],
             self._limits[0],
             self._subgoal,
             scans,
@@ -504,7 +561,7 @@ class EnvBatch:
             self.envs[0].reward_function.params,
             self._outcome,
             scans,
-            self._robot,
+            s["robot_state"],
             self._limits[0],
             self._limits[1],
             self._limits[2],

@@ -199,11 +199,30 @@ class AwarenessState:
         self.facing = np.array(facing, dtype=float).reshape(n, 2)
         self.seen = np.zeros(n)  # [s] how long the robot has been in sight without a break
         self.memory = np.zeros(n)  # [s] left before a noticed robot is forgotten; > 0: noticed
-        self.state_yield = np.asarray(config.state_yield, dtype=float)
-        self.state_range = np.asarray(config.state_range, dtype=float)
-        self.state_delay = np.asarray(config.state_delay, dtype=float)
-        self.state_cos_half_fov = np.cos(np.radians(np.asarray(config.state_fov_deg, dtype=float) / 2.0))
+        self._set_tables(config)
+
+    def _set_tables(self, config: AwarenessConfig) -> None:
+        #: ``(4, N_STATES)``: per state its yield, range [m], delay [s] and cos of its half view angle.
+        self.tables = np.array(
+            [
+                config.state_yield,
+                config.state_range,
+                config.state_delay,
+                np.cos(np.radians(np.asarray(config.state_fov_deg, dtype=float) / 2.0)),
+            ],
+            dtype=float,
+        )
+        self.state_yield, self.state_range, self.state_delay, self.state_cos_half_fov = self.tables
         self.forget_time = float(config.forget_time)
+
+    @classmethod
+    def unaware(cls, config: AwarenessConfig, n: int) -> AwarenessState:
+        """A state for ``n`` pedestrians with no draws (yield and delay factors 1): what a kernel reads unused."""
+        state = cls.__new__(cls)
+        state.yield_factor, state.delay_factor = np.ones(n), np.ones(n)
+        state.facing, state.seen, state.memory = np.zeros((n, 2)), np.zeros(n), np.zeros(n)
+        state._set_tables(config)
+        return state
 
     @property
     def noticed(self) -> np.ndarray:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from hybridnav.sim.awareness import AwarenessConfig, AwarenessState, check_behaviour
+from hybridnav.sim.awareness import AwarenessConfig, AwarenessState, check_behaviour, notice_robot
 from hybridnav.sim.geometry import segment_closest_point
 from hybridnav.sim.lidar import LidarConfig, cast_rays
 from hybridnav.sim.maps import Map
@@ -34,9 +34,10 @@ from hybridnav.sim.pedestrians import (
 from hybridnav.sim.robot import Robot, RobotConfig
 from hybridnav.sim.routing import clear_views, in_clear_view, router
 
-__all__ = ["Collision", "World", "WorldConfig", "robot_clearance"]
+__all__ = ["Collision", "World", "WorldConfig", "crowd_step", "crowd_step_batch", "robot_clearance"]
 
 _IS_STANDING = np.isin(np.arange(len(SocialState)), [int(s) for s in STANDING_STATES])  # lookup by state
+_SF_ROBOT_FACTOR, _SF_STUCK_TIME = 15, 16  # rows of World._sf_params that social_force_step does not take
 
 
 @dataclass(frozen=True)
@@ -97,6 +98,228 @@ def robot_clearance(x, y, r, ped_pos, ped_r, circles, segments):
     return ped_gap, ped_index, static_gap, static_kind, static_index
 
 
+@njit(cache=True)
+def crowd_step(
+    pos,
+    vel,
+    goal,
+    speed,
+    radius,
+    group,
+    n_groups,
+    extra_acc,
+    robot,
+    robot_radius,
+    segments,
+    circles,
+    grid_origin,
+    grid_shape,
+    dt,
+    sf,
+    robot_gain,
+    robot_brake,
+    reach,
+    arrived,
+    state,
+    controlled,
+    stuck,
+    timer,
+    routed,
+    aware,
+    facing,
+    seen,
+    memory,
+    delay_factor,
+    yield_factor,
+    tables,
+    forget_time,
+    clearance,
+):
+    """The crowd's part of one world's step, in place: awareness, social force, stuck clocks and timers.
+
+    ``robot`` is ``(x, y, theta, v, w)`` after its move; ``sf`` the social
+    force's constants (``World._sf_params``); ``aware``: the awareness arrays
+    are updated (:func:`~hybridnav.sim.awareness.notice_robot`). Writes the
+    robot's :func:`robot_clearance` into ``clearance`` ``(5,)``. Returns
+    whether any pedestrian needs a new waypoint or route step (arrived,
+    routed, stuck, or a timed state ended): :meth:`World.end_step` does that.
+    """
+    n = pos.shape[0]
+    x, y, theta, v = robot[0], robot[1], robot[2], robot[3]
+    events = False
+    if n > 0:
+        walking = np.empty(n, dtype=np.bool_)
+        walking_group = np.empty(n, dtype=np.int64)  # cohesion is for walking together; talkers hold their spots
+        for i in range(n):
+            walking[i] = not controlled[i] and not _IS_STANDING[state[i]]
+            walking_group[i] = group[i] if walking[i] else -1
+        if aware:
+            notice_robot(
+                pos,
+                vel,
+                state,
+                x,
+                y,
+                facing,
+                seen,
+                memory,
+                delay_factor,
+                yield_factor,
+                tables[0],
+                tables[1],
+                tables[2],
+                tables[3],
+                segments,
+                circles,
+                dt,
+                forget_time,
+                sf[_SF_ROBOT_FACTOR],
+                robot_gain,
+            )
+        n_arrived = social_force_step(
+            pos,
+            vel,
+            goal,
+            speed,
+            radius,
+            walking_group,
+            n_groups,
+            extra_acc,
+            np.array([x, y, v * math.cos(theta), v * math.sin(theta)]),
+            robot_radius,
+            segments,
+            circles,
+            grid_origin,
+            grid_shape,
+            dt,
+            sf[0],
+            sf[1],
+            sf[2],
+            sf[3],
+            sf[4],
+            sf[5],
+            sf[6],
+            sf[7],
+            robot_gain,
+            robot_brake,
+            sf[8],
+            sf[9],
+            sf[10],
+            reach,
+            sf[11],
+            sf[12],
+            sf[13],
+            int(sf[14]),
+            arrived,
+        )
+        events = n_arrived > 0
+        for i in range(n):
+            # A walker slower than 20 % of its speed for stuck_time gives up its waypoint (World.end_step).
+            slow = 0.2 * speed[i]
+            if vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1] < slow * slow and walking[i]:
+                stuck[i] = stuck[i] + dt
+            else:
+                stuck[i] = 0.0
+            if stuck[i] > sf[_SF_STUCK_TIME] or routed[i]:
+                events = True
+            if not controlled[i] and math.isfinite(timer[i]):
+                timer[i] -= dt
+                if timer[i] <= 0.0:
+                    events = True
+    ped_gap, ped_index, static_gap, static_kind, static_index = robot_clearance(
+        x, y, robot_radius, pos, radius, circles, segments
+    )
+    clearance[0], clearance[1], clearance[2] = ped_gap, ped_index, static_gap
+    clearance[3], clearance[4] = static_kind, static_index
+    return events
+
+
+@njit(cache=True)
+def crowd_step_batch(
+    events,
+    n_peds,
+    pos,
+    vel,
+    goal,
+    speed,
+    radius,
+    group,
+    n_groups,
+    extra_acc,
+    robot,
+    robot_radius,
+    segments,
+    n_segments,
+    circles,
+    n_circles,
+    grid_origin,
+    grid_shape,
+    dt,
+    sf,
+    robot_gain,
+    robot_brake,
+    reach,
+    arrived,
+    state,
+    controlled,
+    stuck,
+    timer,
+    routed,
+    aware,
+    facing,
+    seen,
+    memory,
+    delay_factor,
+    yield_factor,
+    tables,
+    forget_time,
+    clearance,
+):
+    """:func:`crowd_step` of ``B`` worlds at once (row ``b`` of each stacked, padded array is world ``b``).
+
+    ``events[b]`` gets world ``b``'s result; each world's :meth:`World.begin_step`
+    comes before and its :meth:`World.end_step` after.
+    """
+    for b in range(events.shape[0]):
+        n = n_peds[b]
+        events[b] = crowd_step(
+            pos[b, :n],
+            vel[b, :n],
+            goal[b, :n],
+            speed[b, :n],
+            radius[b, :n],
+            group[b, :n],
+            n_groups[b],
+            extra_acc[b, :n],
+            robot[b],
+            robot_radius[b],
+            segments[b, : n_segments[b]],
+            circles[b, : n_circles[b]],
+            grid_origin[b],
+            grid_shape[b],
+            dt,
+            sf[b],
+            robot_gain[b, :n],
+            robot_brake[b, :n],
+            reach[b, :n],
+            arrived[b, :n],
+            state[b, :n],
+            controlled[b, :n],
+            stuck[b, :n],
+            timer[b, :n],
+            routed[b, :n],
+            aware[b],
+            facing[b, :n],
+            seen[b, :n],
+            memory[b, :n],
+            delay_factor[b, :n],
+            yield_factor[b, :n],
+            tables,
+            forget_time,
+            clearance[b],
+        )
+
+
 class World:
     """State of one episode's world, stepped at ``config.dt``.
 
@@ -149,8 +372,10 @@ class World:
         sizes = np.bincount(pedestrians.group[grouped], minlength=pedestrians.n_groups)
         self._reach = np.full(len(pedestrians), sf.goal_radius)
         self._reach[grouped] += sf.group_spacing * sizes[pedestrians.group[grouped]]
-        self._no_force = np.zeros((len(pedestrians), 2))
         n = len(pedestrians)
+        self._extra = np.zeros((n, 2))  # [m/s²] the step's extra_acc
+        self._extra_set = False  # whether _extra holds a nonzero step's values
+        self._n_groups = pedestrians.n_groups
         # Each pedestrian's robot force relative to a pedestrian's: fixed for the
         # attentive and oblivious presets, updated every step for the aware one.
         self._robot_gain = np.full(n, sf.robot_factor if crowd_behaviour == "attentive" else 0.0)
@@ -158,7 +383,8 @@ class World:
         # The attentive preset keeps the wall decay of the model before indoor maps (bit-for-bit replay).
         self._wall_range = sf.attentive_wall_range if crowd_behaviour == "attentive" else sf.wall_range
         self.awareness: AwarenessState | None = None
-        if crowd_behaviour == "aware":
+        self._aware = crowd_behaviour == "aware"
+        if self._aware:
             aware_rng = np.random.Generator(bits.jumped(2)) if hasattr(bits, "jumped") else rng
             heading = pedestrians.goal - pedestrians.pos
             norm = np.linalg.norm(heading, axis=1)
@@ -168,6 +394,32 @@ class World:
             facing[walking] = heading[walking] / norm[walking, None]
             self.awareness = AwarenessState(self.config.awareness, pedestrians.kind, facing, aware_rng)
             self._robot_brake = np.asarray(self.config.awareness.type_brakes, dtype=np.bool_)[pedestrians.kind]
+        # The social force's constants in the order crowd_step reads them.
+        self._sf_params = np.array(
+            [
+                sf.tau,
+                sf.ped_strength,
+                sf.ped_range,
+                sf.dt_lookahead,
+                self._cos_half_fov,
+                sf.out_of_view_weight,
+                sf.wall_strength,
+                self._wall_range,
+                sf.group_strength,
+                sf.group_spacing,
+                sf.arrival_radius,
+                sf.v_max_factor,
+                sf.min_speed_cap,
+                sf.cutoff,
+                sf.projection_iterations,
+                sf.robot_factor,
+                sf.stuck_time,
+            ]
+        )
+        # What crowd_step reads for awareness where the crowd is not aware (it reads none of it then).
+        self._unaware = AwarenessState.unaware(self.config.awareness, n)
+        self._robot_state = np.zeros(5)  # the robot's (x, y, theta, v, w) after the step, for the kernels
+        self._clearance = np.zeros(5)  # robot_clearance after the step
         # Routes: waypoints still to walk after the current one (None: the current one is the destination).
         self._route: list[np.ndarray | None] = [None] * n
         self._routed = np.zeros(n, dtype=bool)  # which entries of _route are not None (an index for every step)
@@ -185,83 +437,91 @@ class World:
         ``extra_acc`` ``(N, 2)`` [m/s²] is added to the pedestrians' social
         force (tasks use it). Returns the robot's collision after the step, or
         ``None``; :attr:`last_clipped` tells whether the command was clipped.
-        """
-        dt = self.config.dt
-        self.last_clipped = self.robot.step(v, w, dt)
-        self._step_pedestrians(dt, self._no_force if extra_acc is None else extra_acc)
-        self.time = (self.steps + 1) * dt
-        self.steps += 1
-        return self._check_collision()
 
-    def _step_pedestrians(self, dt: float, extra_acc: np.ndarray) -> None:
-        p, sf, r = self.peds, self.config.social_force, self.robot
-        if len(p) == 0:
-            return
-        walking = ~p.controlled & ~_IS_STANDING[p.state]
-        if self.awareness is not None:
-            self.awareness.update(
-                p.pos,
-                p.vel,
-                p.state,
-                (r.x, r.y),
-                self.map.segments,
-                self.map.circles,
-                dt,
-                sf.robot_factor,
-                self._robot_gain,
-            )
-        n_arrived = social_force_step(
+        A step is :meth:`begin_step`, :meth:`step_crowd` (the kernel
+        :func:`crowd_step`) and :meth:`end_step`; :func:`crowd_step_batch`
+        runs the kernel for many worlds at once, between their own
+        ``begin_step`` and ``end_step``.
+        """
+        self.begin_step(v, w, extra_acc)
+        return self.end_step(self.step_crowd())
+
+    def step_crowd(self) -> bool:
+        """The crowd's part of :meth:`step`, between :meth:`begin_step` and :meth:`end_step`: :func:`crowd_step`."""
+        a = self.awareness if self.awareness is not None else self._unaware
+        p = self.peds
+        return crowd_step(
             p.pos,
             p.vel,
             p.goal,
             p.speed,
             self._radius,
-            np.where(walking, p.group, -1),  # cohesion is for walking together; talkers hold their spots
-            p.n_groups,
-            extra_acc,
-            np.array([r.x, r.y, r.v * math.cos(r.theta), r.v * math.sin(r.theta)]),
-            r.config.radius,
+            p.group,
+            self._n_groups,
+            self._extra,
+            self._robot_state,
+            self.robot.config.radius,
             self.map.segments,
             self.map.circles,
             self._grid_origin,
             self._grid_shape,
-            dt,
-            sf.tau,
-            sf.ped_strength,
-            sf.ped_range,
-            sf.dt_lookahead,
-            self._cos_half_fov,
-            sf.out_of_view_weight,
-            sf.wall_strength,
-            self._wall_range,
+            self.config.dt,
+            self._sf_params,
             self._robot_gain,
             self._robot_brake,
-            sf.group_strength,
-            sf.group_spacing,
-            sf.arrival_radius,
             self._reach,
-            sf.v_max_factor,
-            sf.min_speed_cap,
-            sf.cutoff,
-            sf.projection_iterations,
             self._arrived,
+            p.state,
+            p.controlled,
+            self._stuck,
+            p.timer,
+            self._routed,
+            self._aware,
+            a.facing,
+            a.seen,
+            a.memory,
+            a.delay_factor,
+            a.yield_factor,
+            a.tables,
+            a.forget_time,
+            self._clearance,
         )
+
+    def begin_step(self, v: float, w: float, extra_acc: np.ndarray | None = None) -> None:
+        """The part of :meth:`step` before the crowd moves: the robot moves, the crowd's extra force is set."""
+        self.last_clipped = self.robot.step(v, w, self.config.dt)
+        r = self.robot
+        self._robot_state[:] = r.x, r.y, r.theta, r.v, r.w
+        if extra_acc is not None:
+            self._extra[:] = extra_acc
+            self._extra_set = True
+        elif self._extra_set:
+            self._extra[:] = 0.0
+            self._extra_set = False
+
+    def end_step(self, events: bool) -> Collision | None:
+        """The part of :meth:`step` after :func:`crowd_step` (which said whether pedestrians need new waypoints)."""
+        if events:
+            self._crowd_events()
+        self.time = (self.steps + 1) * self.config.dt
+        self.steps += 1
+        return self._collision(self._clearance)
+
+    def _crowd_events(self) -> None:
+        """Waypoints reached, routes advanced, stuck walkers and ended standing states: new waypoints."""
+        p, sf = self.peds, self.config.social_force
+        walking = ~p.controlled & ~_IS_STANDING[p.state]
         # Walkers that stay nearly still (blocked by a wall between them and their
         # waypoint, or deadlocked with another walker) give up and pick a new waypoint.
-        slow = np.einsum("ij,ij->i", p.vel, p.vel) < (0.2 * p.speed) ** 2
-        self._stuck = np.where(slow & walking, self._stuck + dt, 0.0)
         stuck = self._stuck > sf.stuck_time
-        if n_arrived or self._routed.any():
+        if self._arrived.any() or self._routed.any():
             self._arrived &= ~self._advance_routes(self._arrived)
         if self._arrived.any() or stuck.any():
             self._new_waypoints(walking & (self._arrived | stuck))
             self._stuck[stuck] = 0.0
-        finite = np.isfinite(p.timer) & ~p.controlled
-        if finite.any():
-            p.timer[finite] -= dt
-            expired = finite & (p.timer <= 0.0)
-            if expired.any():
-                self._end_standing(expired)
+        expired = np.isfinite(p.timer) & ~p.controlled & (p.timer <= 0.0)
+        if expired.any():
+            self._end_standing(expired)
 
     def _new_waypoints(self, mask: np.ndarray) -> None:
         """Send the masked pedestrians (and their whole groups) to new random free points."""
@@ -383,7 +643,10 @@ class World:
         )
 
     def _check_collision(self) -> Collision | None:
-        ped_gap, ped_i, static_gap, static_kind, static_i = self.clearances()
+        return self._collision(self.clearances())
+
+    def _collision(self, clearance: tuple[float, int, float, int, int] | np.ndarray) -> Collision | None:
+        ped_gap, ped_i, static_gap, static_kind, static_i = clearance
         if ped_gap < 0.0 and ped_gap <= static_gap:
             self.collision = Collision("pedestrian", int(ped_i), float(ped_gap))
         elif static_gap < 0.0:
