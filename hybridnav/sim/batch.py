@@ -37,26 +37,28 @@ class Stacks:
         self._owners: dict[str, list[tuple[Any, str] | None]] = {}
 
     def _row(self, name: str, value: np.ndarray) -> np.ndarray:
-        """The stack ``name``, created or grown so that ``value`` fits a row."""
+        """The stack ``name``, created or grown (its rows copied, its objects rebound) so that ``value`` fits."""
         stack = self.arrays.get(name)
         n = value.shape[0]
-        if stack is None or stack.shape[1] < n or stack.shape[2:] != value.shape[1:] or stack.dtype != value.dtype:
-            size = max(n, 0 if stack is None or stack.shape[2:] != value.shape[1:] else stack.shape[1])
-            grown = np.zeros((self.n_slots, size, *value.shape[1:]), dtype=value.dtype)
-            self.arrays[name] = grown
-            self.counts.setdefault(name, np.zeros(self.n_slots, dtype=np.int64))
-            owners = self._owners.setdefault(name, [None] * self.n_slots)
-            for b, owner in enumerate(owners):
-                if owner is not None:  # move the bound arrays into the new stack
-                    obj, attr = owner
-                    old = getattr(obj, attr)
-                    if old.shape[1:] == value.shape[1:] and old.dtype == value.dtype:
-                        grown[b, : len(old)] = old
-                        setattr(obj, attr, grown[b, : len(old)])
-                    else:
-                        owners[b] = None
-            stack = grown
-        return stack
+        if stack is not None and stack.shape[1] >= n:
+            if stack.shape[2:] != value.shape[1:] or stack.dtype != value.dtype:
+                raise ValueError(
+                    f"Stacks.{name}: an array of {value.dtype} {value.shape[1:]} rows does not fit a stack of "
+                    f"{stack.dtype} {stack.shape[2:]} rows"
+                )
+            return stack
+        old = 0 if stack is None else stack.shape[1]
+        grown = np.zeros((self.n_slots, max(n, old), *value.shape[1:]), dtype=value.dtype)
+        if stack is not None:
+            grown[:, :old] = stack
+        self.arrays[name] = grown
+        self.counts.setdefault(name, np.zeros(self.n_slots, dtype=np.int64))
+        owners = self._owners.setdefault(name, [None] * self.n_slots)
+        for b, owner in enumerate(owners):
+            if owner is not None:  # the bound objects follow their rows into the new stack
+                obj, attr = owner
+                setattr(obj, attr, grown[b, : self.counts[name][b]])
+        return grown
 
     def bind(self, name: str, slot: int, obj: Any, attr: str) -> None:
         """Row ``slot`` of stack ``name`` takes ``obj.attr`` (an array ``(n, ...)``); ``obj.attr`` becomes its view."""

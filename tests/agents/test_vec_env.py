@@ -1,4 +1,4 @@
-"""Tests for hybridnav.agents.vec_env: CrowdVecEnv equals N single CrowdEnv, bit for bit."""
+"""Tests for hybridnav.agents.vec_env: CrowdVecEnv equals N single CrowdEnv, bit for bit (batched or looped)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from stable_baselines3.common.vec_env import VecEnv
 
 from hybridnav.agents.env import CrowdEnv
-from hybridnav.agents.observation import OBS_SIZE
+from hybridnav.agents.observation import OBS_SIZE, VARIANTS
 from hybridnav.agents.vec_env import CrowdVecEnv
 
 KWARGS = dict(scenario="mixed", task="mixed", max_time=3.0)  # short episodes: auto-resets happen
@@ -47,10 +47,11 @@ def compare_with_singles(venv: CrowdVecEnv, seeds: list[int], actions: np.ndarra
     return ended
 
 
+@pytest.mark.parametrize("batched", [True, False])
 @pytest.mark.parametrize("workers", [1, 2])
 @pytest.mark.parametrize("actions", ["discrete", "continuous"])
-def test_batch_equals_single_envs_across_auto_resets(workers, actions):
-    venv = CrowdVecEnv(5, seed=3, workers=workers, actions=actions, **KWARGS)
+def test_batch_equals_single_envs_across_auto_resets(workers, actions, batched):
+    venv = CrowdVecEnv(5, seed=3, workers=workers, actions=actions, batched=batched, **KWARGS)
     try:
         assert isinstance(venv, VecEnv) and venv.num_envs == 5
         obs = venv.reset()
@@ -129,3 +130,53 @@ def test_ppo_learns_a_few_steps_on_it():
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=64)
     assert model.num_timesteps == 64
+
+
+def random_case(seed: int) -> tuple[int, int, dict]:
+    """Sub-envs, first seed and CrowdEnv arguments drawn from ``seed`` (the variant cycles with it)."""
+    rng = np.random.default_rng(seed)
+    pick = lambda options: options[int(rng.integers(len(options)))]  # noqa: E731
+    kwargs = dict(
+        scenario=pick(["random", "crowd", "running", "mixed"]),
+        task=pick(["navigation", "guiding", "following", "mixed"]),
+        observation=VARIANTS[seed % len(VARIANTS)],
+        history=pick([1, 1, 2]),
+        actions=pick(["discrete", "continuous"]),
+        max_time=float(pick([2.0, 3.0, 5.0])),
+        maps=pick([None, ("open", "indoor"), ("station",)]),
+        scenario_params={
+            "n_pedestrians": int(rng.integers(1, 25)),
+            "crowd_behaviour": pick(["aware", "attentive", "oblivious"]),
+        },
+    )
+    return int(rng.integers(2, 7)), int(rng.integers(1000)), kwargs
+
+
+def check_random_case(seed: int, steps: int) -> None:
+    n, first, kwargs = random_case(seed)
+    venv = CrowdVecEnv(n, seed=first, **kwargs)
+    try:
+        obs = venv.reset()
+        acts = actions_for(CrowdEnv(actions=kwargs["actions"]), n, steps, seed=seed)
+        compare_with_singles(venv, [first + i for i in range(n)], acts, obs)
+    finally:
+        venv.close()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_batched_equals_single_envs_for_random_cases(seed):
+    """Random seeds, scenarios, tasks, variants, maps and crowds: every step's obs, reward, done, info equal."""
+    check_random_case(seed, steps=40)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(12, 60))
+def test_batched_equals_single_envs_for_many_random_cases(seed):
+    check_random_case(seed, steps=120)
+
+
+def test_the_random_cases_cover_every_variant_task_and_map():
+    cases = [random_case(seed)[2] for seed in range(12)]
+    assert {c["observation"] for c in cases} == set(VARIANTS)
+    assert {c["task"] for c in cases} >= {"navigation", "guiding", "following", "mixed"}
+    assert {c["maps"] for c in cases} == {None, ("open", "indoor"), ("station",)}
