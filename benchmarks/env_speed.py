@@ -12,9 +12,11 @@ reset (random actions collide often, so resets are part of the cost, as in
 training). Measured, each for ``S`` seconds after a warm-up (numba JIT):
 
 * ``CrowdEnv``: one environment, ``env.step`` (+ ``env.reset`` on an end);
-* ``CrowdVecEnv(n)``: the batched env in this process (``workers=1``), and
-  with ``workers=2`` (two processes, each stepping n/2 envs, shared-memory
-  observations);
+* ``CrowdVecEnv(n)``: the batched env in this process (``workers=1``; the
+  world, lidar, observation and reward of all n envs one numba call each),
+  the same with ``batched=False`` (each env's ``step`` in a loop: the
+  reference of the "× loop" column), and with ``workers=2`` (two
+  processes, each stepping n/2 envs, shared-memory observations);
 * SB3's ``DummyVecEnv`` of ``n`` CrowdEnv and ``SubprocVecEnv`` of 2 CrowdEnv
   (one process each) and of ``n`` CrowdEnv (``n`` processes).
 
@@ -57,7 +59,7 @@ ROUNDS = 5  # interleaved slices per configuration
 WARMUP_STEPS = 50
 N_ACTIONS = 6
 TARGET_SINGLE = 5_000.0  # [steps/s] one env on one core
-TARGET_BATCH = 20_000.0  # [steps/s] batched env, aggregate on the machine
+TARGET_BATCH = 30_000.0  # [steps/s] batched env, aggregate on the machine (issue 10: 32 envs; aim 50,000)
 
 
 def cpu_seconds(pids: list[int]) -> float:
@@ -236,6 +238,7 @@ def make_runners(sizes: list[int], sb3: bool, workers: bool) -> list[Runner]:
         runners.append(Runner("SubprocVecEnv", 2, SubprocVecEnv([make_env] * 2)))
     for n in sizes:
         runners.append(Runner("CrowdVecEnv(workers=1)", n, CrowdVecEnv(n, **ENV_KWARGS)))
+        runners.append(Runner("CrowdVecEnv(batched=False)", n, CrowdVecEnv(n, batched=False, **ENV_KWARGS)))
         if workers:
             runners.append(Runner("CrowdVecEnv(workers=2)", n, CrowdVecEnv(n, workers=2, **ENV_KWARGS)))
         if sb3:
@@ -263,15 +266,20 @@ def table(rows: list[dict[str, Any]]) -> str:
     single = next(r["steps_per_s"] for r in rows if r["env"] == "CrowdEnv")
     by = {(r["env"], r["n_envs"]): r["steps_per_s"] for r in rows}
     out = [
-        "| env | sub-envs | steps/s (wall) | steps per CPU s | × one CrowdEnv | × DummyVecEnv (same n) |",
-        "|---|---|---|---|---|---|",
+        "| env | sub-envs | steps/s (wall) | steps per CPU s | × one CrowdEnv | × loop (same n) "
+        "| × DummyVecEnv (same n) |",
+        "|---|---|---|---|---|---|---|",
     ]
+
+    def ratio(r: dict[str, Any], env: str) -> str:
+        other = by.get((env, r["n_envs"]))
+        return f"{r['steps_per_s'] / other:.2f}" if other else "—"
+
     for r in rows:
-        dummy = by.get(("DummyVecEnv", r["n_envs"]))
-        ratio = f"{r['steps_per_s'] / dummy:.2f}" if dummy else "—"
+        loop, dummy = ratio(r, "CrowdVecEnv(batched=False)"), ratio(r, "DummyVecEnv")
         out.append(
             f"| {r['env']} | {r['n_envs']} | {r['steps_per_s']:,.0f} | {r['steps_per_cpu_s']:,.0f} "
-            f"| {r['steps_per_s'] / single:.2f} | {ratio} |"
+            f"| {r['steps_per_s'] / single:.2f} | {loop} | {dummy} |"
         )
     return "\n".join(out)
 
@@ -307,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = run_all(args.seconds, sizes, sb3=not args.skip_sb3, workers=not args.skip_workers)
     print(table(rows))
     single = rows[0]["steps_per_s"]
-    best = max(r["steps_per_s"] for r in rows if r["env"].startswith("CrowdVecEnv"))
+    best = max(r["steps_per_s"] for r in rows if r["env"] == "CrowdVecEnv(workers=1)")
     print()
     for label, got, target in (("one env", single, TARGET_SINGLE), ("batched", best, TARGET_BATCH)):
         print(f"target {label} >= {target:,.0f} steps/s: {got:,.0f} -> {'met' if got >= target else 'NOT met'}")

@@ -1,13 +1,16 @@
-"""PPO training throughput: the batched CrowdVecEnv against SB3's SubprocVecEnv, and policy inference time.
+"""PPO training throughput: the batched CrowdVecEnv against its loop and SB3's SubprocVecEnv, and inference time.
 
 Runs, in one process and one after the other, a short PPO training (the
 shipped agents' settings and network) on
 
-* ``CrowdVecEnv`` (all sub-environments stepped in this process), and
+* ``CrowdVecEnv`` (all sub-environments in this process, stepped batched:
+  one numba call per stage for all of them),
+* ``CrowdVecEnv(batched=False)`` (the same, each sub-environment's ``step``
+  called in a loop), and
 * ``SubprocVecEnv`` of single ``CrowdEnv`` (one process per sub-environment),
 
 and reports end-to-end environment steps per second (rollouts + updates) and
-their ratio; then the time of one deterministic action for one observation
+their ratios; then the time of one deterministic action for one observation
 with :class:`~hybridnav.agents.policy.SDRLPlanner`'s path and with SB3's
 ``predict``.
 
@@ -73,6 +76,7 @@ def main() -> None:
     torch.set_num_threads(1)
     config = TrainConfig(n_envs=args.envs)
     batched = ppo_steps_per_second(CrowdVecEnv(args.envs, seed=0, **ENV_KWARGS), args.steps, config)
+    loop = ppo_steps_per_second(CrowdVecEnv(args.envs, seed=0, batched=False, **ENV_KWARGS), args.steps, config)
     subproc = ppo_steps_per_second(
         SubprocVecEnv([partial(CrowdEnv, **ENV_KWARGS) for _ in range(args.envs)]), args.steps, config
     )
@@ -80,14 +84,17 @@ def main() -> None:
     result = {
         "envs": args.envs,
         "ppo_steps_per_s_crowdvecenv": round(batched),
+        "ppo_steps_per_s_crowdvecenv_loop": round(loop),
         "ppo_steps_per_s_subprocvecenv": round(subproc),
         "ratio": round(batched / subproc, 2),
+        "ratio_batched_loop": round(batched / loop, 2),
         "inference_ms_planner": round(direct, 3),
         "inference_ms_sb3_predict": round(sb3, 3),
     }
     print(f"| env ({args.envs} sub-envs) | PPO env steps/s |\n|---|---|")
-    print(f"| CrowdVecEnv | {batched:,.0f} |\n| SubprocVecEnv | {subproc:,.0f} |")
-    print(f"ratio CrowdVecEnv / SubprocVecEnv: {batched / subproc:.2f}")
+    print(f"| CrowdVecEnv | {batched:,.0f} |\n| CrowdVecEnv(batched=False) | {loop:,.0f} |")
+    print(f"| SubprocVecEnv | {subproc:,.0f} |")
+    print(f"ratio CrowdVecEnv / loop: {batched / loop:.2f}, / SubprocVecEnv: {batched / subproc:.2f}")
     print(f"one action, one observation: {direct:.3f} ms (SDRLPlanner), {sb3:.3f} ms (SB3 predict)")
     if args.json:
         with open(args.json, "w") as f:
