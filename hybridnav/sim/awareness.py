@@ -70,15 +70,16 @@ per-step update is one numba kernel, :func:`notice_robot`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from hybridnav.settings import boolean, checked_init, number, one_of, sequence, setting
 from hybridnav.sim.geometry import segment_clear
 from hybridnav.sim.pedestrians import PedType, SocialState
 
-__all__ = ["CROWD_BEHAVIOURS", "AwarenessConfig", "AwarenessState", "notice_robot"]
+__all__ = ["CROWD_BEHAVIOUR", "CROWD_BEHAVIOURS", "AwarenessConfig", "AwarenessState", "notice_robot"]
 
 CROWD_BEHAVIOURS = ("aware", "attentive", "oblivious")
 """Crowd behaviour presets, see the module docstring; ``aware`` is the default."""
@@ -119,6 +120,11 @@ def _column(table: tuple[tuple[float, ...], ...], k: int) -> tuple[float, ...]:
     return tuple(row[k] for row in table)
 
 
+CROWD_BEHAVIOUR = one_of(CROWD_BEHAVIOURS)
+"""The constraint on a crowd behaviour setting (``ScenarioParams.crowd_behaviour``, :class:`World`'s)."""
+
+
+@checked_init
 @dataclass(frozen=True)
 class AwarenessConfig:
     """The ``aware`` preset's numbers: per :class:`SocialState` and per :class:`PedType` (see the module tables).
@@ -127,58 +133,43 @@ class AwarenessConfig:
     per-type field one per pedestrian type (6), in enum order.
     """
 
-    state_yield: tuple[float, ...] = _column(_STATE_TABLE, 0)  # [-] in [0, 1], share of the robot force
-    state_range: tuple[float, ...] = _column(_STATE_TABLE, 1)  # [m] > 0, how far the robot is noticed
-    state_delay: tuple[float, ...] = _column(_STATE_TABLE, 2)  # [s] >= 0, reaction delay
-    state_fov_deg: tuple[float, ...] = _column(_STATE_TABLE, 3)  # [deg] in (0, 360], view cone
-    type_yield: tuple[float, ...] = _column(_TYPE_TABLE, 0)  # [-] in [0, 1]
-    type_yield_spread: tuple[float, ...] = _column(_TYPE_TABLE, 1)  # [-] in [0, 1], yield × U[1 - spread, 1]
-    type_delay: tuple[float, ...] = _column(_TYPE_TABLE, 2)  # [-] >= 0, delay factor
-    type_brakes: tuple[bool, ...] = _column(_TYPE_TABLE, 3)  # holds its course: only brakes for the robot
-    delay_spread: float = 0.3  # [-] >= 0, sigma of the log-normal factor of each pedestrian's delay
-    forget_time: float = 3.0  # [s] >= 0, how long a noticed robot is kept in mind out of sight
-
-    def __post_init__(self) -> None:
-        rules = {
-            "state_yield": (_N_STATES, 0.0, 1.0, "in [0, 1]"),
-            "state_range": (_N_STATES, 1e-9, math.inf, "> 0 m"),
-            "state_delay": (_N_STATES, 0.0, math.inf, ">= 0 s"),
-            "state_fov_deg": (_N_STATES, 1e-9, 360.0, "in (0, 360] degrees"),
-            "type_yield": (_N_TYPES, 0.0, 1.0, "in [0, 1]"),
-            "type_yield_spread": (_N_TYPES, 0.0, 1.0, "in [0, 1]"),
-            "type_delay": (_N_TYPES, 0.0, math.inf, ">= 0"),
-        }
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in rules:
-                n, lo, hi, allowed = rules[f.name]
-                arr = np.asarray(value, dtype=float)
-                if arr.shape != (n,):
-                    raise ValueError(
-                        f"AwarenessConfig.{f.name}={value!r} is invalid; allowed: {n} values "
-                        f"(one per {'SocialState' if n == _N_STATES else 'PedType'}), each {allowed}"
-                    )
-                bad = ~((arr >= lo) & (arr <= hi))
-                if bad.any():
-                    k = int(np.flatnonzero(bad)[0])
-                    names = list(SocialState) if n == _N_STATES else list(PedType)
-                    where = f"{f.name}[{names[k].name.lower()}]"
-                    raise ValueError(f"AwarenessConfig.{where}={float(arr[k])!r} is invalid; allowed: {allowed}")
-            elif f.name == "type_brakes":
-                if len(value) != _N_TYPES or not all(isinstance(b, (bool, np.bool_)) for b in value):
-                    raise ValueError(
-                        f"AwarenessConfig.type_brakes={value!r} is invalid; allowed: {_N_TYPES} booleans "
-                        "(one per PedType)"
-                    )
-            elif not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"AwarenessConfig.{f.name}={value!r} is invalid; allowed: a finite number >= 0")
-
-
-def check_behaviour(value: object, owner: str = "crowd_behaviour") -> str:
-    """``value`` if it names a preset, else ``ValueError`` naming the field and the presets."""
-    if value not in CROWD_BEHAVIOURS:
-        raise ValueError(f"{owner}={value!r} is invalid; allowed: one of {list(CROWD_BEHAVIOURS)}")
-    return str(value)
+    state_yield: tuple[float, ...] = setting(
+        _column(_STATE_TABLE, 0), check=sequence(number(ge=0, le=1), per=SocialState), doc="share of the robot force"
+    )
+    state_range: tuple[float, ...] = setting(
+        _column(_STATE_TABLE, 1),
+        unit="m",
+        check=sequence(number(gt=0), per=SocialState),
+        doc="how far the robot is noticed",
+    )
+    state_delay: tuple[float, ...] = setting(
+        _column(_STATE_TABLE, 2), unit="s", check=sequence(number(ge=0), per=SocialState), doc="reaction delay"
+    )
+    state_fov_deg: tuple[float, ...] = setting(
+        _column(_STATE_TABLE, 3), unit="deg", check=sequence(number(gt=0, le=360), per=SocialState), doc="view cone"
+    )
+    type_yield: tuple[float, ...] = setting(
+        _column(_TYPE_TABLE, 0), check=sequence(number(ge=0, le=1), per=PedType), doc="share of the robot force"
+    )
+    type_yield_spread: tuple[float, ...] = setting(
+        _column(_TYPE_TABLE, 1),
+        check=sequence(number(ge=0, le=1), per=PedType),
+        doc="a pedestrian's yield is scaled by U[1 - spread, 1]",
+    )
+    type_delay: tuple[float, ...] = setting(
+        _column(_TYPE_TABLE, 2), check=sequence(number(ge=0), per=PedType), doc="delay factor"
+    )
+    type_brakes: tuple[bool, ...] = setting(
+        _column(_TYPE_TABLE, 3),
+        check=sequence(boolean(), per=PedType),
+        doc="holds its course: only brakes for the robot",
+    )
+    delay_spread: float = setting(
+        0.3, check=number(ge=0), doc="sigma of the log-normal factor of each pedestrian's delay"
+    )
+    forget_time: float = setting(
+        3.0, unit="s", check=number(ge=0), doc="how long a noticed robot is kept in mind out of sight"
+    )
 
 
 class AwarenessState:

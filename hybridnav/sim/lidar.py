@@ -16,6 +16,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
+from hybridnav.settings import checked_init, integer, number, setting
 from hybridnav.sim.geometry import ray_circle, ray_segment, segment_closest_point
 
 __all__ = ["LidarConfig", "cast_rays"]
@@ -23,6 +24,7 @@ __all__ = ["LidarConfig", "cast_rays"]
 _TWO_PI = 2.0 * math.pi
 
 
+@checked_init
 @dataclass(frozen=True)
 class LidarConfig:
     """Beam layout, range and noise.
@@ -32,21 +34,13 @@ class LidarConfig:
     profile would be ``range_max=3.5``.
     """
 
-    n_beams: int = 360  # [-]
-    fov_deg: float = 360.0  # [deg] total angular coverage
-    angle_min_deg: float = 0.0  # [deg] first beam, relative to the robot heading (counter-clockwise)
-    range_max: float = 8.0  # [m]
-    noise_std: float = 0.0  # [m] Gaussian range noise
-
-    def __post_init__(self) -> None:
-        if self.n_beams < 1:
-            raise ValueError(f"LidarConfig.n_beams must be >= 1, got {self.n_beams}")
-        if not 0 < self.fov_deg <= 360:
-            raise ValueError(f"LidarConfig.fov_deg must be in (0, 360], got {self.fov_deg}")
-        if not self.range_max > 0:
-            raise ValueError(f"LidarConfig.range_max must be > 0 m, got {self.range_max}")
-        if not self.noise_std >= 0:
-            raise ValueError(f"LidarConfig.noise_std must be >= 0 m, got {self.noise_std}")
+    n_beams: int = setting(360, check=integer(ge=1), doc="number of beams")
+    fov_deg: float = setting(360.0, unit="deg", check=number(gt=0, le=360), doc="total angular coverage")
+    angle_min_deg: float = setting(
+        0.0, unit="deg", check=number(), doc="first beam, relative to the robot heading (counter-clockwise)"
+    )
+    range_max: float = setting(8.0, unit="m", check=number(gt=0), doc="largest range measured")
+    noise_std: float = setting(0.0, unit="m", check=number(ge=0), doc="standard deviation of the Gaussian range noise")
 
     @property
     def increment(self) -> float:

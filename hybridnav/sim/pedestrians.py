@@ -27,6 +27,7 @@ from enum import IntEnum
 import numpy as np
 from numba import njit
 
+from hybridnav.settings import checked_init, integer, number, setting
 from hybridnav.sim.geometry import segment_closest_point
 
 __all__ = [
@@ -99,9 +100,10 @@ STANDING_STATES = frozenset(
 MOVING_STATES = frozenset(SocialState) - STANDING_STATES
 
 
+@checked_init
 @dataclass(frozen=True)
 class SocialForceConfig:
-    """Social force parameters (units in the comments; accelerations are per unit mass).
+    """Social force parameters (accelerations are per unit mass).
 
     Pedestrian terms follow Helbing & Molnár 1995 (V0 = 2.1 m²/s², sigma =
     0.3 m, so ``ped_strength = V0 / sigma``; tau = 0.5 s; dt_lookahead = 2 s;
@@ -116,39 +118,57 @@ class SocialForceConfig:
     old value). The robot factor is pedsim's robot/social force ratio, 16/7.
     """
 
-    tau: float = 0.5  # [s] relaxation time of the desired force
-    ped_strength: float = 7.0  # [m/s²] repulsion at zero surface gap (V0/sigma)
-    ped_range: float = 0.3  # [m] sigma, decay length of pedestrian repulsion
-    dt_lookahead: float = 2.0  # [s] HM's step Δt of the elliptical potential
-    fov_deg: float = 200.0  # [deg] field of view
-    out_of_view_weight: float = 0.5  # [-] weight of interactions outside the view
-    wall_strength: float = 3.0  # [m/s²] wall/pillar repulsion at contact
-    wall_range: float = 0.1  # [m] decay length of wall repulsion (short enough for a person to pass a 1 m door)
-    attentive_wall_range: float = 0.2  # [m] the same under the attentive preset: the model before indoor maps
-    robot_factor: float = 16.0 / 7.0  # [-] robot repulsion relative to a pedestrian's (one who gives way fully)
-    group_strength: float = 1.0  # [m/s²] pull towards the group centroid
-    group_spacing: float = 0.5  # [m] per member beyond the first, slack before the pull acts (walking groups)
-    arrival_radius: float = 0.5  # [m] inside it the desired speed falls linearly to zero
-    goal_radius: float = 0.3  # [m] a waypoint counts as reached inside it (groups: plus group_spacing × size)
-    v_max_factor: float = 1.3  # [-] speed cap relative to the desired speed
-    min_speed_cap: float = 0.1  # [m/s] desired speed below which the cap no longer shrinks (pushed bystanders)
-    stuck_time: float = 5.0  # [s] a walker slower than 20 % of its speed this long gets a new waypoint
-    cutoff: float = 3.0  # [m] centre distance beyond which interactions are ignored
-    projection_iterations: int = 3  # [-] wall/obstacle push-out passes per step
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name == "out_of_view_weight":
-                if not 0.0 <= value <= 1.0:
-                    raise ValueError(f"SocialForceConfig.out_of_view_weight must be in [0, 1], got {value}")
-            elif f.name in ("ped_strength", "wall_strength", "group_strength", "robot_factor"):
-                if not value >= 0.0:
-                    raise ValueError(f"SocialForceConfig.{f.name} must be >= 0, got {value}")
-            elif not value > 0:
-                raise ValueError(f"SocialForceConfig.{f.name} must be > 0, got {value}")
-        if self.v_max_factor < 1.0:
-            raise ValueError(f"SocialForceConfig.v_max_factor must be >= 1, got {self.v_max_factor}")
+    tau: float = setting(0.5, unit="s", check=number(gt=0), doc="relaxation time of the desired force")
+    ped_strength: float = setting(7.0, unit="m/s²", check=number(ge=0), doc="repulsion at zero surface gap (V0/sigma)")
+    ped_range: float = setting(0.3, unit="m", check=number(gt=0), doc="sigma, decay length of pedestrian repulsion")
+    dt_lookahead: float = setting(2.0, unit="s", check=number(gt=0), doc="HM's step Δt of the elliptical potential")
+    fov_deg: float = setting(200.0, unit="deg", check=number(gt=0), doc="field of view")
+    out_of_view_weight: float = setting(0.5, check=number(ge=0, le=1), doc="weight of interactions outside the view")
+    wall_strength: float = setting(3.0, unit="m/s²", check=number(ge=0), doc="wall/pillar repulsion at contact")
+    wall_range: float = setting(
+        0.1,
+        unit="m",
+        check=number(gt=0),
+        doc="decay length of wall repulsion (short enough for a person to pass a 1 m door)",
+    )
+    attentive_wall_range: float = setting(
+        0.2, unit="m", check=number(gt=0), doc="the same under the attentive preset: the model before indoor maps"
+    )
+    robot_factor: float = setting(
+        16.0 / 7.0,
+        check=number(ge=0),
+        doc="robot repulsion relative to a pedestrian's (one who gives way fully)",
+    )
+    group_strength: float = setting(1.0, unit="m/s²", check=number(ge=0), doc="pull towards the group centroid")
+    group_spacing: float = setting(
+        0.5,
+        unit="m",
+        check=number(gt=0),
+        doc="per member beyond the first, slack before the pull acts (walking groups)",
+    )
+    arrival_radius: float = setting(
+        0.5, unit="m", check=number(gt=0), doc="inside it the desired speed falls linearly to zero"
+    )
+    goal_radius: float = setting(
+        0.3,
+        unit="m",
+        check=number(gt=0),
+        doc="a waypoint counts as reached inside it (groups: plus ``group_spacing`` × size)",
+    )
+    v_max_factor: float = setting(1.3, check=number(ge=1), doc="speed cap relative to the desired speed")
+    min_speed_cap: float = setting(
+        0.1,
+        unit="m/s",
+        check=number(gt=0),
+        doc="desired speed below which the cap no longer shrinks (pushed bystanders)",
+    )
+    stuck_time: float = setting(
+        5.0, unit="s", check=number(gt=0), doc="a walker slower than 20 % of its speed this long gets a new waypoint"
+    )
+    cutoff: float = setting(
+        3.0, unit="m", check=number(gt=0), doc="centre distance beyond which interactions are ignored"
+    )
+    projection_iterations: int = setting(3, check=integer(ge=1), doc="wall/obstacle push-out passes per step")
 
 
 @dataclass(eq=False)

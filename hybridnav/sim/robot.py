@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from hybridnav.settings import checked_init, number, setting
+
 __all__ = ["Robot", "RobotConfig", "unicycle_step", "wrap_angle"]
 
 
@@ -44,6 +46,7 @@ def unicycle_step(
     return x + v * dt * cos(heading), y + v * dt * sin(heading), theta + w * dt
 
 
+@checked_init
 @dataclass(frozen=True)
 class RobotConfig:
     """Robot body and command limits.
@@ -52,20 +55,10 @@ class RobotConfig:
     radius 0.3 m (authors' code), turn rate up to 2.84 rad/s (Burger spec).
     """
 
-    radius: float = 0.3  # [m]
-    v_min: float = 0.0  # [m/s] most negative linear speed (0: no reversing)
-    v_max: float = 0.22  # [m/s]
-    w_max: float = 2.84  # [rad/s] symmetric turn-rate limit
-
-    def __post_init__(self) -> None:
-        if not self.radius > 0:
-            raise ValueError(f"RobotConfig.radius must be > 0 m, got {self.radius}")
-        if not self.v_max > 0:
-            raise ValueError(f"RobotConfig.v_max must be > 0 m/s, got {self.v_max}")
-        if not self.v_min <= 0:
-            raise ValueError(f"RobotConfig.v_min must be <= 0 m/s, got {self.v_min}")
-        if not self.w_max > 0:
-            raise ValueError(f"RobotConfig.w_max must be > 0 rad/s, got {self.w_max}")
+    radius: float = setting(0.3, unit="m", check=number(gt=0), doc="body radius")
+    v_min: float = setting(0.0, unit="m/s", check=number(le=0), doc="most negative linear speed (0: no reversing)")
+    v_max: float = setting(0.22, unit="m/s", check=number(gt=0), doc="largest linear speed")
+    w_max: float = setting(2.84, unit="rad/s", check=number(gt=0), doc="symmetric turn-rate limit")
 
     def clip(self, v: float, w: float) -> tuple[float, float, bool]:
         """Clip a command to the limits; returns ``(v, w, clipped)``."""

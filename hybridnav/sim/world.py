@@ -15,12 +15,13 @@ planners: tasks steer their VIP with :meth:`World.steer` (its
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from hybridnav.sim.awareness import AwarenessConfig, AwarenessState, check_behaviour
+from hybridnav.settings import checked_init, config, number, setting, validate
+from hybridnav.sim.awareness import CROWD_BEHAVIOUR, AwarenessConfig, AwarenessState
 from hybridnav.sim.geometry import segment_closest_point
 from hybridnav.sim.lidar import LidarConfig, cast_rays
 from hybridnav.sim.maps import Map
@@ -39,19 +40,22 @@ __all__ = ["Collision", "World", "WorldConfig", "robot_clearance"]
 _IS_STANDING = np.isin(np.arange(len(SocialState)), [int(s) for s in STANDING_STATES])  # lookup by state
 
 
+@checked_init
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything about the world's physics that is not its initial state."""
 
-    dt: float = 0.1  # [s] step (10 Hz, as the paper and the authors' code)
-    robot: RobotConfig = field(default_factory=RobotConfig)
-    lidar: LidarConfig = field(default_factory=LidarConfig)
-    social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
-    awareness: AwarenessConfig = field(default_factory=AwarenessConfig)
-
-    def __post_init__(self) -> None:
-        if not self.dt > 0:
-            raise ValueError(f"WorldConfig.dt must be > 0 s, got {self.dt}")
+    dt: float = setting(0.1, unit="s", check=number(gt=0), doc="step (10 Hz, as the paper and the authors' code)")
+    robot: RobotConfig = setting(
+        default_factory=RobotConfig, check=config(RobotConfig), doc="the robot's body and limits"
+    )
+    lidar: LidarConfig = setting(default_factory=LidarConfig, check=config(LidarConfig), doc="the lidar")
+    social_force: SocialForceConfig = setting(
+        default_factory=SocialForceConfig, check=config(SocialForceConfig), doc="the pedestrians' social force model"
+    )
+    awareness: AwarenessConfig = setting(
+        default_factory=AwarenessConfig, check=config(AwarenessConfig), doc="the ``aware`` crowd's numbers"
+    )
 
 
 @dataclass(frozen=True)
@@ -120,7 +124,7 @@ class World:
         crowd_behaviour: str = "aware",
     ) -> None:
         pedestrians.validate()
-        self.crowd_behaviour = check_behaviour(crowd_behaviour)
+        self.crowd_behaviour = validate("crowd_behaviour", crowd_behaviour, CROWD_BEHAVIOUR)
         self.map = map
         self.config = config or WorldConfig()
         self.robot = Robot(self.config.robot, robot_pose)
