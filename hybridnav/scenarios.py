@@ -12,18 +12,31 @@ it is called: every planner faces the identical episode.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hybridnav.settings import (
+    Check,
+    Rule,
+    boolean,
+    checked_init,
+    config,
+    integer,
+    number,
+    one_of,
+    optional,
+    pair,
+    sequence,
+    setting,
+    validate,
+)
 from hybridnav.sim import catalog, maps
-from hybridnav.sim.awareness import CROWD_BEHAVIOURS
+from hybridnav.sim.awareness import CROWD_BEHAVIOUR
 from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialState
 from hybridnav.sim.world import World, WorldConfig
 from hybridnav.tasks import TASKS, VIP_REQUEST_STATE, Task, TaskConfig, make_task
@@ -42,108 +55,97 @@ _DEFAULT_MIX = {"adult": 0.5, "child": 0.2, "elder": 0.2, "forklift": 0.05, "ser
 _SPEEDS = {"random": (0.3, 0.0), "crowd": (0.3, 0.0), "running": (1.0, 0.5)}
 
 
+_TYPE_NAMES = sorted(t.name.lower() for t in PedType)
+
+
+def _is_type_mix(value: Any) -> bool:
+    if not isinstance(value, Mapping) or not value or not set(value) <= set(_TYPE_NAMES):
+        return False
+    weights = list(value.values())
+    return all(number(ge=0).accepts(w) for w in weights) and 0 < sum(weights) < math.inf
+
+
+_TYPE_MIX = Check(f"a table of weights by type from {_TYPE_NAMES}: finite, >= 0, with a positive sum", _is_type_mix)
+_MAP = Check("a map name, a ROS .yaml path or a Map", lambda value: isinstance(value, (str, Path, maps.Map)))
+
+
+@checked_init(
+    rules=[
+        Rule(
+            "n_pedestrians",
+            ">= 1 unless task is 'navigation' (one pedestrian is the VIP)",
+            lambda p: p.task == "navigation" or p.n_pedestrians >= 1,
+        )
+    ],
+)
 @dataclass(frozen=True)
 class ScenarioParams:
-    """Parameters of :func:`make`; every field is validated at construction.
+    """Parameters of :func:`make`; every field is validated at construction."""
 
-    Attributes:
-        task: ``navigation``, ``guiding`` or ``following`` (the VIP tasks pick a VIP among the pedestrians).
-        map: built-in map name (``"open"``, ``"open WxH"``, ``"station"``, ``"indoor"`` — a new generated
-            indoor layout for every seed —, ``"indoor WxH"``), a ROS ``.yaml`` path, or a
-            :class:`~hybridnav.sim.maps.Map`.
-        crowd_behaviour: how pedestrians react to the robot: ``"aware"`` (by type and social state; default),
-            ``"attentive"`` (everyone gives way, the model before awareness) or ``"oblivious"``
-            (see :mod:`hybridnav.sim.awareness`).
-        distracted_share: ``"aware"`` crowds only: the share in [0, 1] of the people walking alone who talk
-            while they walk (on the phone) and so notice the robot late and barely give way
-            (``TALKING_AND_WALKING``); walking groups of an aware crowd always talk while they walk. The
-            other presets have neither, as before awareness existed.
-        n_pedestrians: crowd size, 0..:data:`MAX_PEDESTRIANS`.
-        speed: desired speed [m/s], > 0 (scenario default when ``None``).
-        speed_spread: speeds are uniform in ``[speed * (1 - spread), speed]``, spread in [0, 1).
-        type_mix: relative weights of pedestrian types by name (``adult``, ``child``, ...).
-        fixed: use the map's fixed start and goal (qualitative figures) instead of random ones.
-        start: explicit robot start ``(x, y, theta)`` [m, m, rad]; overrides ``fixed``.
-        goal: explicit goal ``(x, y)`` [m]; overrides ``fixed``.
-        min_goal_distance: random start and goal lie at least this far apart [m].
-        group_size: ``(min, max)`` members of a ``crowd`` group.
-        standing_share: share of ``crowd`` groups that stand and talk, in [0, 1].
-        talk_time: ``(min, max)`` [s] a standing group talks before walking on.
-        world: physics, robot and lidar settings.
-        task_config: the tasks' thresholds.
-    """
-
-    task: str = "navigation"
-    map: str | Path | maps.Map = "open"
-    crowd_behaviour: str = "aware"
-    distracted_share: float = 0.5
-    n_pedestrians: int = 20
-    speed: float | None = None
-    speed_spread: float | None = None
-    type_mix: Mapping[str, float] = field(default_factory=lambda: dict(_DEFAULT_MIX))
-    fixed: bool = False
-    start: tuple[float, float, float] | None = None
-    goal: tuple[float, float] | None = None
-    min_goal_distance: float = 8.0
-    group_size: tuple[int, int] = (2, 5)
-    standing_share: float = 0.5
-    talk_time: tuple[float, float] = (10.0, 60.0)
-    world: WorldConfig = field(default_factory=WorldConfig)
-    task_config: TaskConfig = field(default_factory=TaskConfig)
-
-    def __post_init__(self) -> None:
-        def bad(name: str, value: Any, allowed: str) -> ValueError:
-            return ValueError(f"scenario parameter {name}={value!r} is invalid; allowed: {allowed}")
-
-        def real(value: Any) -> bool:
-            return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-
-        def reals(value: Any, n: int) -> bool:
-            try:
-                return not isinstance(value, str) and len(value) == n and all(real(v) for v in value)
-            except TypeError:  # not a sequence
-                return False
-
-        if self.task not in TASKS:
-            raise bad("task", self.task, f"one of {list(TASKS)}")
-        if self.crowd_behaviour not in CROWD_BEHAVIOURS:
-            raise bad("crowd_behaviour", self.crowd_behaviour, f"one of {list(CROWD_BEHAVIOURS)}")
-        if isinstance(self.n_pedestrians, bool) or not isinstance(self.n_pedestrians, (int, np.integer)):
-            raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
-        if self.n_pedestrians < 0:
-            raise bad("n_pedestrians", self.n_pedestrians, "an integer >= 0")
-        if self.n_pedestrians > MAX_PEDESTRIANS:  # before anything of that size is allocated
-            raise bad("n_pedestrians", self.n_pedestrians, f"an integer <= {MAX_PEDESTRIANS} (MAX_PEDESTRIANS)")
-        if self.task != "navigation" and self.n_pedestrians < 1:
-            raise bad("n_pedestrians", self.n_pedestrians, f"an integer >= 1 for task {self.task!r} (one is the VIP)")
-        if self.speed is not None and not (real(self.speed) and self.speed > 0):
-            raise bad("speed", self.speed, "a speed > 0 m/s")
-        if self.speed_spread is not None and not (real(self.speed_spread) and 0 <= self.speed_spread < 1):
-            raise bad("speed_spread", self.speed_spread, "a fraction in [0, 1)")
-        names = {t.name.lower() for t in PedType}
-        if not isinstance(self.type_mix, Mapping):
-            raise bad("type_mix", self.type_mix, f"a table of weights for the types {sorted(names)}")
-        unknown = set(self.type_mix) - names
-        if unknown:
-            raise bad("type_mix", dict(self.type_mix), f"weights for the types {sorted(names)}")
-        weights = list(self.type_mix.values())
-        if not weights or any(not (real(w) and w >= 0) for w in weights) or not 0 < sum(weights) < math.inf:
-            raise bad("type_mix", dict(self.type_mix), "finite non-negative weights with a positive sum")
-        if not (real(self.min_goal_distance) and self.min_goal_distance >= 0):
-            raise bad("min_goal_distance", self.min_goal_distance, "a distance >= 0 m")
-        size = self.group_size
-        if not (reals(size, 2) and all(isinstance(v, numbers.Integral) for v in size) and 1 <= size[0] <= size[1]):
-            raise bad("group_size", self.group_size, "(min, max) integers with 1 <= min <= max")
-        if not (real(self.distracted_share) and 0 <= self.distracted_share <= 1):
-            raise bad("distracted_share", self.distracted_share, "a fraction in [0, 1]")
-        if not (real(self.standing_share) and 0 <= self.standing_share <= 1):
-            raise bad("standing_share", self.standing_share, "a fraction in [0, 1]")
-        if not (reals(self.talk_time, 2) and 0 < self.talk_time[0] <= self.talk_time[1]):
-            raise bad("talk_time", self.talk_time, "(min, max) seconds with 0 < min <= max")
-        if self.start is not None and not reals(self.start, 3):
-            raise bad("start", self.start, "(x, y, theta), finite numbers [m, m, rad]")
-        if self.goal is not None and not reals(self.goal, 2):
-            raise bad("goal", self.goal, "(x, y), finite numbers [m]")
+    task: str = setting(
+        "navigation",
+        check=one_of(TASKS),
+        doc="what the robot is asked to do (the VIP tasks pick a VIP among the pedestrians)",
+    )
+    map: str | Path | maps.Map = setting(
+        "open",
+        check=_MAP,
+        doc='built-in map name (``"open"``, ``"open WxH"``, ``"station"``, ``"indoor"`` — a new generated indoor '
+        'layout for every seed —, ``"indoor WxH"``), a ROS ``.yaml`` path, or a :class:`~hybridnav.sim.maps.Map`',
+    )
+    crowd_behaviour: str = setting(
+        "aware",
+        check=CROWD_BEHAVIOUR,
+        doc='how pedestrians react to the robot: ``"aware"`` (by type and social state), ``"attentive"`` (everyone '
+        'gives way, the model before awareness) or ``"oblivious"`` (see :mod:`hybridnav.sim.awareness`)',
+    )
+    distracted_share: float = setting(
+        0.5,
+        check=number(ge=0, le=1),
+        doc='``"aware"`` crowds only: the share of the people walking alone who talk while they walk (on the phone) '
+        "and so notice the robot late and barely give way (``TALKING_AND_WALKING``); walking groups of an aware "
+        "crowd always talk while they walk. The other presets have neither, as before awareness existed",
+    )
+    n_pedestrians: int = setting(20, check=integer(ge=0, le=MAX_PEDESTRIANS), doc="crowd size")
+    speed: float | None = setting(
+        None, unit="m/s", check=optional(number(gt=0)), doc="desired speed (scenario default when ``None``)"
+    )
+    speed_spread: float | None = setting(
+        None,
+        check=optional(number(ge=0, lt=1)),
+        doc="speeds are uniform in ``[speed * (1 - spread), speed]`` (scenario default when ``None``)",
+    )
+    type_mix: Mapping[str, float] = setting(
+        default_factory=lambda: dict(_DEFAULT_MIX),
+        check=_TYPE_MIX,
+        doc="relative weights of pedestrian types by name (``adult``, ``child``, ...)",
+    )
+    fixed: bool = setting(
+        False,
+        check=boolean(),
+        doc="use the map's fixed start and goal (qualitative figures) instead of random ones",
+    )
+    start: tuple[float, float, float] | None = setting(
+        None,
+        unit="m, m, rad",
+        check=optional(sequence(number(), what="(x, y, theta)", n=3)),
+        doc="explicit robot start; overrides ``fixed``",
+    )
+    goal: tuple[float, float] | None = setting(
+        None, unit="m", check=optional(sequence(number(), what="(x, y)", n=2)), doc="explicit goal; overrides ``fixed``"
+    )
+    min_goal_distance: float = setting(
+        8.0, unit="m", check=number(ge=0), doc="random start and goal lie at least this far apart"
+    )
+    group_size: tuple[int, int] = setting((2, 5), check=pair(integer(ge=1)), doc="members of a ``crowd`` group")
+    standing_share: float = setting(0.5, check=number(ge=0, le=1), doc="share of ``crowd`` groups that stand and talk")
+    talk_time: tuple[float, float] = setting(
+        (10.0, 60.0), unit="s", check=pair(number(gt=0)), doc="how long a standing group talks before walking on"
+    )
+    world: WorldConfig = setting(
+        default_factory=WorldConfig, check=config(WorldConfig), doc="physics, robot and lidar settings"
+    )
+    task_config: TaskConfig = setting(default_factory=TaskConfig, check=config(TaskConfig), doc="the tasks' thresholds")
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,12 +202,7 @@ def make(name: str, seed: int = 0, **params: Any) -> Scenario:
     """
     if name not in SCENARIOS:
         raise ValueError(f"scenario {name!r} is unknown; allowed: {list(SCENARIOS)}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"scenario parameter seed={seed!r} is invalid; allowed: an integer >= 0")
-    allowed = {f.name for f in dataclasses.fields(ScenarioParams)}
-    unknown = sorted(set(params) - allowed)
-    if unknown:
-        raise ValueError(f"scenario parameter {unknown[0]!r} is unknown; allowed: {sorted(allowed)}")
+    validate("seed", seed, integer(ge=0))
     p = ScenarioParams(**params)
     speed, spread = _SPEEDS[name]
     speed = p.speed if p.speed is not None else speed

@@ -50,6 +50,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from hybridnav.settings import Rule, boolean, checked_init, number, pair, setting
 from hybridnav.sim.pedestrians import SocialState
 from hybridnav.sim.world import World
 
@@ -90,34 +91,51 @@ OUTCOMES = ("success", "collision", "timeout", "vip_lost", "error")
 after the task began, or (following) reached the goal with the robot out of reach."""
 
 
+@checked_init(
+    rules=[Rule("lost_distance", "> start_distance", lambda c: c.lost_distance > c.start_distance)],
+)
 @dataclass(frozen=True)
 class TaskConfig:
     """Task thresholds (authors' code values)."""
 
-    goal_radius: float = 0.5  # [m] the robot has reached a goal inside it
-    start_distance: float = 4.0  # [m] ρ at which a requesting VIP starts its task; also the "close" band
-    keep_distance: float = 3.1  # [m] guiding: distance the following VIP holds
-    keep_gain: float = 10.0  # [1/s²] guiding: keep-distance force per metre of error
-    keep_max: float = 5.0  # [m/s²] cap of the keep-distance force
-    speed_switch_time: float = 5.0  # [s] guiding: mean time between 1× and 2× speed switches
-    subgoal_distance: tuple[float, float] = (3.0, 5.0)  # [m] following: VIP's intermediate point from the goal
-    vip_goal_radius: float = 0.3  # [m] following: the VIP has reached a point inside it
-    pull_away_gain: float = 1.0  # [m²/s²] following: clearing VIP's push, gain / d, for d < start_distance
-    lost_distance: float = 10.0  # [m] the VIP is lost beyond this once its task began
-    vip_waits: bool = True  # following: the VIP stands while ρ > start_distance (the authors' VIP never waits)
-    deliver_margin: float = 0.5  # [m] following: ρ may exceed start_distance by this when the VIP arrives
-
-    def __post_init__(self) -> None:
-        for name in ("goal_radius", "start_distance", "keep_distance", "speed_switch_time", "vip_goal_radius"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"TaskConfig.{name} must be > 0, got {getattr(self, name)}")
-        lo, hi = self.subgoal_distance
-        if not 0 <= lo <= hi:
-            raise ValueError(f"TaskConfig.subgoal_distance must be (min, max) with 0 <= min <= max, got {(lo, hi)}")
-        if not self.lost_distance > self.start_distance:
-            raise ValueError(
-                f"TaskConfig.lost_distance must be > start_distance={self.start_distance}, got {self.lost_distance}"
-            )
+    goal_radius: float = setting(0.5, unit="m", check=number(gt=0), doc="the robot has reached a goal inside it")
+    start_distance: float = setting(
+        4.0, unit="m", check=number(gt=0), doc='ρ at which a requesting VIP starts its task; also the "close" band'
+    )
+    keep_distance: float = setting(3.1, unit="m", check=number(gt=0), doc="guiding: distance the following VIP holds")
+    keep_gain: float = setting(
+        10.0, unit="1/s²", check=number(ge=0), doc="guiding: keep-distance force per metre of error"
+    )
+    keep_max: float = setting(5.0, unit="m/s²", check=number(ge=0), doc="cap of the keep-distance force")
+    speed_switch_time: float = setting(
+        5.0, unit="s", check=number(gt=0), doc="guiding: mean time between 1× and 2× speed switches"
+    )
+    subgoal_distance: tuple[float, float] = setting(
+        (3.0, 5.0), unit="m", check=pair(number(ge=0)), doc="following: VIP's intermediate point from the goal"
+    )
+    vip_goal_radius: float = setting(
+        0.3, unit="m", check=number(gt=0), doc="following: the VIP has reached a point inside it"
+    )
+    pull_away_gain: float = setting(
+        1.0,
+        unit="m²/s²",
+        check=number(ge=0),
+        doc="following: clearing VIP's push, gain / d, for d < ``start_distance``",
+    )
+    lost_distance: float = setting(
+        10.0, unit="m", check=number(gt=0), doc="the VIP is lost beyond this once its task began"
+    )
+    vip_waits: bool = setting(
+        True,
+        check=boolean(),
+        doc="following: the VIP stands while ρ > ``start_distance`` (the authors' VIP never waits)",
+    )
+    deliver_margin: float = setting(
+        0.5,
+        unit="m",
+        check=number(ge=0),
+        doc="following: ρ may exceed ``start_distance`` by this when the VIP arrives",
+    )
 
 
 class Task:

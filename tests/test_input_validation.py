@@ -22,34 +22,40 @@ from hybridnav.sim.rosmap import load_ros_map, write_ros_map
 @pytest.mark.parametrize(
     ("params", "message"),
     [
-        ({"speed": "fast"}, "speed='fast' is invalid; allowed: a speed > 0 m/s"),
+        ({"speed": "fast"}, "speed='fast' is invalid; allowed: None or a finite number > 0 [m/s]"),
         ({"speed": True}, "speed=True is invalid"),
-        ({"speed_spread": "wide"}, "speed_spread='wide' is invalid; allowed: a fraction in [0, 1)"),
-        ({"group_size": (2,)}, "group_size=(2,) is invalid; allowed: (min, max) integers with 1 <= min <= max"),
+        ({"speed_spread": "wide"}, "speed_spread='wide' is invalid; allowed: None or a finite number in [0, 1)"),
+        ({"group_size": (2,)}, "group_size=(2,) is invalid; allowed: (min, max) with min <= max, each an integer >= 1"),
         ({"group_size": (2.5, 4)}, "group_size=(2.5, 4) is invalid"),
         ({"group_size": 3}, "group_size=3 is invalid"),
-        ({"type_mix": {"adult": math.inf}}, "type_mix={'adult': inf} is invalid; allowed: finite non-negative"),
+        ({"type_mix": {"adult": math.inf}}, "type_mix={'adult': inf} is invalid; allowed: a table of weights by type"),
         ({"type_mix": {"adult": "many"}}, "type_mix={'adult': 'many'} is invalid"),
-        ({"type_mix": ["adult"]}, "type_mix=['adult'] is invalid; allowed: a table of weights"),
-        ({"type_mix": {"adult": 1e308, "child": 1e308}}, "is invalid; allowed: finite non-negative"),
-        ({"min_goal_distance": "far"}, "min_goal_distance='far' is invalid; allowed: a distance >= 0 m"),
-        ({"standing_share": None}, "standing_share=None is invalid; allowed: a fraction in [0, 1]"),
-        ({"talk_time": (1.0,)}, "talk_time=(1.0,) is invalid; allowed: (min, max) seconds"),
+        ({"type_mix": ["adult"]}, "type_mix=['adult'] is invalid; allowed: a table of weights by type from ['adult',"),
+        ({"type_mix": {"adult": 1e308, "child": 1e308}}, "is invalid; allowed: a table of weights by type"),
+        ({"min_goal_distance": "far"}, "min_goal_distance='far' is invalid; allowed: a finite number >= 0 [m]"),
+        ({"standing_share": None}, "standing_share=None is invalid; allowed: a finite number in [0, 1]"),
+        (
+            {"talk_time": (1.0,)},
+            "talk_time=(1.0,) is invalid; allowed: (min, max) with min <= max, each a finite number > 0 [s]",
+        ),
         ({"talk_time": ("a", 2.0)}, "talk_time=('a', 2.0) is invalid"),
-        ({"start": (5.0, 5.0, math.nan)}, "start=(5.0, 5.0, nan) is invalid; allowed: (x, y, theta), finite numbers"),
+        (
+            {"start": (5.0, 5.0, math.nan)},
+            "start=(5.0, 5.0, nan) is invalid; allowed: None or (x, y, theta), each a finite number [m, m, rad]",
+        ),
         ({"start": (5.0, math.inf, 0.0)}, "start=(5.0, inf, 0.0) is invalid"),
-        ({"goal": (math.nan, 5.0)}, "goal=(nan, 5.0) is invalid; allowed: (x, y), finite numbers [m]"),
-        ({"n_pedestrians": 10**9}, "n_pedestrians=1000000000 is invalid; allowed: an integer <= 10000"),
+        ({"goal": (math.nan, 5.0)}, "goal=(nan, 5.0) is invalid; allowed: None or (x, y), each a finite number [m]"),
+        ({"n_pedestrians": 10**9}, "n_pedestrians=1000000000 is invalid; allowed: an integer in 0..10000"),
     ],
 )
 def test_a_bad_scenario_parameter_is_named(params: dict, message: str):
     with pytest.raises(ValueError) as info:
         scenarios.make("crowd", seed=0, **params)
-    assert str(info.value).startswith("scenario parameter ") and message in str(info.value)
+    assert str(info.value).startswith("ScenarioParams.") and message in str(info.value)
 
 
 def test_a_nan_start_heading_is_refused_rather_than_blamed_on_the_planner():
-    with pytest.raises(ValueError, match="scenario parameter start="):
+    with pytest.raises(ValueError, match="ScenarioParams.start="):
         scenarios.make("random", seed=0, start=(5.0, 5.0, math.nan), goal=(15.0, 15.0))
     ok = scenarios.make("random", seed=0, start=(5.0, 5.0, 0.5), goal=(15.0, 15.0))
     np.testing.assert_array_equal(ok.start, [5.0, 5.0, 0.5])

@@ -193,10 +193,10 @@ def test_empty_crowd():
     [
         ("walking", {}, ["'walking'", "allowed", "random", "crowd", "running"]),
         ("random", {"n_peds": 5}, ["'n_peds'", "allowed", "n_pedestrians"]),
-        ("random", {"n_pedestrians": -1}, ["n_pedestrians=-1", "allowed", ">= 0"]),
+        ("random", {"n_pedestrians": -1}, ["n_pedestrians=-1", "allowed", "an integer in 0..10000"]),
         ("random", {"n_pedestrians": 2.5}, ["n_pedestrians", "allowed", "integer"]),
         ("random", {"type_mix": {"alien": 1.0}}, ["type_mix", "allowed", "adult", "forklift"]),
-        ("random", {"type_mix": {"adult": -1.0}}, ["type_mix", "allowed", "non-negative"]),
+        ("random", {"type_mix": {"adult": -1.0}}, ["type_mix", "allowed", ">= 0"]),
         ("random", {"type_mix": {"adult": 0.0}}, ["type_mix", "allowed", "positive sum"]),
         ("random", {"type_mix": {}}, ["type_mix", "allowed"]),
         ("random", {"speed": 0.0}, ["speed", "allowed", "> 0"]),

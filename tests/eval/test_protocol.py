@@ -159,10 +159,10 @@ def test_specs_make_their_scenario(tmp_path: Path):
         ("timeout = 20.0", "timeout = 20.0\ntimout = 3", "timout", "'timeout'"),
         ('label = "a"', 'label = "a"\nepisode = 3', "cells[0].episode", "'episodes'"),
         ("{ n_pedestrians = 5 }", "{ n_pedestrian = 5 }", "params.n_pedestrian", "'n_pedestrians'"),
-        ("{ n_pedestrians = 5 }", "{ n_pedestrians = -5 }", "params", "an integer >= 0"),
+        ("{ n_pedestrians = 5 }", "{ n_pedestrians = -5 }", "params", "an integer in 0..10000"),
         # issue 13: a scenario parameter's own error names the parameter (was a bare TypeError / ValueError)
-        ("{ n_pedestrians = 5 }", "{ speed = 'fast' }", "params", "scenario parameter speed='fast' is invalid"),
-        ("{ n_pedestrians = 5 }", "{ group_size = [2] }", "params", "scenario parameter group_size=(2,) is invalid"),
+        ("{ n_pedestrians = 5 }", "{ speed = 'fast' }", "params", "ScenarioParams.speed='fast' is invalid"),
+        ("{ n_pedestrians = 5 }", "{ group_size = [2] }", "params", "ScenarioParams.group_size=(2,) is invalid"),
         ("{ n_pedestrians = 5 }", "{ map = 'open 1.2.3x5' }", "params", "unknown map 'open 1.2.3x5'"),
         ("{ n_pedestrians = 5 }", "{ task = 'guiding' }", "params.task", "'speed'"),
         ('name = "t"', "", "name", "missing"),

@@ -232,7 +232,7 @@ def test_a_huge_crowd_is_refused_before_any_allocation():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert (
-        f"scenario parameter n_pedestrians=1000000000 is invalid; allowed: an integer <= {scenarios.MAX_PEDESTRIANS}"
+        f"ScenarioParams.n_pedestrians=1000000000 is invalid; allowed: an integer in 0..{scenarios.MAX_PEDESTRIANS}"
         in done.stdout
     )
 

@@ -157,7 +157,10 @@ def test_aware_worlds_replay_bit_for_bit_and_presets_share_the_waypoints():
     [
         ({"state_yield": (1.5, *AwarenessConfig().state_yield[1:])}, r"state_yield\[walking\]=1.5.*\[0, 1\]"),
         ({"type_yield": (1.0, -0.1, 1, 1, 1, 1)}, r"type_yield\[child\]=-0.1.*\[0, 1\]"),
-        ({"state_delay": (-1.0, *AwarenessConfig().state_delay[1:])}, r"state_delay\[walking\]=-1.0 is invalid; allowed: a finite number >= 0 \[s\]"),
+        (
+            {"state_delay": (-1.0, *AwarenessConfig().state_delay[1:])},
+            r"state_delay\[walking\]=-1.0 is invalid; allowed: a finite number >= 0 \[s\]",
+        ),
         ({"type_delay": (1.0, 1.0)}, r"type_delay=.*6 values \(one per PedType\)"),
         ({"state_fov_deg": (400.0,) * 15}, r"state_fov_deg\[walking\]=400.0.*\(0, 360\]"),
         ({"forget_time": -1.0}, r"forget_time=-1.0.*>= 0"),
