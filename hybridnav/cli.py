@@ -19,9 +19,11 @@ imports ``eval``.
 
 Options that are a setting of a configuration dataclass (``TrainConfig``,
 ``ScenarioParams``) are built from its fields (:func:`add_fields`): the
-field's default, its documentation as the help text, choices from the
-module that defines them. Every option's help ends with its default, taken
-from the option itself (:class:`Formatter`), so a default is written once.
+field's default, its documentation, unit and allowed values as the help
+text, its choices and the check of a value, all from the field's
+declaration (:func:`hybridnav.settings.setting`). Every option's help ends
+with its default, taken from the option itself (:class:`Formatter`), so a
+default is written once.
 
 Like ``python -m``, the command makes the current folder importable (after
 the installed packages): a planner ``"my_planners:MyPlanner"`` defined in
@@ -49,8 +51,6 @@ from hybridnav.episode import MAX_TIME, Episode, run_episode
 from hybridnav.options import Formatter, add_fields, add_parser, field_error, int_at_least, positive_float
 from hybridnav.planners import available_planners, make_planner
 from hybridnav.sim import catalog
-from hybridnav.sim.awareness import CROWD_BEHAVIOURS
-from hybridnav.tasks import TASKS
 
 __all__ = ["build_parser", "main"]
 
@@ -208,7 +208,6 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
         scenarios.ScenarioParams,
         _SCENARIO_FIELDS,
         flags=_SCENARIO_FLAGS,
-        choices={"task": TASKS, "crowd_behaviour": CROWD_BEHAVIOURS},
         types={"map": _map_name},
     )
     p.add_argument("--planner", default="reference", help="planner name, see `hybridnav planners`")
@@ -265,8 +264,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _add_train(subparsers: argparse._SubParsersAction) -> None:
-    from hybridnav.agents.config import NETWORKS, TrainConfig  # no torch: that is imported when training
-    from hybridnav.agents.observation import VARIANTS
+    from hybridnav.agents.config import TrainConfig  # no torch: that is imported when training
 
     p = add_parser(
         subparsers,
@@ -276,8 +274,7 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
         "(hybridnav.agents.train; the options are TrainConfig's fields). A run resumes from its --out folder.",
     )
     plain = [f.name for f in dataclasses.fields(TrainConfig) if f.name != "reward"]
-    choices = {"agent": VARIANTS, "network": NETWORKS, "scenarios": scenarios.SCENARIOS, "tasks": TASKS}
-    add_fields(p, TrainConfig, plain, choices=choices)
+    add_fields(p, TrainConfig, plain)
     p.add_argument("--out", default=None, help="run folder (default: runs/train/<agent>__seed<seed>)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming a run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

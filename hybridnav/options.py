@@ -9,21 +9,19 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from hybridnav.settings import field_docs
+from hybridnav.settings import Check, integer, number, settings_of
 
 __all__ = [
     "Formatter",
     "add_fields",
     "add_parser",
     "field_error",
-    "finite_float",
     "int_at_least",
-    "name_list",
+    "option_type",
     "plain",
     "positive_float",
 ]
@@ -47,52 +45,35 @@ def add_parser(subparsers: argparse._SubParsersAction, name: str, **kwargs: Any)
 
 
 # ------------------------------------------------------------------ argument types
-def int_at_least(low: int) -> Callable[[str], int]:
-    def parse(text: str) -> int:
+def option_type(parse: Callable[[str], Any], check: Check) -> Callable[[str], Any]:
+    """An argparse ``type``: ``parse`` the text (``int``, ``float``, ...), then refuse what ``check`` does not allow."""
+
+    def convert(text: str) -> Any:
         try:
-            value = int(text)
+            value = parse(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"invalid int value: {text!r}; allowed: an integer >= {low}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"{value} is too small; allowed: an integer >= {low}")
+            raise argparse.ArgumentTypeError(
+                f"invalid {getattr(parse, '__name__', 'value')} value: {text!r}; allowed: {check.allowed}"
+            ) from None
+        if not check.accepts(value):
+            raise argparse.ArgumentTypeError(f"{text} is invalid; allowed: {check.allowed}")
         return value
 
-    return parse
+    return convert
 
 
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}; allowed: a number > 0") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} is invalid; allowed: a number > 0")
-    return value
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``low``."""
+    return option_type(int, integer(ge=low))
 
 
-def finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}; allowed: a finite number")
-    return value
+positive_float = option_type(float, number(gt=0))
+"""An argparse ``type``: a finite number > 0."""
 
 
-def name_list(choices: Sequence[str]) -> Callable[[str], tuple[str, ...]]:
-    """A comma-separated list of names from ``choices``."""
-
-    def parse(text: str) -> tuple[str, ...]:
-        names = tuple(n.strip() for n in text.split(",") if n.strip())
-        bad = [n for n in names if n not in choices]
-        if bad or not names:
-            raise argparse.ArgumentTypeError(
-                f"{text!r} is invalid; allowed: comma-separated names from {list(choices)}"
-            )
-        return names
-
-    return parse
+def _names(text: str) -> tuple[str, ...]:
+    """A comma-separated list of names."""
+    return tuple(n.strip() for n in text.split(",") if n.strip())
 
 
 def add_fields(
@@ -101,31 +82,35 @@ def add_fields(
     names: Sequence[str],
     *,
     flags: Mapping[str, str] | None = None,
-    choices: Mapping[str, Sequence[str]] | None = None,
     types: Mapping[str, Callable[[str], Any]] | None = None,
 ) -> None:
-    """An option per field ``names`` of dataclass ``cls``: ``--<field-name>`` (or ``flags[name]``).
+    """An option per field ``names`` of configuration ``cls``: ``--<field-name>`` (or ``flags[name]``).
 
-    Default: the field's. Help: its documentation (:func:`hybridnav.settings.field_docs`). Type: by
-    the default's type (``int``, ``float``, ``str``; a ``bool`` that is ``False`` is a flag, a tuple a
-    comma-separated list of ``choices[name]``) unless ``types`` gives one; ``choices[name]`` limits a value.
+    Everything comes from the field's :func:`~hybridnav.settings.setting`: default, help (its doc, unit
+    and allowed values), choices (a :func:`~hybridnav.settings.one_of`'s values) and the check of a
+    value. A ``bool`` that is ``False`` is a flag, a tuple a comma-separated list; other values are read
+    by the default's type (``int``, ``float``, ``str``) unless ``types[name]`` reads them.
     """
-    docs, flags, choices, types = field_docs(cls), flags or {}, choices or {}, types or {}
+    flags, types = flags or {}, types or {}
+    declared = settings_of(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for name in names:
-        f = fields[name]
+        f, s = fields[name], declared[name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
         flag = flags.get(name, "--" + name.replace("_", "-"))
-        kwargs: dict[str, Any] = {"dest": name, "default": default, "help": plain(docs[name])}
+        check = s.check or Check("any value", lambda value: True)
+        choices = check.choices if not isinstance(default, tuple) else None
+        unit = f" [{s.unit}]" if s.unit else ""
+        allowed = "" if choices else f"; allowed: {check.allowed}"
+        kwargs: dict[str, Any] = {"dest": name, "default": default, "help": plain(s.doc) + unit + allowed}
         if isinstance(default, bool):
             kwargs["action"] = "store_true"
         elif isinstance(default, tuple):
-            kwargs |= {"type": name_list(choices[name]), "metavar": "A,B,..."}
+            kwargs |= {"type": option_type(_names, check), "metavar": "A,B,..."}
         else:
-            by_type = {int: int_at_least(0), float: finite_float}
-            kwargs["type"] = types.get(name) or by_type.get(type(default), str)
-            if name in choices:
-                kwargs["choices"] = choices[name]
+            kwargs["type"] = types.get(name) or option_type(type(default), check)
+            if choices:
+                kwargs["choices"] = choices
         parser.add_argument(flag, **kwargs)
 
 

@@ -55,7 +55,7 @@ def test_a_bad_scenario_parameter_is_named(params: dict, message: str):
 
 
 def test_a_nan_start_heading_is_refused_rather_than_blamed_on_the_planner():
-    with pytest.raises(ValueError, match="ScenarioParams.start="):
+    with pytest.raises(ValueError, match=r"ScenarioParams\.start="):
         scenarios.make("random", seed=0, start=(5.0, 5.0, math.nan), goal=(15.0, 15.0))
     ok = scenarios.make("random", seed=0, start=(5.0, 5.0, 0.5), goal=(15.0, 15.0))
     np.testing.assert_array_equal(ok.start, [5.0, 5.0, 0.5])

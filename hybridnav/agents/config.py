@@ -5,12 +5,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
 from hybridnav import scenarios
 from hybridnav.agents.observation import VARIANTS
+from hybridnav.settings import Check, Rule, checked_init, integer, names, number, one_of, setting
 from hybridnav.tasks import TASKS
 
 __all__ = ["NETWORKS", "TrainConfig"]
@@ -18,7 +20,10 @@ __all__ = ["NETWORKS", "TrainConfig"]
 NETWORKS = ("sarl", "mlp")
 """The agents' network kinds (:func:`hybridnav.agents.policy.policy_kwargs`)."""
 
+_REWARD = Check("a dict of RewardConfig settings", lambda value: isinstance(value, Mapping))
 
+
+@checked_init(rules=[Rule("workers", "<= n_envs", lambda c: c.workers <= c.n_envs)])
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run. Defaults are the authors' PPO settings where they gave them.
@@ -26,68 +31,53 @@ class TrainConfig:
     ``hybridnav train`` has an option for each plain field (``--eval-every`` for ``eval_every``).
     """
 
-    agent: str = "complete"
-    """Observation variant (hybridnav.agents.observation.VARIANTS)."""
-    steps: int = 1_000_000
-    """Environment steps in total (the shipped agents' budget)."""
-    seed: int = 0
-    """Seed of the environments and of the network initialisation."""
-    n_envs: int = 16
-    """Sub-environments of the batched env."""
-    workers: int = 1
-    """Processes the batched env is split over (1: in this process)."""
-    scenarios: tuple[str, ...] = ()
-    """Scenarios to train on: every curriculum stage uses these instead of its own (empty: the curriculum's)."""
-    tasks: tuple[str, ...] = TASKS
-    """Tasks the episodes draw from, and the held-out evaluation runs."""
-    n_steps: int = 128
-    """Rollout length per sub-environment [steps]."""
-    batch_size: int = 512
-    """PPO minibatch size [transitions]."""
-    learning_rate: float = 3e-4
-    """Adam learning rate."""
-    gamma: float = 0.98
-    """Discount factor per step."""
-    gae_lambda: float = 0.95
-    """GAE lambda."""
-    clip_range: float = 0.2
-    """PPO clip range of the probability ratio."""
-    ent_coef: float = 0.005
-    """Entropy bonus (the authors' 1e-4 collapsed to one action in our short runs)."""
-    vf_coef: float = 0.2
-    """Weight of the value loss."""
-    n_epochs: int = 3
-    """PPO epochs per rollout."""
-    network: str = "sarl"
-    """sarl (the paper's) or mlp (the authors' plain MLP), hybridnav.agents.policy.NETWORKS."""
-    max_time: float = 180.0
-    """Episode time limit [s] (the paper's; shorter limits make guiding and following infeasible)."""
-    reward: dict = field(default_factory=lambda: {"progress_away": -0.05 * np.e})
-    """RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still."""
-    advance: float = 0.8
-    """Rolling success rate to advance a stage (authors: 0.9 for navigation alone; over mixed tasks,
-    where even the reference planner fails a third of the following episodes, 0.9 is out of reach)."""
-    fall_back: float = 0.3
-    """Rolling success rate to go back a stage (authors: 0.3)."""
-    window: int = 200
-    """Episodes in the rolling success rate."""
-    eval_every: int = 100_000
-    """Evaluate on held-out seeds every this many steps."""
-    eval_episodes: int = 30
-    """Held-out episodes per evaluation (split over the tasks)."""
-
-    def __post_init__(self) -> None:
-        if self.agent not in VARIANTS:
-            raise ValueError(f"TrainConfig.agent={self.agent!r} is invalid; allowed: {list(VARIANTS)}")
-        for name, allowed in (("scenarios", scenarios.SCENARIOS), ("tasks", TASKS)):
-            value = tuple(getattr(self, name))
-            if any(v not in allowed for v in value) or len(set(value)) != len(value) or (name == "tasks" and not value):
-                raise ValueError(
-                    f"TrainConfig.{name}={value!r} is invalid; allowed: distinct names from {list(allowed)}"
-                )
-            object.__setattr__(self, name, value)
-        for name in ("steps", "n_envs", "n_steps", "batch_size", "n_epochs", "window", "eval_every", "eval_episodes"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"TrainConfig.{name}={getattr(self, name)} is invalid; allowed: an integer >= 1")
-        if self.network not in NETWORKS:
-            raise ValueError(f"TrainConfig.network={self.network!r} is invalid; allowed: {list(NETWORKS)}")
+    agent: str = setting("complete", check=one_of(VARIANTS), doc="observation variant")
+    steps: int = setting(1_000_000, check=integer(ge=1), doc="environment steps in total (the shipped agents' budget)")
+    seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
+    n_envs: int = setting(16, check=integer(ge=1), doc="sub-environments of the batched env")
+    workers: int = setting(1, check=integer(ge=1), doc="processes the batched env is split over (1: in this process)")
+    scenarios: tuple[str, ...] = setting(
+        (),
+        check=names(scenarios.SCENARIOS),
+        doc="scenarios to train on: every curriculum stage uses these instead of its own (empty: the curriculum's)",
+    )
+    tasks: tuple[str, ...] = setting(
+        TASKS, check=names(TASKS, empty=False), doc="tasks the episodes draw from, and the held-out evaluation runs"
+    )
+    n_steps: int = setting(128, unit="steps", check=integer(ge=1), doc="rollout length per sub-environment")
+    batch_size: int = setting(512, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")
+    learning_rate: float = setting(3e-4, check=number(gt=0), doc="Adam learning rate")
+    gamma: float = setting(0.98, check=number(gt=0, le=1), doc="discount factor per step")
+    gae_lambda: float = setting(0.95, check=number(ge=0, le=1), doc="GAE lambda")
+    clip_range: float = setting(0.2, check=number(gt=0), doc="PPO clip range of the probability ratio")
+    ent_coef: float = setting(
+        0.005, check=number(ge=0), doc="entropy bonus (the authors' 1e-4 collapsed to one action in our short runs)"
+    )
+    vf_coef: float = setting(0.2, check=number(ge=0), doc="weight of the value loss")
+    n_epochs: int = setting(3, check=integer(ge=1), doc="PPO epochs per rollout")
+    network: str = setting("sarl", check=one_of(NETWORKS), doc="sarl (the paper's) or mlp (the authors' plain MLP)")
+    max_time: float = setting(
+        180.0,
+        unit="s",
+        check=number(gt=0),
+        doc="episode time limit (the paper's; shorter limits make guiding and following infeasible)",
+    )
+    reward: dict = setting(
+        default_factory=lambda: {"progress_away": -0.05 * np.e},
+        check=_REWARD,
+        doc="RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still",
+    )
+    advance: float = setting(
+        0.8,
+        check=number(ge=0, le=1),
+        doc="rolling success rate to advance a stage (authors: 0.9 for navigation alone; over mixed tasks, where "
+        "even the reference planner fails a third of the following episodes, 0.9 is out of reach)",
+    )
+    fall_back: float = setting(
+        0.3, check=number(ge=0, le=1), doc="rolling success rate to go back a stage (authors: 0.3)"
+    )
+    window: int = setting(200, unit="episodes", check=integer(ge=1), doc="episodes in the rolling success rate")
+    eval_every: int = setting(
+        100_000, unit="steps", check=integer(ge=1), doc="evaluate on held-out seeds every this many steps"
+    )
+    eval_episodes: int = setting(30, check=integer(ge=1), doc="held-out episodes per evaluation (split over the tasks)")

@@ -46,11 +46,12 @@ progress term is ``wait_progress`` (0).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from hybridnav.episode import Episode
+from hybridnav.settings import boolean, checked_init, number, setting
 from hybridnav.sim.pedestrians import PedType
 from hybridnav.tasks import TaskFlag
 
@@ -64,86 +65,73 @@ _WAIT_FLAGS = (TaskFlag.REQUESTING_FOLLOWER, TaskFlag.GUIDE_TO_GOAL)
 _WAIT_EPS = 1e-9  # [m] a subgoal this close to the robot is the task's "wait"
 
 
+@checked_init
 @dataclass(frozen=True)
 class RewardConfig:
-    """Constants of the reward (defaults: the paper's; the authors' code values in the comments).
+    """Constants of the reward (defaults: the paper's; the authors' code values in the docs)."""
 
-    Attributes:
-        goal: reward when the episode ends in success [-] (paper r_s = 2).
-        collision: reward when the episode ends in a collision [-] (paper r_c = -4).
-        too_close: reward per step while the closest lidar range is below
-            ``too_close_factor`` × robot radius [-] (paper r_ss = -0.15).
-        too_close_factor: that threshold in robot radii [-] (code: 1.5).
-        safety_weight: ``w`` of the safety-zone term ``-w e^(1 - d/d_safe)`` per
-            intruded agent [-] (paper r_sd: 0.08; code: 0).
-        safety_weight_per_metre: added to ``w`` per metre of ``d_safe`` [1/m]
-            (paper: 0; code: 0.07).
-        safety_speed_weight: per intruded agent, ``-weight × |v|`` more, ``v``
-            the robot's speed [s/m] (paper: 0; code: 0.2).
-        safety_includes_robots: machines (forklift, service and random robots)
-            count for the safety term too (code: yes; paper: "dynamic obstacles").
-        progress: positive progress reward, ``× e^(1 - t)`` [-] (paper: 0.018).
-        progress_still: progress term when the distance is unchanged [-] (paper, code: -0.03).
-        progress_away: progress term otherwise [-] (paper: -0.014; code: -0.05 e ≈ -0.136).
-        progress_tolerance: a distance change within ± this counts as unchanged [m].
-        wait_progress: progress term while the task says wait [-] (the paper's goal "none").
-        guide_approach_min: guiding flag 1: positive progress only while ρ_vip ≥ this [m] (paper: 3).
-        guide_lead_max: guiding flag 2: positive progress only while ρ_vip ≤ this [m] (paper: 4).
-        follow_min: following flags 3–5: positive progress only while ρ_vip ≥ this [m] (paper: 4).
-        smooth_w: weight of the turn-rate change, per ``w_max`` of change [-] (paper: 0).
-        smooth_v: weight of the speed change, per ``v_max`` of change [-] (paper: 0).
-    """
-
-    goal: float = 2.0
-    collision: float = -4.0
-    too_close: float = -0.15
-    too_close_factor: float = 1.5
-    safety_weight: float = 0.08
-    safety_weight_per_metre: float = 0.0
-    safety_speed_weight: float = 0.0
-    safety_includes_robots: bool = True
-    progress: float = 0.018
-    progress_still: float = -0.03
-    progress_away: float = -0.014
-    progress_tolerance: float = 1e-6
-    wait_progress: float = 0.0
-    guide_approach_min: float = 3.0
-    guide_lead_max: float = 4.0
-    follow_min: float = 4.0
-    smooth_w: float = 0.05
-    smooth_v: float = 0.05
-
-    def __post_init__(self) -> None:
-        rules = {
-            "goal": (lambda x: x >= 0, ">= 0"),
-            "collision": (lambda x: x <= 0, "<= 0"),
-            "too_close": (lambda x: x <= 0, "<= 0"),
-            "too_close_factor": (lambda x: x > 0, "> 0"),
-            "safety_weight": (lambda x: x >= 0, ">= 0"),
-            "safety_weight_per_metre": (lambda x: x >= 0, ">= 0 1/m"),
-            "safety_speed_weight": (lambda x: x >= 0, ">= 0 s/m"),
-            "progress": (lambda x: x >= 0, ">= 0"),
-            "progress_still": (lambda x: x <= 0, "<= 0"),
-            "progress_away": (lambda x: x <= 0, "<= 0"),
-            "progress_tolerance": (lambda x: x >= 0, ">= 0 m"),
-            "wait_progress": (lambda x: True, "finite"),
-            "guide_approach_min": (lambda x: x > 0, "> 0 m"),
-            "guide_lead_max": (lambda x: x > 0, "> 0 m"),
-            "follow_min": (lambda x: x > 0, "> 0 m"),
-            "smooth_w": (lambda x: x >= 0, ">= 0"),
-            "smooth_v": (lambda x: x >= 0, ">= 0"),
-        }
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name == "safety_includes_robots":
-                if not isinstance(value, bool):
-                    raise ValueError(f"RewardConfig.safety_includes_robots must be a bool, got {value!r}")
-                continue
-            check, allowed = rules[f.name]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"RewardConfig.{f.name} must be a finite number {allowed}, got {value!r}")
-            if not check(value):
-                raise ValueError(f"RewardConfig.{f.name} must be {allowed}, got {value!r}")
+    goal: float = setting(2.0, check=number(ge=0), doc="reward when the episode ends in success (paper r_s = 2)")
+    collision: float = setting(
+        -4.0, check=number(le=0), doc="reward when the episode ends in a collision (paper r_c = -4)"
+    )
+    too_close: float = setting(
+        -0.15,
+        check=number(le=0),
+        doc="reward per step while the closest lidar range is below ``too_close_factor`` × robot radius "
+        "(paper r_ss = -0.15)",
+    )
+    too_close_factor: float = setting(1.5, check=number(gt=0), doc="that threshold in robot radii (code: 1.5)")
+    safety_weight: float = setting(
+        0.08,
+        check=number(ge=0),
+        doc="``w`` of the safety-zone term ``-w e^(1 - d/d_safe)`` per intruded agent (paper r_sd: 0.08; code: 0)",
+    )
+    safety_weight_per_metre: float = setting(
+        0.0, unit="1/m", check=number(ge=0), doc="added to ``w`` per metre of ``d_safe`` (paper: 0; code: 0.07)"
+    )
+    safety_speed_weight: float = setting(
+        0.0,
+        unit="s/m",
+        check=number(ge=0),
+        doc="per intruded agent, ``-weight × |v|`` more, ``v`` the robot's speed (paper: 0; code: 0.2)",
+    )
+    safety_includes_robots: bool = setting(
+        True,
+        check=boolean(),
+        doc="machines (forklift, service and random robots) count for the safety term too (code: yes; paper: "
+        '"dynamic obstacles")',
+    )
+    progress: float = setting(0.018, check=number(ge=0), doc="positive progress reward, ``× e^(1 - t)`` (paper: 0.018)")
+    progress_still: float = setting(
+        -0.03, check=number(le=0), doc="progress term when the distance is unchanged (paper, code: -0.03)"
+    )
+    progress_away: float = setting(
+        -0.014, check=number(le=0), doc="progress term otherwise (paper: -0.014; code: -0.05 e ≈ -0.136)"
+    )
+    progress_tolerance: float = setting(
+        1e-6, unit="m", check=number(ge=0), doc="a distance change within ± this counts as unchanged"
+    )
+    wait_progress: float = setting(
+        0.0, check=number(), doc='progress term while the task says wait (the paper\'s goal "none")'
+    )
+    guide_approach_min: float = setting(
+        3.0, unit="m", check=number(gt=0), doc="guiding flag 1: positive progress only while ρ_vip ≥ this (paper: 3)"
+    )
+    guide_lead_max: float = setting(
+        4.0, unit="m", check=number(gt=0), doc="guiding flag 2: positive progress only while ρ_vip ≤ this (paper: 4)"
+    )
+    follow_min: float = setting(
+        4.0,
+        unit="m",
+        check=number(gt=0),
+        doc="following flags 3–5: positive progress only while ρ_vip ≥ this (paper: 4)",
+    )
+    smooth_w: float = setting(
+        0.05, check=number(ge=0), doc="weight of the turn-rate change, per ``w_max`` of change (paper: 0)"
+    )
+    smooth_v: float = setting(
+        0.05, check=number(ge=0), doc="weight of the speed change, per ``v_max`` of change (paper: 0)"
+    )
 
 
 class Reward:

@@ -342,5 +342,5 @@ def test_smoothness_penalises_command_changes_and_nothing_else():
 
 
 def test_smoothness_weights_are_validated():
-    with pytest.raises(ValueError, match=r"RewardConfig.smooth_w must be >= 0"):
+    with pytest.raises(ValueError, match=r"RewardConfig.smooth_w=-0.1 is invalid; allowed: a finite number >= 0"):
         RewardConfig(smooth_w=-0.1)
