@@ -22,7 +22,7 @@ association: it is there to check the tracker's identities.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
@@ -30,7 +30,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
 from hybridnav.interface import Humans
-from hybridnav.settings import checked_init
+from hybridnav.settings import checked_init, integer, number, one_of, optional, setting
 
 __all__ = ["GATES", "Detections", "Prediction", "Track", "TrackSet", "Tracker", "TrackerConfig", "detect"]
 
@@ -43,77 +43,51 @@ _NO_MATCH = 1e9  # cost of a gated-out pair in the assignment problem
 @checked_init
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Detection model and tracker settings; validated at construction.
+    """Detection model and tracker settings; validated at construction."""
 
-    Attributes:
-        position_noise: [m] standard deviation of the Gaussian noise on each detected coordinate.
-        dropout: [-] probability that a pedestrian in view is not detected in a frame, in [0, 1).
-        detection_range: [m] pedestrians farther from the robot's centre are not detected.
-        fov_deg: [deg] field of view centred on the robot's heading, in (0, 360].
-        measurement_std: [m] the noise the filter assumes; ``None``: ``position_noise``
-            (at least 1 mm, so that noise-free detections keep the filter well conditioned).
-        accel_std: [m/s²] standard deviation of the white-noise acceleration of the
-            constant-velocity model (``Q_discrete_white_noise(var=accel_std**2)``).
-        initial_velocity_std: [m/s] velocity uncertainty of a new track (it starts at rest).
-        confirm_hits: [frames] detections a track needs before it is confirmed (1: at birth).
-        max_misses: [frames] a track missed in more consecutive frames than this is deleted.
-        gate: ``"mahalanobis"`` or ``"euclidean"`` (see :data:`GATES`).
-        mahalanobis_gate: [-] largest squared Mahalanobis distance of an association
-            (chi² with 2 degrees of freedom: 13.8 is the 99.9 % quantile).
-        euclidean_gate: [m] largest centre distance of an association.
-    """
-
-    position_noise: float = 0.05
-    dropout: float = 0.0
-    detection_range: float = 8.0
-    fov_deg: float = 360.0
-    measurement_std: float | None = None
-    accel_std: float = 0.25
-    initial_velocity_std: float = 0.5
-    confirm_hits: int = 1
-    max_misses: int = 5
-    gate: str = "mahalanobis"
-    mahalanobis_gate: float = 13.8
-    euclidean_gate: float = 1.0
-
-    def __post_init__(self) -> None:
-        def bad(name: str, allowed: str) -> ValueError:
-            return ValueError(f"TrackerConfig.{name}={getattr(self, name)!r} is invalid; allowed: {allowed}")
-
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("confirm_hits", "max_misses"):
-                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                    raise bad(f.name, "an integer")
-            elif f.name == "gate":
-                if value not in GATES:
-                    raise bad(f.name, f"one of {list(GATES)}")
-            elif value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                raise bad(f.name, "a number")
-            elif value is not None and not math.isfinite(value) and f.name != "detection_range":
-                raise bad(f.name, "a finite number")
-        if not self.position_noise >= 0:
-            raise bad("position_noise", "a standard deviation >= 0 m")
-        if not 0 <= self.dropout < 1:
-            raise bad("dropout", "a probability in [0, 1)")
-        if not self.detection_range > 0:
-            raise bad("detection_range", "a range > 0 m (inf: unlimited)")
-        if not 0 < self.fov_deg <= 360:
-            raise bad("fov_deg", "an angle in (0, 360] degrees")
-        if self.measurement_std is not None and not self.measurement_std > 0:
-            raise bad("measurement_std", "a standard deviation > 0 m, or None")
-        if not self.accel_std > 0:
-            raise bad("accel_std", "a standard deviation > 0 m/s²")
-        if not self.initial_velocity_std > 0:
-            raise bad("initial_velocity_std", "a standard deviation > 0 m/s")
-        if self.confirm_hits < 1:
-            raise bad("confirm_hits", "an integer >= 1")
-        if self.max_misses < 0:
-            raise bad("max_misses", "an integer >= 0")
-        if not self.mahalanobis_gate > 0:
-            raise bad("mahalanobis_gate", "a squared distance > 0")
-        if not self.euclidean_gate > 0:
-            raise bad("euclidean_gate", "a distance > 0 m")
+    position_noise: float = setting(
+        0.05, unit="m", check=number(ge=0), doc="standard deviation of the Gaussian noise on each detected coordinate"
+    )
+    dropout: float = setting(
+        0.0, check=number(ge=0, lt=1), doc="probability that a pedestrian in view is not detected in a frame"
+    )
+    detection_range: float = setting(
+        8.0, unit="m", check=number(gt=0, inf=True), doc="pedestrians farther from the robot's centre are not detected"
+    )
+    fov_deg: float = setting(
+        360.0, unit="deg", check=number(gt=0, le=360), doc="field of view centred on the robot's heading"
+    )
+    measurement_std: float | None = setting(
+        None,
+        unit="m",
+        check=optional(number(gt=0)),
+        doc="the noise the filter assumes; ``None``: ``position_noise`` (at least 1 mm, so that noise-free "
+        "detections keep the filter well conditioned)",
+    )
+    accel_std: float = setting(
+        0.25,
+        unit="m/s²",
+        check=number(gt=0),
+        doc="standard deviation of the white-noise acceleration of the constant-velocity model "
+        "(``Q_discrete_white_noise(var=accel_std**2)``)",
+    )
+    initial_velocity_std: float = setting(
+        0.5, unit="m/s", check=number(gt=0), doc="velocity uncertainty of a new track (it starts at rest)"
+    )
+    confirm_hits: int = setting(
+        1, unit="frames", check=integer(ge=1), doc="detections a track needs before it is confirmed (1: at birth)"
+    )
+    max_misses: int = setting(
+        5, unit="frames", check=integer(ge=0), doc="a track missed in more consecutive frames than this is deleted"
+    )
+    gate: str = setting("mahalanobis", check=one_of(GATES), doc="the association gate (see :data:`GATES`)")
+    mahalanobis_gate: float = setting(
+        13.8,
+        check=number(gt=0),
+        doc="largest squared Mahalanobis distance of an association (chi² with 2 degrees of freedom: 13.8 is "
+        "the 99.9 % quantile)",
+    )
+    euclidean_gate: float = setting(1.0, unit="m", check=number(gt=0), doc="largest centre distance of an association")
 
     @property
     def filter_std(self) -> float:

@@ -9,7 +9,8 @@ A configuration is a dataclass decorated with :func:`checked_init` whose fields 
         radius: float = setting(0.3, unit="m", check=number(gt=0), doc="body radius")
 
 The constraint (a :class:`Check`: :func:`number`, :func:`integer`, :func:`one_of`, :func:`boolean`,
-:func:`optional`, :func:`sequence`, :func:`pair`, :func:`names`, :func:`config`, or one of its own) both
+:func:`optional`, :func:`sequence`, :func:`pair`, :func:`names`, :func:`instance`, :func:`config`, or one of
+its own) both
 tests a value and says what it allows. The constructor refuses a misspelled setting listing the valid
 ones, then checks every field, then the class's cross-field :class:`Rule` s, and raises
 :class:`SettingError`, always in one style: ``RobotConfig.radius=-1.0 is invalid; allowed: a finite
@@ -43,6 +44,7 @@ __all__ = [
     "check_names",
     "checked_init",
     "config",
+    "instance",
     "integer",
     "markdown",
     "names",
@@ -221,6 +223,11 @@ def names(choices: Iterable[str], *, empty: bool = True) -> Check:
 
     text = f"{'' if empty else 'one or more '}distinct names from {list(allowed)}"
     return Check(text, accepts, choices=allowed, convert=tuple)
+
+
+def instance(cls: type) -> Check:
+    """An instance of ``cls`` (a runtime-checkable ``Protocol`` too)."""
+    return Check(f"a {cls.__name__}", lambda value: isinstance(value, cls))
 
 
 def config(cls: type) -> Check:

@@ -18,6 +18,7 @@ from baselines.ompl.settings import (
     build_settings,
 )
 from hybridnav.interface import Command, EpisodeInfo, Observation, Planner
+from hybridnav.settings import instance, validate
 from hybridnav.sim.clearance import ClearanceGrid
 from hybridnav.sim.robot import RobotConfig, wrap_angle
 
@@ -298,9 +299,7 @@ class OMPLGlobalPlanner:
     """
 
     def __init__(self, local: Planner, settings: GlobalPlannerSettings | None = None, **overrides: Any):
-        if not isinstance(local, Planner):
-            raise ValueError(f"OMPLGlobalPlanner setting local={local!r} is invalid; allowed: a Planner")
-        self.local = local
+        self.local = validate("OMPLGlobalPlanner.local", local, instance(Planner))
         self.settings: GlobalPlannerSettings = build_settings(
             "OMPLGlobalPlanner", GlobalPlannerSettings, settings, overrides
         )
