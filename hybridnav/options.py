@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import re
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from hybridnav.settings import Check, integer, number, settings_of
+from hybridnav.settings import Check, integer, number, plain, settings_of
 
 __all__ = [
     "Formatter",
@@ -22,7 +21,6 @@ __all__ = [
     "field_error",
     "int_at_least",
     "option_type",
-    "plain",
     "positive_float",
 ]
 
@@ -112,14 +110,6 @@ def add_fields(
             if choices:
                 kwargs["choices"] = choices
         parser.add_argument(flag, **kwargs)
-
-
-_ROLE = re.compile(r"(?::\w+:`~?([^`]+)`|``([^`]+)``)")
-
-
-def plain(text: str) -> str:
-    """Documentation text without its reStructuredText markup (``code``, :role:`target`)."""
-    return _ROLE.sub(lambda m: m.group(1) or m.group(2), text)
 
 
 def field_error(message: str, cls: type) -> str:

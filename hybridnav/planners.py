@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from hybridnav.interface import Command, EpisodeInfo, Humans, Observation, Planner
-from hybridnav.settings import checked_init
+from hybridnav.settings import Rule, checked_init, number, setting
 from hybridnav.sim.robot import RobotConfig, wrap_angle
 
 __all__ = [
@@ -49,7 +49,7 @@ __all__ = [
 ]
 
 
-@checked_init
+@checked_init(rules=[Rule("slow_distance", "> stop_distance", lambda p: p.slow_distance > p.stop_distance)])
 @dataclass
 class ReferencePlanner:
     """A simple built-in planner: turn towards the subgoal and drive; slow down and turn away near obstacles.
@@ -58,10 +58,12 @@ class ReferencePlanner:
     any learned or classical planner is installed.
     """
 
-    turn_gain: float = 1.5  # [1/s] w = gain × heading error
-    slow_distance: float = 1.0  # [m] front clearance below which it slows down
-    stop_distance: float = 0.5  # [m] front clearance below which it turns on the spot
-    front_deg: float = 35.0  # [deg] half-width of the "front" sector
+    turn_gain: float = setting(1.5, unit="1/s", check=number(gt=0), doc="w = gain × heading error")
+    slow_distance: float = setting(1.0, unit="m", check=number(gt=0), doc="front clearance below which it slows down")
+    stop_distance: float = setting(
+        0.5, unit="m", check=number(ge=0), doc="front clearance below which it turns on the spot"
+    )
+    front_deg: float = setting(35.0, unit="deg", check=number(gt=0, le=180), doc='half-width of the "front" sector')
     _limits: RobotConfig = field(default_factory=RobotConfig, repr=False)
 
     def reset(self, info: EpisodeInfo) -> None:
