@@ -12,7 +12,7 @@ import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from hybridnav.settings import Check, integer, number, plain, settings_of
+from hybridnav.settings import Check, SettingError, integer, number, plain, settings_of, validate
 
 __all__ = [
     "Formatter",
@@ -43,8 +43,14 @@ def add_parser(subparsers: argparse._SubParsersAction, name: str, **kwargs: Any)
 
 
 # ------------------------------------------------------------------ argument types
-def option_type(parse: Callable[[str], Any], check: Check) -> Callable[[str], Any]:
-    """An argparse ``type``: ``parse`` the text (``int``, ``float``, ...), then refuse what ``check`` does not allow."""
+def option_type(
+    parse: Callable[[str], Any], check: Check, where: str = "", unit: str | None = None
+) -> Callable[[str], Any]:
+    """An argparse ``type``: ``parse`` the text (``int``, ``float``, ...), then refuse what ``check`` does not allow.
+
+    ``where`` names the setting the option sets (``"TrainConfig.batch_size"``): its refusal then reads as the
+    configuration's own (:func:`hybridnav.settings.validate`).
+    """
 
     def convert(text: str) -> Any:
         try:
@@ -53,6 +59,11 @@ def option_type(parse: Callable[[str], Any], check: Check) -> Callable[[str], An
             raise argparse.ArgumentTypeError(
                 f"invalid {getattr(parse, '__name__', 'value')} value: {text!r}; allowed: {check.allowed}"
             ) from None
+        if where:
+            try:
+                return validate(where, value, check, unit)
+            except SettingError as err:
+                raise argparse.ArgumentTypeError(str(err)) from None
         if not check.accepts(value):
             raise argparse.ArgumentTypeError(f"{text} is invalid; allowed: {check.allowed}")
         return value
@@ -95,7 +106,7 @@ def add_fields(
     for name in names:
         f, s = fields[name], declared[name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        flag = flags.get(name, "--" + name.replace("_", "-"))
+        flag, where = flags.get(name, "--" + name.replace("_", "-")), f"{cls.__name__}.{name}"
         check = s.check or Check("any value", lambda value: True)
         choices = check.choices if not isinstance(default, tuple) else None
         unit = f" [{s.unit}]" if s.unit else ""
@@ -104,9 +115,9 @@ def add_fields(
         if isinstance(default, bool):
             kwargs["action"] = "store_true"
         elif isinstance(default, tuple):
-            kwargs |= {"type": option_type(_names, check), "metavar": "A,B,..."}
+            kwargs |= {"type": option_type(_names, check, where, s.unit), "metavar": "A,B,..."}
         else:
-            kwargs["type"] = types.get(name) or option_type(type(default), check)
+            kwargs["type"] = types.get(name) or option_type(type(default), check, where, s.unit)
             if choices:
                 kwargs["choices"] = choices
         parser.add_argument(flag, **kwargs)
