@@ -110,7 +110,7 @@ def add_fields(
         check = s.check or Check("any value", lambda value: True)
         choices = check.choices if not isinstance(default, tuple) else None
         unit = f" [{s.unit}]" if s.unit else ""
-        allowed = "" if choices else f"; allowed: {check.allowed}"
+        allowed = "" if choices or isinstance(default, bool) else f"; allowed: {check.allowed}"
         kwargs: dict[str, Any] = {"dest": name, "default": default, "help": plain(s.doc) + unit + allowed}
         if isinstance(default, bool):
             kwargs["action"] = "store_true"

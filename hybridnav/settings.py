@@ -126,7 +126,12 @@ def _within(value: float, gt: float | None, ge: float | None, lt: float | None, 
 
 
 def number(
-    *, gt: float | None = None, ge: float | None = None, lt: float | None = None, le: float | None = None, inf=False
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    inf: bool = False,
 ) -> Check:
     """A real number (not a bool) within the bounds given: finite, unless ``inf`` allows ``math.inf``."""
 
