@@ -97,8 +97,9 @@ def add_fields(
 
     Everything comes from the field's :func:`~hybridnav.settings.setting`: default, help (its doc, unit
     and allowed values), choices (a :func:`~hybridnav.settings.one_of`'s values) and the check of a
-    value. A ``bool`` that is ``False`` is a flag, a tuple a comma-separated list; other values are read
-    by the default's type (``int``, ``float``, ``str``) unless ``types[name]`` reads them.
+    value. A ``bool`` is a flag, with ``--no-<name>`` where it is ``True``; a tuple a comma-separated
+    list; other values are read by the default's type (``int``, ``float``, ``str``) unless
+    ``types[name]`` reads them.
     """
     flags, types = flags or {}, types or {}
     declared = settings_of(cls)
@@ -112,8 +113,8 @@ def add_fields(
         unit = f" [{s.unit}]" if s.unit else ""
         allowed = "" if choices or isinstance(default, bool) else f"; allowed: {check.allowed}"
         kwargs: dict[str, Any] = {"dest": name, "default": default, "help": plain(s.doc) + unit + allowed}
-        if isinstance(default, bool):
-            kwargs["action"] = "store_true"
+        if isinstance(default, bool):  # a flag; one that is on by default also gets its --no-<name>
+            kwargs["action"] = argparse.BooleanOptionalAction if default else "store_true"
         elif isinstance(default, tuple):
             kwargs |= {"type": option_type(_names, check, where, s.unit), "metavar": "A,B,..."}
         else:

@@ -12,7 +12,7 @@ import numpy as np
 
 from hybridnav import scenarios
 from hybridnav.agents.observation import VARIANTS
-from hybridnav.settings import Check, Rule, checked_init, integer, names, number, one_of, setting
+from hybridnav.settings import Check, Rule, boolean, checked_init, integer, names, number, one_of, setting
 from hybridnav.tasks import TASKS
 
 __all__ = ["NETWORKS", "TrainConfig"]
@@ -63,9 +63,11 @@ class TrainConfig:
         doc="episode time limit (the paper's; shorter limits make guiding and following infeasible)",
     )
     reward: dict = setting(
-        default_factory=lambda: {"progress_away": -0.05 * np.e},
+        default_factory=lambda: {"progress_away": -0.05 * np.e, "progress_per_metre": 1.5},
         check=_REWARD,
-        doc="RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing still",
+        doc="RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing "
+        "still; progress paid per metre (1.5/m: about the paper's per-step reward at full speed), since the paper's "
+        "per-step reward pays creeping (hybridnav.agents.reward)",
     )
     advance: float = setting(
         0.8,
@@ -81,3 +83,9 @@ class TrainConfig:
         100_000, unit="steps", check=integer(ge=1), doc="evaluate on held-out seeds every this many steps"
     )
     eval_episodes: int = setting(30, check=integer(ge=1), doc="held-out episodes per evaluation (split over the tasks)")
+    waypoints: bool = setting(
+        True,
+        check=boolean(),
+        doc="beyond the paper: the agent sees (and is rewarded for progress towards) the next waypoint of a route on "
+        "the static map where walls hide the task's subgoal (hybridnav.agents.observation.ObservationEncoder)",
+    )

@@ -22,6 +22,14 @@ Per step, after ``episode.step(...)``,
   robot got closer and the task condition holds, −0.03 when the distance is
   unchanged, −0.014 otherwise (paper; the authors' code gives −0.05·e ≈
   −0.136 for moving away: ``progress_away=-0.05 * math.e``).
+  With ``progress_per_metre > 0`` (beyond the paper; the training default,
+  :class:`~hybridnav.agents.config.TrainConfig`) the positive reward is
+  ``progress_per_metre × (metres gained)`` instead: the paper's pays the same
+  per step however little the robot gained, so an agent earns most by
+  creeping to the goal, and its best actions are the slow turns ``left`` and
+  ``right`` (they steer *and* gain every step) — the zig-zag the first agents
+  learned. Paid per metre, the whole progress reward of an episode is fixed
+  by the distance, and the fastest straight drive earns it soonest.
 
 * ``smooth`` (beyond the paper): ``−smooth_w · |Δw| / w_max − smooth_v ·
   |Δv| / v_max`` for the change of the applied command since the last step
@@ -38,6 +46,9 @@ follow, let it clear the goal).
 Progress is measured by the robot's own motion towards the *current*
 subgoal: ``|p_{t-1} − g_t| − |p_t − g_t|``, both distances to the same
 subgoal, so a subgoal switch (a flag change) or a walking VIP cause no spike.
+An agent that sees the next waypoint instead of the subgoal (the observation's
+``waypoints``) is rewarded for progress towards that waypoint: ``reward(episode,
+subgoal=waypoint)``.
 While the task says *wait* (flags 3 and 4 with the VIP within reach: the
 subgoal is the robot's own position) the paper's goal is "none" and the
 progress term is ``wait_progress`` (0).
@@ -111,6 +122,13 @@ class RewardConfig:
     progress_tolerance: float = setting(
         1e-6, unit="m", check=number(ge=0), doc="a distance change within ± this counts as unchanged"
     )
+    progress_per_metre: float = setting(
+        0.0,
+        unit="1/m",
+        check=number(ge=0),
+        doc="> 0: the positive progress reward per metre gained instead of ``progress`` per step (paper: 0, the "
+        "per-step reward)",
+    )
     wait_progress: float = setting(
         0.0, check=number(), doc='progress term while the task says wait (the paper\'s goal "none")'
     )
@@ -154,7 +172,8 @@ class Reward:
         self._prev_command = (r.v, r.w)
         self.initial_distance = math.hypot(r.x - episode.subgoal[0], r.y - episode.subgoal[1])
 
-    def __call__(self, episode: Episode) -> tuple[float, dict[str, float]]:
+    def __call__(self, episode: Episode, subgoal: np.ndarray | None = None) -> tuple[float, dict[str, float]]:
+        """The reward of the step just taken; progress is towards ``subgoal`` (default: the task's)."""
         if self._prev is None:
             raise RuntimeError("Reward called before reset(episode)")
         c, world = self.config, episode.world
@@ -165,7 +184,7 @@ class Reward:
             "collision": c.collision if episode.outcome == "collision" else 0.0,
             "too_close": c.too_close if len(scan) and scan.min() < c.too_close_factor * robot.config.radius else 0.0,
             "safety": self._safety(episode),
-            "progress": self._progress(episode),
+            "progress": self._progress(episode, episode.subgoal if subgoal is None else subgoal),
             "smooth": self._smooth(robot),
         }
         self._prev = (robot.x, robot.y)
@@ -195,16 +214,18 @@ class Reward:
         weight = c.safety_weight + c.safety_weight_per_metre * d_safe
         return -float(np.sum(weight * np.exp(1.0 - d / d_safe)) + c.safety_speed_weight * abs(robot.v) * len(d))
 
-    def _progress(self, episode: Episode) -> float:
+    def _progress(self, episode: Episode, subgoal: np.ndarray) -> float:
         c, world = self.config, episode.world
         x, y = world.robot.x, world.robot.y
-        gx, gy = episode.subgoal[0], episode.subgoal[1]
+        gx, gy = subgoal[0], subgoal[1]
         now = math.hypot(x - gx, y - gy)
         if episode.flag in _WAIT_FLAGS and now <= _WAIT_EPS:
             return c.wait_progress
         before = math.hypot(self._prev[0] - gx, self._prev[1] - gy)
         change = before - now  # > 0: closer to the same subgoal
         if change > c.progress_tolerance and self._condition(episode):
+            if c.progress_per_metre > 0:
+                return c.progress_per_metre * change
             return c.progress * math.exp(1.0 - world.steps / episode.max_steps)
         if abs(change) <= c.progress_tolerance:
             return c.progress_still
