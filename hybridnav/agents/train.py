@@ -58,13 +58,16 @@ class Stage:
 
 STAGES = (
     Stage(("random",), 4),
-    Stage(("random",), 10, ("open", "indoor")),
-    Stage(("random", "crowd"), 15, ("open", "indoor")),
+    Stage(("random",), 4, ("open", "indoor")),
+    Stage(("random", "crowd"), 10, ("open", "indoor")),
+    Stage(("random", "crowd", "running"), 15, ("open", "indoor")),
     Stage(("random", "crowd", "running"), 20, ("open", "indoor")),
 )
 """The default curriculum: more and more varied pedestrians who do not all make way, walls from the second
 stage on (a new generated indoor floor every indoor episode), ending at the benchmark's conditions or harder
-(its indoor cell has 15 pedestrians, the last stage 20)."""
+(its indoor cell has 15 pedestrians, the last stage 20). Walls come with few people first: a ladder that went
+from 4 people in the open room to 10 on indoor floors in one stage stalled there (rolling success 0.45 against
+the 0.8 needed; ``benchmarks/results/train_trials_2026-12-15``)."""
 
 
 EVAL_SEED_OFFSET = 1_000_000
