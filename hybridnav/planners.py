@@ -107,8 +107,8 @@ def registered_factories(name: str) -> dict[str, Callable[..., Planner]]:
     Built-in and entry-point planners are left out: a fresh process (a benchmark worker) knows those
     by itself; these it must be given (:func:`eval.runner.run_protocol` does).
     """
-    if "+" in name and ":" not in name:
-        outer, _, inner = name.partition("+")
+    outer, plus, inner = name.partition("+")
+    if plus and inner and ":" not in name:  # "a+b" (but not the global planner "a+" itself)
         return registered_factories(outer + "+") | registered_factories(inner)
     own = name in _REGISTRY and name not in _BUILTIN and name not in _entry_points()
     return {name: _REGISTRY[name]} if own else {}

@@ -166,3 +166,21 @@ def test_reference_planner_heads_for_the_subgoal():
     error = (error + math.pi) % (2 * math.pi) - math.pi
     assert np.sign(cmd.w) == np.sign(error)  # turns towards the goal
     assert 0.0 <= cmd.v <= ep.info.robot.v_max
+
+
+def test_registered_factories_of_a_global_planner_name_end():
+    """Regression: ``"ompl+<local>"`` recursed forever on its ``"ompl+"`` part (every benchmark with an ompl+ cell)."""
+    from hybridnav.planners import register_planner, registered_factories
+
+    assert registered_factories("ompl+") == {} and registered_factories("ompl+mpc") == {}
+    register_planner("test-local", lambda **kw: None)
+    assert list(registered_factories("ompl+test-local")) == ["test-local"]
+
+
+def test_the_benchmark_finds_the_factories_of_every_builtin_protocol_planner():
+    from eval import protocol as protocols
+    from eval.runner import _registered
+
+    for name in protocols.BUILTIN_PROTOCOLS:
+        proto = protocols.load(name)
+        assert _registered(proto, proto.all_planners) == {}  # shipped planners: the workers know them
