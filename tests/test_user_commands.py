@@ -415,6 +415,43 @@ def test_readme_commands_work_verbatim(tmp_path: Path):
         assert set(options) <= known, (row, set(options) - known)
 
 
+def quickstart_main_job() -> str:
+    """The main job of the README's quickstart: its first command after ``./scripts/setup &&``."""
+    first = readme_blocks("bash")[0]
+    line = next(x for x in first.splitlines() if "hybridnav benchmark" in x)
+    return line.split("&&", 1)[1].strip().removeprefix(".venv/bin/")
+
+
+def check_quick_run(folder: Path, episodes: int | None) -> None:
+    import csv
+
+    from eval import protocol as protocols
+
+    (run,) = list((folder / "runs").glob("*_quick"))
+    rows = list(csv.DictReader((run / "episodes.csv").open()))
+    quick = protocols.load("quick")
+    assert sorted(r["key"] for r in rows) == sorted(s.key for s in protocols.expand(quick, episodes=episodes))
+    assert {r["planner"] for r in rows} == set(quick.all_planners)
+    assert all(r["outcome"] != "error" for r in rows), [r["reason"] for r in rows if r["outcome"] == "error"]
+    assert (run / "report.md").exists()
+
+
+def test_the_quickstart_main_job_runs_every_planner_of_the_quick_protocol(tmp_path: Path):
+    """The README's main job, one episode per cell (every planner and cell of the quick protocol, 2 workers)."""
+    command = quickstart_main_job()
+    assert command == "hybridnav benchmark"
+    done = shell(f"{command} --episodes 1 --no-progress", cwd=tmp_path, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    check_quick_run(tmp_path, episodes=1)
+
+
+@pytest.mark.slow
+def test_the_quickstart_main_job_verbatim(tmp_path: Path):
+    done = shell(quickstart_main_job(), cwd=tmp_path, timeout=3600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    check_quick_run(tmp_path, episodes=None)
+
+
 # ------------------------------------------------------------------ the docs
 def test_docs_exist_and_docstrings_cite_them():
     """Item 10: docs/design.md and docs/metrics.md (generated from METRICS) exist; no file cites a missing doc."""
