@@ -70,14 +70,13 @@ class TrainConfig:
             "progress_away": -0.05 * np.e,
             "progress_per_metre": 1.5,
             "progress_away_per_metre": 3.0,
-            "smooth_w": 0.15,
+            "smooth_flip": 0.05,
         },
         check=_REWARD,
         doc="RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing "
         "still; progress paid per metre (1.5/m gained: about the paper's per-step reward at full speed; 3/m lost), "
-        "since the paper's per-step reward pays creeping; a left/right flip costs 0.053 (smooth_w 0.15), more than "
-        "the 0.02 either gains: at 0.05 (0.018 a flip) the agents still flipped between left and right on every "
-        "step, with either progress reward (hybridnav.agents.reward)",
+        "since the paper's per-step reward pays creeping; a left/right flip costs 0.05 more (smooth_flip), so that "
+        "it costs more than the 0.02 either turn gains (hybridnav.agents.reward: the trials behind each)",
     )
     advance: float = setting(
         0.8,

@@ -40,11 +40,18 @@ Per step, after ``episode.step(...)``,
   gains make circling cost.
 
 * ``smooth`` (beyond the paper): ``−smooth_w · |Δw| / w_max − smooth_v ·
-  |Δv| / v_max`` for the change of the applied command since the last step
-  (``w_max``, ``v_max`` the robot's limits). The paper's six actions stay;
-  an agent that flips between left and right (Δw = 1 rad/s every step) pays
-  ``0.05 × 1 / 2.84 ≈ 0.018`` per flip, the size of the progress reward.
-  ``smooth_w = smooth_v = 0`` is the paper's reward.
+  |Δv| / v_max − smooth_flip · [w turned from one side to the other]`` for
+  the change of the applied command since the last step (``w_max``,
+  ``v_max`` the robot's limits). The paper's six actions stay; an agent that
+  flips between left and right (Δw = 1 rad/s every step) pays ``0.05 × 1 /
+  2.84 ≈ 0.018`` per flip through ``smooth_w``, plus ``smooth_flip``.
+  ``smooth_w = smooth_v = smooth_flip = 0`` is the paper's reward. Trials
+  (``benchmarks/results/train_trials_2026-12-15``): at ``smooth_w = 0.05``
+  the agents flipped on every step all the same (with either progress
+  reward); at 0.15, every change of command cost so much that the policy
+  froze on one action (circling) within 100 k steps. The flip term prices
+  the zig-zag alone: holding a turn, or going from a turn to straight, costs
+  nothing more.
 
 Task conditions of the positive progress reward (paper Sec. III-D):
 guiding — ρ_vip ≥ 3 m while approaching the VIP (flag 1), ρ_vip ≤ 4 m while
@@ -167,12 +174,16 @@ class RewardConfig:
     smooth_v: float = setting(
         0.05, check=number(ge=0), doc="weight of the speed change, per ``v_max`` of change (paper: 0)"
     )
+    smooth_flip: float = setting(
+        0.0, check=number(ge=0), doc="cost of a step whose turn rate changed sides, left to right or back (paper: 0)"
+    )
 
 
 _OUTCOME_CODES = {"success": 1, "collision": 2}  # the outcomes the reward reads, as the kernels' codes
 # Indices of the constants in Reward.params (the order of _params).
 (_GOAL, _COLLISION, _TOO_CLOSE, _TOO_CLOSE_FACTOR, _SW, _SW_M, _SW_V, _SW_ROBOTS, _PROGRESS, _STILL, _AWAY, _TOL,
- _WAIT, _GUIDE_MIN, _LEAD_MAX, _FOLLOW_MIN, _SMOOTH_W, _SMOOTH_V, _PER_METRE, _AWAY_PER_METRE) = range(20)  # fmt: skip
+ _WAIT, _GUIDE_MIN, _LEAD_MAX, _FOLLOW_MIN, _SMOOTH_W, _SMOOTH_V, _PER_METRE, _AWAY_PER_METRE,
+ _FLIP) = range(21)  # fmt: skip
 
 
 def _params(c: RewardConfig) -> np.ndarray:
@@ -198,6 +209,7 @@ def _params(c: RewardConfig) -> np.ndarray:
             c.smooth_v,
             c.progress_per_metre,
             c.progress_away_per_metre,
+            c.smooth_flip,
         ]
     )
 
@@ -278,6 +290,8 @@ def reward_terms(
         else:
             terms[4] = c[_AWAY]
     terms[5] = -(c[_SMOOTH_W] * abs(w - prev_command[1]) / w_max + c[_SMOOTH_V] * abs(v - prev_command[0]) / v_max)
+    if w * prev_command[1] < 0.0:
+        terms[5] -= c[_FLIP]
     prev[0], prev[1] = x, y
     prev_command[0], prev_command[1] = v, w
     return 0.0 + terms[0] + terms[1] + terms[2] + terms[3] + terms[4] + terms[5]

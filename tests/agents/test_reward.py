@@ -341,6 +341,17 @@ def test_smoothness_penalises_command_changes_and_nothing_else():
     assert sum(zigzag) < sum(steady) - 0.1
 
 
+def test_a_flip_of_the_turn_from_one_side_to_the_other_costs_smooth_flip_alone():
+    limits = navigation().world.robot.config
+    flips = RewardConfig(smooth_flip=0.05)
+    zigzag = smooth_terms([(0.15, 0.5), (0.15, -0.5)] * 3, flips)
+    assert all(x == pytest.approx(-0.05 * 1.0 / limits.w_max - 0.05) for x in zigzag[1:])
+    # Turning, then straight, then turning the same way: changes of command, but no flip.
+    calm = smooth_terms([(0.15, 0.5), (0.22, 0.0), (0.15, 0.5), (0.15, 0.5)], flips)
+    assert calm == pytest.approx(smooth_terms([(0.15, 0.5), (0.22, 0.0), (0.15, 0.5), (0.15, 0.5)]))
+    assert smooth_terms([(0.15, 0.5), (0.15, -0.5)], PAPER) == [0.0, 0.0]  # off by default
+
+
 def test_smoothness_weights_are_validated():
     with pytest.raises(ValueError, match=r"RewardConfig.smooth_w=-0.1 is invalid; allowed: a finite number >= 0"):
         RewardConfig(smooth_w=-0.1)
