@@ -312,6 +312,16 @@ class CrowdEnv(gym.Env):
         terminated = episode.done and not truncated
         return obs, float(reward), terminated, truncated, info
 
+    @property
+    def reward_config(self) -> RewardConfig:
+        """The reward's constants; set a :class:`~hybridnav.agents.reward.RewardConfig` or a dict of its fields to
+        change them from the next step on (a curriculum stage's, :mod:`hybridnav.agents.train`)."""
+        return self.reward_function.config
+
+    @reward_config.setter
+    def reward_config(self, config: RewardConfig | Mapping[str, Any]) -> None:
+        self.reward_function.configure(RewardConfig(**config) if isinstance(config, Mapping) else config)
+
     def running(self) -> Episode:
         """The running episode (``RuntimeError`` before :meth:`reset` and after its end)."""
         episode = self.episode

@@ -364,6 +364,11 @@ class Reward:
         self._started = False
         self._terms = np.zeros(len(TERMS))
 
+    def configure(self, config: RewardConfig) -> None:
+        """Use ``config`` from the next step on (the same :attr:`params` array, rewritten: batches keep reading it)."""
+        self.config = config
+        self.params[:] = _params(config)
+
     def reset(self, episode: Episode) -> None:
         """Start an episode: remember the robot's position and its distance to the current subgoal."""
         r = episode.world.robot

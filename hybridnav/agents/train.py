@@ -42,6 +42,7 @@ __all__ = [
     "evaluate",
     "make_model",
     "ship",
+    "stage_reward",
     "stage_scenarios",
     "train",
 ]
@@ -54,11 +55,12 @@ class Stage:
     scenarios: tuple[str, ...]
     n_pedestrians: int
     maps: tuple[str, ...] = ("open",)
+    smooth: bool = True  # the reward's smoothness terms (False: all three 0 in this stage)
 
 
 STAGES = (
-    Stage(("random",), 4),
-    Stage(("random",), 4, ("open", "indoor")),
+    Stage(("random",), 4, smooth=False),
+    Stage(("random",), 4, ("open", "indoor"), smooth=False),
     Stage(("random", "crowd"), 10, ("open", "indoor")),
     Stage(("random", "crowd", "running"), 15, ("open", "indoor")),
     Stage(("random", "crowd", "running"), 20, ("open", "indoor")),
@@ -67,7 +69,17 @@ STAGES = (
 stage on (a new generated indoor floor every indoor episode), ending at the benchmark's conditions or harder
 (its indoor cell has 15 pedestrians, the last stage 20). Walls come with few people first: a ladder that went
 from 4 people in the open room to 10 on indoor floors in one stage stalled there (rolling success 0.45 against
-the 0.8 needed; ``benchmarks/results/train_trials_2026-12-15``)."""
+the 0.8 needed; ``benchmarks/results/train_trials_2026-12-15``). The smoothness terms of the reward come in
+from the third stage: priced from the start, every change of command made exploring dear enough that the
+policy froze on one action within 200 k steps (same record)."""
+
+
+_NO_SMOOTHING = {"smooth_w": 0.0, "smooth_v": 0.0, "smooth_flip": 0.0}
+
+
+def stage_reward(config: TrainConfig, stage: Stage) -> dict:
+    """The reward overrides of ``stage`` in ``config``'s run: the config's, without smoothing where the stage says."""
+    return dict(config.reward) if stage.smooth else {**config.reward, **_NO_SMOOTHING}
 
 
 EVAL_SEED_OFFSET = 1_000_000
@@ -90,7 +102,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         task=config.tasks,
         observation=config.agent,
         max_time=config.max_time,
-        reward_config=config.reward,
+        reward_config=stage_reward(config, stage),
         scenario_params={"n_pedestrians": stage.n_pedestrians},
         maps=stage.maps,
         waypoints=config.waypoints,
@@ -162,6 +174,7 @@ class CurriculumCallback(BaseCallback):
         self.training_env.set_attr("scenarios", stage_scenarios(self.config, s))
         self.training_env.set_attr("scenario_params", {"n_pedestrians": s.n_pedestrians})
         self.training_env.set_attr("maps", s.maps)
+        self.training_env.set_attr("reward_config", stage_reward(self.config, s))
         self.outcomes.clear()
 
     def _on_step(self) -> bool:

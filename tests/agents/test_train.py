@@ -39,13 +39,18 @@ def test_tiny_run_writes_weights_logs_and_curve(tiny_run: Path):
 
 
 def test_the_curriculum_ends_at_the_benchmarks_conditions_with_walls():
-    from hybridnav.agents.train import STAGES, evaluate, make_env
+    from hybridnav.agents.train import STAGES, evaluate, make_env, stage_reward
 
     last = STAGES[-1]
     assert set(last.scenarios) == {"random", "crowd", "running"} and last.n_pedestrians >= 20
     assert set(last.maps) == {"open", "indoor"}
     env = make_env(TrainConfig(n_envs=2), STAGES[1])
     assert env.get_attr("maps") == [("open", "indoor")] * 2
+    # Smoothness is priced from the third stage on; a stage change reaches every sub-env's reward.
+    rewards = env.get_attr("reward_config")
+    assert all(r.smooth_w == r.smooth_v == r.smooth_flip == 0.0 and r.progress_per_metre == 1.5 for r in rewards)
+    env.set_attr("reward_config", stage_reward(TrainConfig(), STAGES[2]))
+    assert all(r.smooth_flip == 0.05 and r.smooth_w == 0.05 for r in env.get_attr("reward_config"))
     env.close()
     # The held-out evaluation covers every (scenario, map) pair of the stage and reports each map and task.
     scores = evaluate(make_planner("reference"), 12, scenario_names=("random", "crowd"), maps=("open", "indoor"))
