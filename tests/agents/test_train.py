@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import json
 from pathlib import Path
 
@@ -137,3 +138,47 @@ def test_trained_agents_record_and_use_their_waypoints(tiny_run: Path, tmp_path:
     (tmp_path / "old.json").write_text(json.dumps(meta))
     (tmp_path / "old.pt").write_bytes((tiny_run / "final.pt").read_bytes())
     assert not SDRLPlanner(tmp_path / "old").encoder.waypoints
+
+
+# ------------------------------------------------------------------ the shipped agents on today's crowd and floors
+HELD_OUT = range(3_000_000, 3_000_006)  # navigation seeds of neither training, validation nor the protocols
+CONDITIONS = {"aware crowd": (("n_pedestrians", 20),), "indoor floors": (("n_pedestrians", 5), ("map", "indoor"))}
+
+
+def second_generation(name: str) -> bool:
+    """Whether the shipped ``name`` was trained with the second generation's settings (waypoints in its metadata)."""
+    return bool(json.loads((WEIGHTS_DIR / f"{name}.json").read_text()).get("waypoints"))
+
+
+def known_short(name: str, first_generation_fails: bool = True):
+    """``name`` as a parameter; the first generation (trained on the yielding crowd, in the open room, without
+    smoothing) is known to fall short where ``first_generation_fails``: a strict xfail, which fails once it passes."""
+    short = first_generation_fails and not second_generation(name)
+    return pytest.param(name, marks=pytest.mark.xfail(short, strict=True, reason="first-generation agent"))
+
+
+@functools.cache
+def navigation_results(planner_name: str, condition: str) -> tuple:
+    params = dict(CONDITIONS[condition])
+    return tuple(
+        run_episode(scenarios.make("random", seed=s, task="navigation", **params), make_planner(planner_name))
+        for s in HELD_OUT
+    )
+
+
+def success_count(planner_name: str, condition: str) -> int:
+    return sum(r.outcome == "success" for r in navigation_results(planner_name, condition))
+
+
+@pytest.mark.parametrize("name", [known_short(n) for n in SHIPPED])
+def test_shipped_agent_beats_the_reference_on_the_aware_crowd_and_on_indoor_floors(name: str):
+    counts = {c: (success_count(name, c), success_count("reference", c)) for c in CONDITIONS}
+    assert all(agent > reference for agent, reference in counts.values()), counts
+
+
+# Measured on the first generation: sdrl-complete flips on 97 % of its steps, the other three on few.
+@pytest.mark.parametrize("name", [known_short(n, n == "sdrl-complete") for n in SHIPPED])
+def test_shipped_agent_rides_smoothly(name: str):
+    """Sign flips of the turn rate on at most 20 % of the steps (the agents issue's floor)."""
+    w = np.concatenate([np.asarray(r.trajectory["command"])[:, 1] for r in navigation_results(name, "aware crowd")])
+    assert np.mean(w[1:] * w[:-1] < 0) <= 0.20
