@@ -396,8 +396,9 @@ class EnvBatch:
     so that the vec env's worker processes (:func:`serve_batch`) need not
     import stable-baselines3 (and torch).
 
-    ``batched=True`` (default): every env's episode steps on its own
-    (:meth:`CrowdEnv.advance`), then the lidar, the observation and the
+    ``batched=True`` (default): the crowds of all envs step in one numba call
+    (:func:`~hybridnav.sim.world.crowd_step_batch`, between each episode's
+    ``begin_step`` and ``end_step``), then the lidar, the observation and the
     reward of all of them are one numba call each over stacked arrays
     (:func:`~hybridnav.sim.lidar.cast_rays_batch`,
     :func:`~hybridnav.agents.observation.encode_batch`,
