@@ -182,3 +182,10 @@ def test_shipped_agent_rides_smoothly(name: str):
     """Sign flips of the turn rate on at most 20 % of the steps (the agents issue's floor)."""
     w = np.concatenate([np.asarray(r.trajectory["command"])[:, 1] for r in navigation_results(name, "aware crowd")])
     assert np.mean(w[1:] * w[:-1] < 0) <= 0.20
+
+
+def test_a_shipped_agents_name_runs_another_trainings_weights(tiny_run: Path):
+    """A protocol's ``{ name = "sdrl-complete", label = "sdrl-complete/seed1", agent = <path> }`` (eval.ablation)."""
+    planner = make_planner("sdrl-complete", agent=str(tiny_run / "final"))
+    assert planner.metadata["steps"] == json.loads((tiny_run / "final.json").read_text())["steps"]
+    assert planner.metadata != make_planner("sdrl-complete").metadata
