@@ -1,7 +1,7 @@
 """The agents' ablation from a benchmark run: per-seed and pooled success, planned tests, distance by type, VIP.
 
 A run of ``eval/protocols/ablation.toml`` names each trained agent
-``<agent>/<seed>`` (``sdrl-complete/seed1``: the agent ``sdrl-complete`` of
+``<agent>.<seed>`` (``sdrl-complete.seed1``: the agent ``sdrl-complete`` of
 training seed 1); :func:`ablation_markdown` pools the seeds of an agent and
 answers the agents issue's questions:
 
@@ -31,8 +31,8 @@ from hybridnav.sim.pedestrians import PedType
 
 __all__ = ["COMPARISONS", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main"]
 
-SEED_SEPARATOR = "/"
-"""Between an agent and its training seed in a planner label: ``sdrl-complete/seed1``."""
+SEED_SEPARATOR = "."
+"""Between an agent and its training seed in a planner label: ``sdrl-complete.seed1``."""
 COMPARISONS = (("sdrl-complete", "sdrl-raw"), ("sdrl-complete", "sdrl-nosafe"), ("sdrl-safe", "sdrl-nosafe"))
 """The planned comparisons of the ablation (agents issue): semantics vs none, the safety zone's share, the state's."""
 PERSON_TYPES = tuple(k.name.lower() for k in (PedType.ADULT, PedType.CHILD, PedType.ELDER))
@@ -42,7 +42,7 @@ Row = Mapping[str, Any]
 
 
 def agent_of(label: str) -> str:
-    """The agent of a planner label (``sdrl-complete/seed1`` → ``sdrl-complete``; a plain label is its own)."""
+    """The agent of a planner label (``sdrl-complete.seed1`` → ``sdrl-complete``; a plain label is its own)."""
     return label.split(SEED_SEPARATOR, 1)[0]
 
 

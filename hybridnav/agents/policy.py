@@ -159,7 +159,7 @@ def shipped_agent(name: str) -> Callable[..., SDRLPlanner]:
     """A planner factory for the shipped agent ``name`` (in :data:`WEIGHTS_DIR`): ``factory(**kwargs)``.
 
     ``agent=<path>`` runs another training of the same agent (another seed: a protocol table
-    ``{ name = "sdrl-complete", label = "sdrl-complete/seed1", agent = "<path>" }``, pooled by :mod:`eval.ablation`).
+    ``{ name = "sdrl-complete", label = "sdrl-complete.seed1", agent = "<path>" }``, pooled by :mod:`eval.ablation`).
     """
 
     def factory(**kwargs: Any) -> SDRLPlanner:

@@ -185,7 +185,7 @@ def test_shipped_agent_rides_smoothly(name: str):
 
 
 def test_a_shipped_agents_name_runs_another_trainings_weights(tiny_run: Path):
-    """A protocol's ``{ name = "sdrl-complete", label = "sdrl-complete/seed1", agent = <path> }`` (eval.ablation)."""
+    """A protocol's ``{ name = "sdrl-complete", label = "sdrl-complete.seed1", agent = <path> }`` (eval.ablation)."""
     planner = make_planner("sdrl-complete", agent=str(tiny_run / "final"))
     assert planner.metadata["steps"] == json.loads((tiny_run / "final.json").read_text())["steps"]
     assert planner.metadata != make_planner("sdrl-complete").metadata

@@ -23,13 +23,13 @@ def rows() -> list[dict]:
     out = []
     for agent, seeds in (("sdrl-complete", (18, 16)), ("sdrl-raw", (10, 6)), ("sdrl-nosafe", (12, 12))):
         for s, k in enumerate(seeds):
-            out += rows_of(f"{agent}/seed{s}", "random", "navigation", k, 20, intrusion_child=0.1 * (s + 1))
-            out += rows_of(f"{agent}/seed{s}", "guiding", "guiding", k // 2, 20, vip_distance_std=1.5, task_success=1)
+            out += rows_of(f"{agent}.seed{s}", "random", "navigation", k, 20, intrusion_child=0.1 * (s + 1))
+            out += rows_of(f"{agent}.seed{s}", "guiding", "guiding", k // 2, 20, vip_distance_std=1.5, task_success=1)
     return out
 
 
 def test_labels_name_the_agent_before_the_seed():
-    assert agent_of("sdrl-complete/seed2") == "sdrl-complete"
+    assert agent_of("sdrl-complete.seed2") == "sdrl-complete"
     assert agent_of("mpc") == "mpc"
 
 
@@ -57,3 +57,17 @@ def test_the_command_names_a_folder_without_results(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(tmp_path / "nothing")])
     assert "nothing: no results store there (expected a folder with results.sqlite)" in capsys.readouterr().err
+
+
+def test_seed_labels_are_valid_protocol_planner_labels(tmp_path):
+    """A run of seeds is an ordinary protocol: ``<agent>.<seed>`` labels pass its validation."""
+    from eval import protocol as protocols
+
+    path = tmp_path / "seeds.toml"
+    path.write_text(
+        'name = "seeds"\nbase_seed = 1\ntimeout = 5.0\n'
+        'planners = [{ name = "reference", label = "reference.seed0" }, '
+        '{ name = "reference", label = "reference.seed1", turn_gain = 0.5 }]\n'
+        '[[cells]]\nlabel = "random"\nscenario = "random"\ntask = "navigation"\nepisodes = 1\n'
+    )
+    assert [agent_of(p) for p in protocols.load(path).all_planners] == ["reference", "reference"]
