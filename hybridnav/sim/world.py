@@ -33,7 +33,7 @@ from hybridnav.sim.pedestrians import (
     social_force_step,
 )
 from hybridnav.sim.robot import Robot, RobotConfig
-from hybridnav.sim.routing import clear_views, in_clear_view, router
+from hybridnav.sim.routing import REPLAN_DISTANCE, clear_views, in_clear_view, router
 
 __all__ = ["Collision", "World", "WorldConfig", "crowd_step", "crowd_step_batch", "robot_clearance"]
 
@@ -583,7 +583,7 @@ class World:
 
         Straight where the target is in clear view; otherwise along a route
         (advanced by the world like any other), planned again when the target
-        has moved by more than a metre or the route's last corner is reached.
+        has moved by more than :data:`~hybridnav.sim.routing.REPLAN_DISTANCE` or the route's last corner is reached.
         """
         p = self.peds
         target = np.asarray(target, dtype=float)
@@ -593,7 +593,7 @@ class World:
             return
         last = self._steer_target[i]
         at_corner = math.dist(p.pos[i], p.goal[i]) < self._reach[i]
-        if last is None or math.dist(last, target) > 1.0 or (at_corner and not self._routed[i]):
+        if last is None or math.dist(last, target) > REPLAN_DISTANCE or (at_corner and not self._routed[i]):
             self._steer_target[i] = target.copy()
             self._walk_to(i, target)
 
