@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from eval.report import table
 from eval.stats import bootstrap_mean, fisher_success, holm, wilson
 from eval.store import Store, StoreError
 from hybridnav.sim.pedestrians import PedType
@@ -73,17 +74,18 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
         return [r for p in labels if agent_of(p) == agent for r in by.get((cell, p), [])]
 
     out = ["# Ablation of the agents", "", "## Success per seed and pooled (Wilson 95 %)", ""]
-    out += ["| cell | agent | " + " | ".join(["seeds", "pooled"]) + " |", "|---|---|---|---|"]
+    body = []
     for cell in cells:
         for agent in agents:
             seeds = [p for p in labels if agent_of(p) == agent and (cell, p) in by]
             per_seed = ", ".join(
                 f"{p.partition(SEED_SEPARATOR)[2] or p}: {_pct(*_success(by[(cell, p)]))}" for p in seeds
             )
-            out.append(f"| {cell} | {agent} | {per_seed} | {_pct(*_success(pooled(cell, agent)))} |")
+            body.append((cell, agent, per_seed, _pct(*_success(pooled(cell, agent)))))
+    out += table(("cell", "agent", "seeds", "pooled"), body)
 
     out += ["", "## Planned comparisons (pooled seeds; Fisher exact, Holm over a cell's comparisons)", ""]
-    out += ["| cell | a | b | success a | success b | odds ratio | p | p (Holm) |", "|---|---|---|---|---|---|---|---|"]
+    body = []
     for cell in cells:
         tests = []
         for a, b in COMPARISONS:
@@ -91,7 +93,8 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
             if na and nb:
                 tests.append((a, b, sa, na, sb, nb, *fisher_success(sa, na, sb, nb)))
         for (a, b, sa, na, sb, nb, odds, p), p_holm in zip(tests, holm([t[-1] for t in tests]), strict=True):
-            out.append(f"| {cell} | {a} | {b} | {sa}/{na} | {sb}/{nb} | {odds:.3g} | {p:.3g} | {p_holm:.3g} |")
+            body.append((cell, a, b, f"{sa}/{na}", f"{sb}/{nb}", f"{odds:.3g}", f"{p:.3g}", f"{p_holm:.3g}"))
+    out += table(("cell", "a", "b", "success a", "success b", "odds ratio", "p", "p (Holm)"), body)
 
     task = {r["cell"]: r.get("task") for r in rows}
     nav = [c for c in cells if task[c] == "navigation"]
@@ -100,25 +103,30 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
         f"## Safety-zone intrusion ratio per pedestrian type (navigation cells: {', '.join(nav) or 'none'})",
         "",
     ]
-    out += ["| agent | " + " | ".join(PERSON_TYPES) + " |", "|---|" + "---|" * len(PERSON_TYPES)]
+    body = []
     for agent in agents:
         navrows = [r for c in nav for r in pooled(c, agent)]
-        out.append(
-            f"| {agent} | " + " | ".join(_mean([r.get(f"intrusion_{k}") for r in navrows]) for k in PERSON_TYPES) + " |"
-        )
+        body.append((agent, *(_mean([r.get(f"intrusion_{k}") for r in navrows]) for k in PERSON_TYPES)))
+    out += table(("agent", *PERSON_TYPES), body)
 
     vip = [c for c in cells if task[c] in ("guiding", "following")]
     if vip:
         out += ["", "## The VIP tasks (Fig. 4): robot–VIP distance std [m] and speed correlation [-]", ""]
-        out += ["| cell | agent | task success | vip_distance_std | vip_speed_corr |", "|---|---|---|---|---|"]
+        body = []
         for cell in vip:
             for agent in agents:
                 rs = pooled(cell, agent)
                 ok = sum(bool(r.get("task_success")) for r in rs)
-                out.append(
-                    f"| {cell} | {agent} | {_pct(ok, len(rs))} | {_mean([r.get('vip_distance_std') for r in rs])} | "
-                    f"{_mean([r.get('vip_speed_corr') for r in rs])} |"
+                body.append(
+                    (
+                        cell,
+                        agent,
+                        _pct(ok, len(rs)),
+                        _mean([r.get("vip_distance_std") for r in rs]),
+                        _mean([r.get("vip_speed_corr") for r in rs]),
+                    )
                 )
+        out += table(("cell", "agent", "task success", "vip_distance_std", "vip_speed_corr"), body)
     return "\n".join(out) + "\n"
 
 

@@ -28,6 +28,7 @@ __all__ = [
     "paper_cells",
     "paper_comparison",
     "reproduce_command",
+    "table",
     "write_report",
 ]
 
@@ -83,7 +84,8 @@ def _mean(s: Mapping[str, Any], m: str) -> str:
     return "–" if not s.get(f"{m}_n") else f"{_num(s[m])} [{_num(s[f'{m}_lo'])}, {_num(s[f'{m}_hi'])}]"
 
 
-def _table(header: Sequence[str], body: Sequence[Sequence[Any]]) -> list[str]:
+def table(header: Sequence[str], body: Sequence[Sequence[Any]]) -> list[str]:
+    """A Markdown table's lines: ``header``, then a row per item of ``body`` (``|`` in a cell escaped)."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     return lines + ["| " + " | ".join(str(c).replace("|", "\\|") for c in row) + " |" for row in body]
 
@@ -156,7 +158,7 @@ def _task_section(task: str, rows: Sequence[Row], seed: int) -> list[str]:
     summary = summarize(rows, by=("cell", "planner"), metrics=metrics, seed=seed)
     outcomes = [o for o in OUTCOMES if o != "error" or any(s["error"] for s in summary)]
     lines = [f"## Task: {task}", "", "Outcome rates [%] with Wilson 95 % intervals.", ""]
-    lines += _table(
+    lines += table(
         ["cell", "planner", "n", *outcomes],
         [
             [_cell_label(rows, s["cell"]), s["planner"], s["n"], *(_rate(s[o], s["n"]) for o in outcomes)]
@@ -165,7 +167,7 @@ def _task_section(task: str, rows: Sequence[Row], seed: int) -> list[str]:
     )
     lines += _collision_lines(rows)
     lines += ["", "Means with bootstrap 95 % intervals (time to goal over successes only; see definitions below).", ""]
-    lines += _table(
+    lines += table(
         ["cell", "planner", *metrics],
         [[_cell_label(rows, s["cell"]), s["planner"], *(_mean(s, m) for m in metrics)] for s in summary],
     )
@@ -175,7 +177,7 @@ def _task_section(task: str, rows: Sequence[Row], seed: int) -> list[str]:
     if tests:
         lines += ["", "Pairwise success (random start/goal cells): two-sided Fisher exact tests, Holm-adjusted within"]
         lines += ["each cell.", ""]
-        lines += _table(
+        lines += table(
             ["cell", "planner a", "planner b", "success a", "success b", "odds ratio", "p", "p (Holm)"],
             [
                 [
@@ -208,7 +210,7 @@ def _collision_lines(rows: Sequence[Row]) -> list[str]:
         body.append([_cell_label(rows, cell), planner, len(g), by_robot, by_agent, len(g) - by_robot - by_agent])
     lines = ["", "Collisions by who moved into whom (`collision_by_robot`): the robot drove into it, or an agent"]
     lines += ["walked into a robot that (nearly) stood or backed off.", ""]
-    return lines + _table(["cell", "planner", "collisions", "robot drove in", "agent walked in", "unknown"], body)
+    return lines + table(["cell", "planner", "collisions", "robot drove in", "agent walked in", "unknown"], body)
 
 
 def reproduce_command(meta: Mapping[str, Any], out_dir: str | Path) -> str:
@@ -268,7 +270,7 @@ def write_report(
     lines += ["## Paper's navigation success beside ours", ""]
     if comparison:
         lines += ["Paper Sec. IV, 500 episodes per planner × scenario; ours with Wilson 95 % intervals.", ""]
-        lines += _table(
+        lines += table(
             ["planner", "scenario", "cell", "paper", "ours [%]", "n", "compatible"],
             [
                 [c["planner"], c["scenario"], c["cell"], c["paper"], _rate(c["success"], c["n"]), c["n"], _agrees(c)]
