@@ -281,6 +281,39 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=partial(_train, parser=p))
 
 
+def _ship(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``hybridnav ship``: the median of an agent's trainings over seeds into the weights folder."""
+    from hybridnav.agents.train import ship
+
+    missing = [r for r in args.runs if not Path(r, "final.json").exists()]
+    if missing:
+        parser.error(f"runs={missing} hold no finished training (final.json); allowed: `hybridnav train` --out folders")
+    meta = ship(list(args.runs), args.name, episodes=args.episodes, weights_dir=args.weights_dir)
+    for run, score in meta["seeds"].items():
+        print(f"{run}: {score['shipped_candidate']} validates {score['success']:.3f}")
+    target = args.weights_dir or "the package's weights folder"
+    print(f"shipped {meta['shipped_from']} (the median) as {args.name} into {target}")
+    return 0
+
+
+def _add_ship(subparsers: argparse._SubParsersAction) -> None:
+    p = add_parser(
+        subparsers,
+        "ship",
+        help="install the median of an agent's trainings over seeds as a named agent",
+        description="Validate each run's best and final weights on fresh episodes (kept in the run's "
+        "validation.json), take each run's better one, and install the run whose score is the median of the "
+        "runs' as <name>.pt/.json (hybridnav.agents.train.ship).",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN", help="`hybridnav train` run folders of one agent, one per seed")
+    p.add_argument("--name", required=True, help="the agent's name, e.g. sdrl-complete")
+    p.add_argument("--episodes", type=int_at_least(1), default=60, help="validation episodes per candidate")
+    p.add_argument(
+        "--weights-dir", type=Path, default=None, help="where to install (default: the package's shipped weights)"
+    )
+    p.set_defaults(handler=partial(_ship, parser=p))
+
+
 # ------------------------------------------------------------------ planners
 def _planners(args: argparse.Namespace) -> int:
     for name in available_planners():
@@ -294,7 +327,12 @@ def _add_planners(subparsers: argparse._SubParsersAction) -> None:
 
 
 # ------------------------------------------------------------------ entry point
-_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_render, _add_train, _add_planners)
+_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_render,
+    _add_train,
+    _add_ship,
+    _add_planners,
+)
 COMMANDS_GROUP = "hybridnav.commands"
 """Entry-point group of subcommands other packages contribute (``eval``: ``benchmark``), each ``add(subparsers)``."""
 STORES_GROUP = "hybridnav.stores"

@@ -39,12 +39,15 @@ __all__ = [
     "CurriculumCallback",
     "Stage",
     "TrainConfig",
+    "choice",
     "evaluate",
     "make_model",
+    "median_run",
     "ship",
     "stage_reward",
     "stage_scenarios",
     "train",
+    "validate",
 ]
 
 
@@ -85,7 +88,7 @@ def stage_reward(config: TrainConfig, stage: Stage) -> dict:
 EVAL_SEED_OFFSET = 1_000_000
 """Evaluation seeds during training start here; training draws its own from the env generators."""
 VALIDATION_SEED_OFFSET = 1_100_000
-"""Seeds of :func:`ship`'s best-versus-final validation (neither training's nor the benchmark's)."""
+"""Seeds of :func:`validate`'s best-versus-final validation (neither training's nor the benchmark's)."""
 
 
 def stage_scenarios(config: TrainConfig, stage: Stage) -> tuple[str, ...]:
@@ -340,27 +343,69 @@ def plot_learning_curve(out: Path) -> Path | None:
     return path
 
 
-def ship(run: str | Path, name: str, episodes: int = 60, weights_dir: Path | None = None) -> dict:
-    """Copy a run's agent into the package as ``weights_dir/name.pt/.json``.
+def validate(run: str | Path, episodes: int = 60) -> dict[str, dict[str, float]]:
+    """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the last stage's conditions,
+    seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json`` so that a rerun reads them."""
+    run = Path(run)
+    cache = run / "validation.json"
+    stored = json.loads(cache.read_text()) if cache.exists() else {}
+    if stored.get("episodes") == episodes:
+        return stored["scores"]
+    torch.set_num_threads(1)
+    final = STAGES[-1]
+    scores = {
+        candidate: evaluate(
+            SDRLPlanner(run / candidate),
+            episodes,
+            seed0=VALIDATION_SEED_OFFSET,
+            scenario_names=final.scenarios,
+            maps=final.maps,
+        )
+        for candidate in ("final", "best")
+    }
+    cache.write_text(json.dumps({"episodes": episodes, "scores": scores}, indent=2) + "\n")
+    return scores
 
-    The run's ``best`` (chosen on 30 noisy held-out episodes during training)
+
+def choice(scores: dict[str, dict[str, float]]) -> str:
+    """A run's candidate to ship: ``best`` if it validated better than ``final``, else ``final`` (a tie too)."""
+    return "best" if scores["best"]["success"] > scores["final"]["success"] else "final"
+
+
+def median_run(validation: dict[str, float]) -> str:
+    """The run whose validation success is the median of the runs' (the lower middle of an even count; among
+    equal scores, the first in order)."""
+    ranked = sorted(validation, key=lambda run: validation[run])  # stable: equal scores keep their order
+    return ranked[(len(ranked) - 1) // 2]
+
+
+def ship(runs: str | Path | list[str | Path], name: str, episodes: int = 60, weights_dir: Path | None = None) -> dict:
+    """Copy the median of ``runs`` (one agent's trainings over seeds) into the package as ``weights_dir/name``.
+
+    Each run's ``best`` (chosen on 30 noisy held-out episodes during training)
     and ``final`` weights are compared on ``episodes`` fresh validation
-    episodes; the better one ships (a tie ships ``final``). The validation
-    numbers and the choice go into the metadata.
+    episodes (:func:`validate`); the better one (:func:`choice`) is the run's
+    score, and the run whose score is the median of the runs' ships
+    (:func:`median_run`): not the luckiest seed. The validation numbers of
+    every run and the choice go into the metadata.
     """
     from hybridnav.agents.policy import WEIGHTS_DIR, load_policy
 
-    run = Path(run)
-    torch.set_num_threads(1)
-    scores = {}
-    for candidate in ("final", "best"):
-        planner = SDRLPlanner(run / candidate)
-        final = STAGES[-1]
-        scores[candidate] = evaluate(
-            planner, episodes, seed0=VALIDATION_SEED_OFFSET, scenario_names=final.scenarios, maps=final.maps
-        )
-    chosen = "best" if scores["best"]["success"] > scores["final"]["success"] else "final"
-    policy, meta = load_policy(run / chosen)
-    meta |= {"name": name, "shipped_from": f"{run.name}/{chosen}", "validation": scores}
+    runs = [Path(r) for r in (runs if isinstance(runs, list) else [runs])]
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"ship: runs={names} repeat a folder name; allowed: runs in distinct folders")
+    scores = {r.name: validate(r, episodes) for r in runs}
+    picked = {run: choice(s) for run, s in scores.items()}
+    median = median_run({run: scores[run][picked[run]]["success"] for run in scores})
+    chosen = next(r for r in runs if r.name == median)
+    policy, meta = load_policy(chosen / picked[median])
+    meta |= {
+        "name": name,
+        "shipped_from": f"{median}/{picked[median]}",
+        "validation": scores[median],
+        "validation_episodes": episodes,
+        "seeds": {run: {"shipped_candidate": picked[run], **scores[run][picked[run]]} for run in scores},
+    }
     save_policy(policy, (weights_dir or WEIGHTS_DIR) / name, meta)
     return meta

@@ -5,16 +5,17 @@ from __future__ import annotations
 import csv
 import functools
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from hybridnav import run_episode, scenarios
+from hybridnav import cli, run_episode, scenarios
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner, load_policy
-from hybridnav.agents.train import TrainConfig, train
+from hybridnav.agents.train import TrainConfig, median_run, ship, train, validate
 from hybridnav.episode import Episode
 from hybridnav.planners import Command, make_planner
 from hybridnav.tasks import OUTCOMES, TASKS
@@ -138,6 +139,50 @@ def test_trained_agents_record_and_use_their_waypoints(tiny_run: Path, tmp_path:
     (tmp_path / "old.json").write_text(json.dumps(meta))
     (tmp_path / "old.pt").write_bytes((tiny_run / "final.pt").read_bytes())
     assert not SDRLPlanner(tmp_path / "old").encoder.waypoints
+
+
+# ------------------------------------------------------------------ shipping the median seed
+def test_median_run_is_the_middle_score_not_the_best():
+    assert median_run({"seed0": 0.9, "seed1": 0.5, "seed2": 0.7}) == "seed2"
+    assert median_run({"seed0": 0.5, "seed1": 0.5, "seed2": 0.9}) == "seed1"  # equal scores: the first of them
+    assert median_run({"a": 0.2, "b": 0.8}) == "a"  # an even count: the lower middle
+    assert median_run({"only": 0.3}) == "only"
+
+
+def test_validate_keeps_its_scores_in_the_run(tiny_run: Path):
+    scores = validate(tiny_run, episodes=2)
+    assert set(scores) == {"best", "final"} and all(0 <= s["success"] <= 1 for s in scores.values())
+    stored = json.loads((tiny_run / "validation.json").read_text())
+    assert stored == {"episodes": 2, "scores": scores}
+
+
+def test_ship_installs_the_median_seeds_better_candidate(tiny_run: Path, tmp_path: Path):
+    runs = []
+    # Three "seeds" of one training, with validation scores written as validate() keeps them.
+    for seed, (final, best) in enumerate([(0.9, 0.2), (0.1, 0.6), (0.3, 0.4)]):
+        run = tmp_path / f"complete__seed{seed}"
+        shutil.copytree(tiny_run, run)
+        scores = {"final": {"success": final}, "best": {"success": best}}
+        (run / "validation.json").write_text(json.dumps({"episodes": 2, "scores": scores}))
+        runs.append(run)
+    meta = ship(runs, "sdrl-test", episodes=2, weights_dir=tmp_path / "weights")
+    # Each run's better candidate: 0.9 (final), 0.6 (best), 0.4 (best); the median is seed1's best.
+    assert meta["shipped_from"] == "complete__seed1/best"
+    assert {run: s["shipped_candidate"] for run, s in meta["seeds"].items()} == {
+        "complete__seed0": "final",
+        "complete__seed1": "best",
+        "complete__seed2": "best",
+    }
+    shipped = SDRLPlanner(tmp_path / "weights" / "sdrl-test")
+    assert shipped.metadata["name"] == "sdrl-test" and shipped.metadata["validation_episodes"] == 2
+    with pytest.raises(ValueError, match="repeat a folder name"):
+        ship([runs[0], runs[0]], "sdrl-test", episodes=2, weights_dir=tmp_path / "weights")
+
+
+def test_the_ship_command_names_runs_that_did_not_finish(tmp_path: Path, capsys: pytest.CaptureFixture):
+    with pytest.raises(SystemExit):
+        cli.main(["ship", str(tmp_path), "--name", "sdrl-test", "--weights-dir", str(tmp_path / "w")])
+    assert "hold no finished training" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ the shipped agents on today's crowd and floors
