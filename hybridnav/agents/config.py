@@ -32,7 +32,7 @@ class TrainConfig:
     """
 
     agent: str = setting("complete", check=one_of(VARIANTS), doc="observation variant")
-    steps: int = setting(1_000_000, check=integer(ge=1), doc="environment steps in total (the shipped agents' budget)")
+    steps: int = setting(3_000_000, check=integer(ge=1), doc="environment steps in total (the shipped agents' budget)")
     seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
     n_envs: int = setting(16, check=integer(ge=1), doc="sub-environments of the batched env")
     workers: int = setting(1, check=integer(ge=1), doc="processes the batched env is split over (1: in this process)")

@@ -71,3 +71,25 @@ def test_seed_labels_are_valid_protocol_planner_labels(tmp_path):
         '[[cells]]\nlabel = "random"\nscenario = "random"\ntask = "navigation"\nepisodes = 1\n'
     )
     assert [agent_of(p) for p in protocols.load(path).all_planners] == ["reference", "reference"]
+
+
+def test_the_committed_ablation_protocol_runs_every_seed_of_every_agent():
+    """eval/protocols/ablation.toml: three seeds of each agent, each a committed agent file, on agents.toml's cells."""
+    from pathlib import Path
+
+    from eval import protocol as protocols
+    from hybridnav.agents.policy import load_policy
+
+    root = Path(__file__).resolve().parents[2]
+    ablation = protocols.load(root / "eval" / "protocols" / "ablation.toml")
+    agents = protocols.load("agents")
+    seeds = [ablation.definition(label) for label in ablation.all_planners if label != "reference"]
+    assert sorted({agent_of(p.label) for p in seeds}) == sorted(agents.planners)
+    assert all(sum(agent_of(p.label) == a for p in seeds) == 3 for a in agents.planners)
+    for planner in seeds:
+        _, meta = load_policy(root / planner.settings["agent"])
+        assert meta["variant"] == planner.name.removeprefix("sdrl-") and meta["waypoints"], planner.label
+    assert "reference" in ablation.all_planners  # the trivial planner, the floor every agent must clear
+    # The same base seed and cell labels: a cell's first episodes are agents.toml's.
+    assert ablation.base_seed == agents.base_seed
+    assert [c.label for c in ablation.cells] == [c.label for c in agents.cells]
