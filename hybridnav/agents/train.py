@@ -345,11 +345,13 @@ def plot_learning_curve(out: Path) -> Path | None:
 
 def validate(run: str | Path, episodes: int = 60) -> dict[str, dict[str, float]]:
     """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the last stage's conditions,
-    seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json`` so that a rerun reads them."""
+    seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json`` so that a rerun reads them
+    (while the episode count and the candidates' step counts are the same: a resumed run is validated anew)."""
     run = Path(run)
     cache = run / "validation.json"
+    steps = {c: json.loads((run / f"{c}.json").read_text())["steps"] for c in ("final", "best")}
     stored = json.loads(cache.read_text()) if cache.exists() else {}
-    if stored.get("episodes") == episodes:
+    if stored.get("episodes") == episodes and stored.get("steps") == steps:
         return stored["scores"]
     torch.set_num_threads(1)
     final = STAGES[-1]
@@ -363,7 +365,7 @@ def validate(run: str | Path, episodes: int = 60) -> dict[str, dict[str, float]]
         )
         for candidate in ("final", "best")
     }
-    cache.write_text(json.dumps({"episodes": episodes, "scores": scores}, indent=2) + "\n")
+    cache.write_text(json.dumps({"episodes": episodes, "steps": steps, "scores": scores}, indent=2) + "\n")
     return scores
 
 
@@ -395,6 +397,9 @@ def ship(runs: str | Path | list[str | Path], name: str, episodes: int = 60, wei
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise ValueError(f"ship: runs={names} repeat a folder name; allowed: runs in distinct folders")
+    variants = {r.name: json.loads((r / "final.json").read_text())["variant"] for r in runs}
+    if len(set(variants.values())) > 1:
+        raise ValueError(f"ship: runs of variants {variants}; allowed: trainings of one agent (one variant)")
     scores = {r.name: validate(r, episodes) for r in runs}
     picked = {run: choice(s) for run, s in scores.items()}
     median = median_run({run: scores[run][picked[run]]["success"] for run in scores})

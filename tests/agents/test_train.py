@@ -153,7 +153,9 @@ def test_validate_keeps_its_scores_in_the_run(tiny_run: Path):
     scores = validate(tiny_run, episodes=2)
     assert set(scores) == {"best", "final"} and all(0 <= s["success"] <= 1 for s in scores.values())
     stored = json.loads((tiny_run / "validation.json").read_text())
-    assert stored == {"episodes": 2, "scores": scores}
+    steps = {c: json.loads((tiny_run / f"{c}.json").read_text())["steps"] for c in ("final", "best")}
+    assert stored == {"episodes": 2, "steps": steps, "scores": scores}
+    assert validate(tiny_run, episodes=2) == scores  # read back, not rerun
 
 
 def test_ship_installs_the_median_seeds_better_candidate(tiny_run: Path, tmp_path: Path):
@@ -163,7 +165,8 @@ def test_ship_installs_the_median_seeds_better_candidate(tiny_run: Path, tmp_pat
         run = tmp_path / f"complete__seed{seed}"
         shutil.copytree(tiny_run, run)
         scores = {"final": {"success": final}, "best": {"success": best}}
-        (run / "validation.json").write_text(json.dumps({"episodes": 2, "scores": scores}))
+        steps = {c: json.loads((run / f"{c}.json").read_text())["steps"] for c in ("final", "best")}
+        (run / "validation.json").write_text(json.dumps({"episodes": 2, "steps": steps, "scores": scores}))
         runs.append(run)
     meta = ship(runs, "sdrl-test", episodes=2, weights_dir=tmp_path / "weights")
     # Each run's better candidate: 0.9 (final), 0.6 (best), 0.4 (best); the median is seed1's best.
@@ -177,6 +180,10 @@ def test_ship_installs_the_median_seeds_better_candidate(tiny_run: Path, tmp_pat
     assert shipped.metadata["name"] == "sdrl-test" and shipped.metadata["validation_episodes"] == 2
     with pytest.raises(ValueError, match="repeat a folder name"):
         ship([runs[0], runs[0]], "sdrl-test", episodes=2, weights_dir=tmp_path / "weights")
+    meta_file = runs[2] / "final.json"
+    meta_file.write_text(json.dumps(json.loads(meta_file.read_text()) | {"variant": "raw"}))
+    with pytest.raises(ValueError, match="trainings of one agent"):
+        ship(runs, "sdrl-test", episodes=2, weights_dir=tmp_path / "weights")
 
 
 def test_the_ship_command_names_runs_that_did_not_finish(tmp_path: Path, capsys: pytest.CaptureFixture):
