@@ -297,6 +297,8 @@ def _ship(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _add_ship(subparsers: argparse._SubParsersAction) -> None:
+    from hybridnav.agents.config import VALIDATION_EPISODES  # no torch
+
     p = add_parser(
         subparsers,
         "ship",
@@ -307,7 +309,9 @@ def _add_ship(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("runs", nargs="+", metavar="RUN", help="`hybridnav train` run folders of one agent, one per seed")
     p.add_argument("--name", required=True, help="the agent's name, e.g. sdrl-complete")
-    p.add_argument("--episodes", type=int_at_least(1), default=60, help="validation episodes per candidate")
+    p.add_argument(
+        "--episodes", type=int_at_least(1), default=VALIDATION_EPISODES, help="validation episodes per candidate"
+    )
     p.add_argument(
         "--weights-dir", type=Path, default=None, help="where to install (default: the package's shipped weights)"
     )

@@ -15,10 +15,12 @@ from hybridnav.agents.observation import VARIANTS
 from hybridnav.settings import Check, Rule, boolean, checked_init, integer, names, number, one_of, setting
 from hybridnav.tasks import TASKS
 
-__all__ = ["NETWORKS", "TrainConfig"]
+__all__ = ["NETWORKS", "VALIDATION_EPISODES", "TrainConfig"]
 
 NETWORKS = ("sarl", "mlp")
 """The agents' network kinds (:func:`hybridnav.agents.policy.policy_kwargs`)."""
+VALIDATION_EPISODES = 60
+"""Episodes on which a run's ``best`` and ``final`` weights are validated before one ships (``hybridnav ship``)."""
 
 _REWARD = Check("a dict of RewardConfig settings", lambda value: isinstance(value, Mapping))
 

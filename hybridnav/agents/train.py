@@ -28,7 +28,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecMonitor
 
 from hybridnav import scenarios
-from hybridnav.agents.config import TrainConfig
+from hybridnav.agents.config import VALIDATION_EPISODES, TrainConfig
 from hybridnav.agents.policy import SDRLPlanner, policy_kwargs, save_policy
 from hybridnav.agents.vec_env import CrowdVecEnv
 from hybridnav.episode import run_episode
@@ -343,7 +343,7 @@ def plot_learning_curve(out: Path) -> Path | None:
     return path
 
 
-def validate(run: str | Path, episodes: int = 60) -> dict[str, dict[str, float]]:
+def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, dict[str, float]]:
     """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the last stage's conditions,
     seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json`` so that a rerun reads them
     (while the episode count and the candidates' step counts are the same: a resumed run is validated anew)."""
@@ -381,7 +381,9 @@ def median_run(validation: dict[str, float]) -> str:
     return ranked[(len(ranked) - 1) // 2]
 
 
-def ship(runs: str | Path | list[str | Path], name: str, episodes: int = 60, weights_dir: Path | None = None) -> dict:
+def ship(
+    runs: str | Path | list[str | Path], name: str, episodes: int = VALIDATION_EPISODES, weights_dir: Path | None = None
+) -> dict:
     """Copy the median of ``runs`` (one agent's trainings over seeds) into the package as ``weights_dir/name``.
 
     Each run's ``best`` (chosen on 30 noisy held-out episodes during training)
