@@ -35,6 +35,7 @@ from hybridnav.episode import run_episode
 from hybridnav.tasks import TASKS
 
 __all__ = [
+    "CANDIDATES",
     "STAGES",
     "CurriculumCallback",
     "Stage",
@@ -343,13 +344,17 @@ def plot_learning_curve(out: Path) -> Path | None:
     return path
 
 
+CANDIDATES = ("final", "best")
+"""A run's weights that may ship: its last, and its best on the held-out evaluations during training."""
+
+
 def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, dict[str, float]]:
     """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the last stage's conditions,
     seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json`` so that a rerun reads them
     (while the episode count and the candidates' step counts are the same: a resumed run is validated anew)."""
     run = Path(run)
     cache = run / "validation.json"
-    steps = {c: json.loads((run / f"{c}.json").read_text())["steps"] for c in ("final", "best")}
+    steps = {c: json.loads((run / f"{c}.json").read_text())["steps"] for c in CANDIDATES}
     stored = json.loads(cache.read_text()) if cache.exists() else {}
     if stored.get("episodes") == episodes and stored.get("steps") == steps:
         return stored["scores"]
@@ -363,7 +368,7 @@ def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, 
             scenario_names=final.scenarios,
             maps=final.maps,
         )
-        for candidate in ("final", "best")
+        for candidate in CANDIDATES
     }
     cache.write_text(json.dumps({"episodes": episodes, "steps": steps, "scores": scores}, indent=2) + "\n")
     return scores
@@ -395,18 +400,18 @@ def ship(
     """
     from hybridnav.agents.policy import WEIGHTS_DIR, load_policy
 
-    runs = [Path(r) for r in (runs if isinstance(runs, list) else [runs])]
-    names = [r.name for r in runs]
-    if len(set(names)) != len(names):
+    paths = [Path(r) for r in (runs if isinstance(runs, list) else [runs])]
+    by_name = {r.name: r for r in paths}
+    if len(by_name) != len(paths):
+        names = [r.name for r in paths]
         raise ValueError(f"ship: runs={names} repeat a folder name; allowed: runs in distinct folders")
-    variants = {r.name: json.loads((r / "final.json").read_text())["variant"] for r in runs}
+    variants = {name: json.loads((r / "final.json").read_text())["variant"] for name, r in by_name.items()}
     if len(set(variants.values())) > 1:
         raise ValueError(f"ship: runs of variants {variants}; allowed: trainings of one agent (one variant)")
-    scores = {r.name: validate(r, episodes) for r in runs}
+    scores = {name: validate(r, episodes) for name, r in by_name.items()}
     picked = {run: choice(s) for run, s in scores.items()}
     median = median_run({run: scores[run][picked[run]]["success"] for run in scores})
-    chosen = next(r for r in runs if r.name == median)
-    policy, meta = load_policy(chosen / picked[median])
+    policy, meta = load_policy(by_name[median] / picked[median])
     meta |= {
         "name": name,
         "shipped_from": f"{median}/{picked[median]}",

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 from scipy import stats as sps
 
+from eval import protocol as protocols
 from eval.ablation import ablation_markdown, agent_of, main
+from hybridnav.agents.policy import load_policy
 
 
 def rows_of(planner: str, cell: str, task: str, successes: int, n: int, **metrics) -> list[dict]:
@@ -61,8 +64,6 @@ def test_the_command_names_a_folder_without_results(tmp_path, capsys):
 
 def test_seed_labels_are_valid_protocol_planner_labels(tmp_path):
     """A run of seeds is an ordinary protocol: ``<agent>.<seed>`` labels pass its validation."""
-    from eval import protocol as protocols
-
     path = tmp_path / "seeds.toml"
     path.write_text(
         'name = "seeds"\nbase_seed = 1\ntimeout = 5.0\n'
@@ -75,11 +76,6 @@ def test_seed_labels_are_valid_protocol_planner_labels(tmp_path):
 
 def test_the_committed_ablation_protocol_runs_every_seed_of_every_agent():
     """eval/protocols/ablation.toml: three seeds of each agent, each a committed agent file, on agents.toml's cells."""
-    from pathlib import Path
-
-    from eval import protocol as protocols
-    from hybridnav.agents.policy import load_policy
-
     root = Path(__file__).resolve().parents[2]
     ablation = protocols.load(root / "eval" / "protocols" / "ablation.toml")
     agents = protocols.load("agents")
@@ -93,3 +89,9 @@ def test_the_committed_ablation_protocol_runs_every_seed_of_every_agent():
     # The same base seed and cell labels: a cell's first episodes are agents.toml's.
     assert ablation.base_seed == agents.base_seed
     assert [c.label for c in ablation.cells] == [c.label for c in agents.cells]
+
+    # ... and the same conditions: everything of a cell but the planners that run it.
+    def conditions(cell) -> dict:
+        return {k: v for k, v in cell.to_dict().items() if k != "planners"}
+
+    assert [conditions(c) for c in ablation.cells] == [conditions(c) for c in agents.cells]
