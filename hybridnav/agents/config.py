@@ -81,13 +81,22 @@ class TrainConfig:
         "it costs more than the 0.02 either turn gains (hybridnav.agents.reward: the trials behind each)",
     )
     advance: float = setting(
-        0.8,
+        0.65,
         check=number(ge=0, le=1),
         doc="rolling success rate to advance a stage (authors: 0.9 for navigation alone; over mixed tasks, where "
-        "even the reference planner fails a third of the following episodes, 0.9 is out of reach)",
+        "even the reference planner fails a third of the following episodes, 0.9 is out of reach; at 0.8 twelve "
+        "runs of 3 M steps stalled on the second stage at 0.6-0.7)",
     )
     fall_back: float = setting(
         0.3, check=number(ge=0, le=1), doc="rolling success rate to go back a stage (authors: 0.3)"
+    )
+    stage_steps: int = setting(
+        500_000,
+        unit="steps",
+        check=integer(ge=0),
+        doc="beyond the paper: stage k starts after k × this many steps at the latest, whatever the rolling "
+        "success, and the fall-back goes no lower (0: success alone decides), so that a run trains on the last "
+        "stage's conditions; at 0.65 alone two runs spent 2.2 of 3 M steps on the third stage",
     )
     window: int = setting(200, unit="episodes", check=integer(ge=1), doc="episodes in the rolling success rate")
     eval_every: int = setting(

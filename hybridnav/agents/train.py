@@ -44,6 +44,7 @@ __all__ = [
     "evaluate",
     "make_model",
     "median_run",
+    "next_stage",
     "ship",
     "stage_reward",
     "stage_scenarios",
@@ -159,8 +160,20 @@ def evaluate(
     return {key: float(np.mean(v)) for key, v in per.items()}
 
 
+def next_stage(config: TrainConfig, n_stages: int, stage: int, rate: float | None, steps: int) -> int:
+    """The curriculum's stage after ``steps`` environment steps, in ``stage`` with rolling success ``rate``
+    (``None`` while the window is not full): one up at ``config.advance``, one down at ``config.fall_back``,
+    and never below the schedule's floor, stage ``steps // config.stage_steps`` (the last at most)."""
+    floor = min(steps // config.stage_steps, n_stages - 1) if config.stage_steps else 0
+    if rate is not None and rate >= config.advance and stage + 1 < n_stages:
+        stage += 1
+    elif rate is not None and rate <= config.fall_back and stage > 0:
+        stage -= 1
+    return max(stage, floor)
+
+
 class CurriculumCallback(BaseCallback):
-    """Moves through :data:`STAGES` by rolling success; evaluates and saves the best weights."""
+    """Moves through :data:`STAGES` (:func:`next_stage`); evaluates and saves the best weights."""
 
     def __init__(self, config: TrainConfig, out: Path, stages: tuple[Stage, ...] = STAGES) -> None:
         super().__init__()
@@ -185,12 +198,10 @@ class CurriculumCallback(BaseCallback):
         for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
             if done:
                 self.outcomes.append(bool(info.get("is_success", False)))
-        if len(self.outcomes) == self.outcomes.maxlen:
-            rate = float(np.mean(self.outcomes))
-            if rate >= self.config.advance and self.stage + 1 < len(self.stages):
-                self._set_stage(self.stage + 1)
-            elif rate <= self.config.fall_back and self.stage > 0:
-                self._set_stage(self.stage - 1)
+        rate = float(np.mean(self.outcomes)) if len(self.outcomes) == self.outcomes.maxlen else None
+        stage = next_stage(self.config, len(self.stages), self.stage, rate, self.num_timesteps)
+        if stage != self.stage:
+            self._set_stage(stage)
         self.logger.record("curriculum/stage", self.stage)
         if self.outcomes:
             self.logger.record("curriculum/success", float(np.mean(self.outcomes)))

@@ -26,7 +26,9 @@ SHIPPED = ("sdrl-complete", "sdrl-safe", "sdrl-nosafe", "sdrl-raw")
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
-    config = TrainConfig(steps=512, n_envs=2, n_steps=128, batch_size=128, eval_every=256, eval_episodes=3)
+    config = TrainConfig(
+        steps=512, n_envs=2, n_steps=128, batch_size=128, eval_every=256, eval_episodes=3, stage_steps=256
+    )
     train(config, out, resume=False, progress=False)
     torch.set_num_threads(1)
     return out
@@ -37,6 +39,7 @@ def test_tiny_run_writes_weights_logs_and_curve(tiny_run: Path):
         assert (tiny_run / name).exists(), name
     meta = json.loads((tiny_run / "final.json").read_text())
     assert meta["variant"] == "complete" and meta["steps"] >= 512
+    assert meta["stage"] == 2  # the schedule's floor after 512 steps at 256 per stage
     assert set(meta["eval"]) >= {"success", "success_open", *(f"success_{t}" for t in TASKS)}
 
 
@@ -57,6 +60,20 @@ def test_the_curriculum_ends_at_the_benchmarks_conditions_with_walls():
     # The held-out evaluation covers every (scenario, map) pair of the stage and reports each map and task.
     scores = evaluate(make_planner("reference"), 12, scenario_names=("random", "crowd"), maps=("open", "indoor"))
     assert set(scores) == {"success", "success_open", "success_indoor", *(f"success_{t}" for t in TASKS)}
+
+
+def test_the_curriculum_advances_by_success_and_at_the_latest_by_the_schedule():
+    from hybridnav.agents.train import next_stage
+
+    config = TrainConfig(advance=0.65, fall_back=0.3, stage_steps=1000)
+    assert next_stage(config, 5, 0, None, 999) == 0  # the window not yet full, the floor not yet reached
+    assert next_stage(config, 5, 0, 0.65, 10) == 1 and next_stage(config, 5, 0, 0.64, 10) == 0
+    assert next_stage(config, 5, 2, 0.3, 10) == 1 and next_stage(config, 5, 2, 0.31, 10) == 2
+    assert next_stage(config, 5, 0, None, 1000) == 1 and next_stage(config, 5, 1, 0.5, 3999) == 3
+    assert next_stage(config, 5, 2, 0.1, 2500) == 2  # no fall-back below the floor
+    assert next_stage(config, 5, 4, 0.9, 10) == 4 and next_stage(config, 5, 0, None, 10**9) == 4  # the last stays
+    no_schedule = TrainConfig(stage_steps=0)
+    assert next_stage(no_schedule, 5, 0, None, 10**9) == 0 and next_stage(no_schedule, 5, 3, 0.2, 10**9) == 2
 
 
 def test_reload_gives_the_same_actions(tiny_run: Path):
