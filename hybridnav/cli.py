@@ -38,6 +38,7 @@ import math
 import os
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from functools import partial
 from importlib.metadata import entry_points
@@ -281,6 +282,49 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=partial(_train, parser=p))
 
 
+def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``hybridnav demonstrate``: a teacher planner's steps on the curriculum's last stage, for behaviour cloning."""
+    if args.teacher not in available_planners() and "+" not in args.teacher:
+        parser.error(f"--teacher={args.teacher!r} is invalid; allowed: a planner of `hybridnav planners`")
+    from hybridnav.agents.imitation import demonstrate
+    from hybridnav.agents.train import STAGES
+
+    final = STAGES[-1]
+    started = time.time()
+    demonstrations = demonstrate(
+        args.episodes,
+        final.scenarios,
+        final.maps,
+        teacher=args.teacher,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
+    demonstrations.save(args.out)
+    outcomes = Counter(demonstrations.outcomes)
+    print(
+        f"{len(demonstrations.actions)} steps of {args.teacher} in {args.episodes} episodes "
+        f"({outcomes['success']} successes) in {time.time() - started:.0f} s, written to {args.out}"
+    )
+    return 0
+
+
+def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
+    p = add_parser(
+        subparsers,
+        "demonstrate",
+        help="record a teacher planner's steps for the agents' behaviour cloning",
+        description="Run a teacher planner on episodes of the curriculum's last stage and record the agents' "
+        "observation and the discrete action nearest to its command at every step (hybridnav.agents.imitation); "
+        "`hybridnav train --demonstrations FILE` clones the policy from them before PPO.",
+    )
+    p.add_argument("--episodes", type=int_at_least(1), default=252, help="episodes to record")
+    p.add_argument("--teacher", default="ompl+mpc", help="the planner to imitate (a `hybridnav planners` name)")
+    p.add_argument("--workers", type=int_at_least(1), default=1, help="processes to run the episodes on")
+    p.add_argument("--out", type=Path, required=True, help="the demonstrations file to write (.npz)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=partial(_demonstrate, parser=p))
+
+
 def _ship(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``hybridnav ship``: the median of an agent's trainings over seeds into the weights folder."""
     from hybridnav.agents.train import ship
@@ -334,6 +378,7 @@ def _add_planners(subparsers: argparse._SubParsersAction) -> None:
 _SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_render,
     _add_train,
+    _add_demonstrate,
     _add_ship,
     _add_planners,
 )

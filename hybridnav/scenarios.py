@@ -13,7 +13,7 @@ it is called: every planner faces the identical episode.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,7 +41,7 @@ from hybridnav.sim.pedestrians import BODY_RADIUS, Pedestrians, PedType, SocialS
 from hybridnav.sim.world import World, WorldConfig
 from hybridnav.tasks import TASKS, VIP_REQUEST_STATE, Task, TaskConfig, make_task
 
-__all__ = ["MAX_PEDESTRIANS", "SCENARIOS", "Scenario", "ScenarioParams", "make", "scenario_map"]
+__all__ = ["MAX_PEDESTRIANS", "SCENARIOS", "Scenario", "ScenarioParams", "make", "rotation", "scenario_map"]
 
 SCENARIOS = ("random", "crowd", "running")
 """Scenario names (paper Sec. IV)."""
@@ -474,3 +474,15 @@ def _renumber(group: np.ndarray) -> np.ndarray:
     ids, counts = np.unique(group[group >= 0], return_counts=True)
     lookup = {int(old): new for new, old in enumerate(ids[counts >= 2])}
     return np.array([lookup.get(int(g), -1) for g in group], dtype=np.int64)
+
+
+def rotation(
+    episodes: int, seed0: int, names: tuple[str, ...], tasks: tuple[str, ...], map_names: tuple[str, ...] = ("open",)
+) -> Iterator[Scenario]:
+    """``episodes`` scenarios of seeds ``seed0, seed0 + 1, ...``: episode ``k`` runs task ``k mod len(tasks)``
+    on the next (scenario, map) pair in turn, so that every combination gets its share (the agents' held-out
+    evaluations and their teacher's demonstrations draw their episodes so)."""
+    conditions = [(name, the_map) for name in names for the_map in map_names]
+    for k in range(episodes):
+        name, the_map = conditions[(k // len(tasks)) % len(conditions)]
+        yield make(name, seed=seed0 + k, task=tasks[k % len(tasks)], map=the_map)

@@ -22,6 +22,7 @@ NETWORKS = ("sarl", "mlp")
 VALIDATION_EPISODES = 60
 """Episodes on which a run's ``best`` and ``final`` weights are validated before one ships (``hybridnav ship``)."""
 
+_PATH = Check("a file path, or empty", lambda value: isinstance(value, str))
 _REWARD = Check("a dict of RewardConfig settings", lambda value: isinstance(value, Mapping))
 
 
@@ -109,3 +110,10 @@ class TrainConfig:
         doc="beyond the paper: the agent sees (and is rewarded for progress towards) the next waypoint of a route on "
         "the static map where walls hide the task's subgoal (hybridnav.agents.observation.ObservationEncoder)",
     )
+    demonstrations: str = setting(
+        "",
+        check=_PATH,
+        doc="beyond the paper: a file of a teacher's demonstrations (hybridnav demonstrate) to clone the policy from "
+        "before PPO starts (hybridnav.agents.imitation); empty: PPO from a random start, the paper's",
+    )
+    imitation_epochs: int = setting(10, check=integer(ge=1), doc="epochs of behaviour cloning on the demonstrations")

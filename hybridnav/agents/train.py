@@ -15,7 +15,7 @@ import csv
 import json
 import platform
 import time
-from collections import deque
+from collections import Counter, deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 from hybridnav import scenarios
 from hybridnav.agents.config import VALIDATION_EPISODES, TrainConfig
+from hybridnav.agents.imitation import Demonstrations, clone
 from hybridnav.agents.policy import SDRLPlanner, policy_kwargs, save_policy
 from hybridnav.agents.vec_env import CrowdVecEnv
 from hybridnav.episode import run_episode
@@ -42,6 +43,7 @@ __all__ = [
     "TrainConfig",
     "choice",
     "evaluate",
+    "imitate",
     "make_model",
     "median_run",
     "next_stage",
@@ -143,19 +145,13 @@ def evaluate(
     tasks: tuple[str, ...] = TASKS,
     maps: tuple[str, ...] = ("open",),
 ) -> dict[str, float]:
-    """Success rate of ``planner`` on held-out seeds (20 pedestrians, 180 s): overall, per task and per map.
-
-    Episode ``k`` runs task ``k mod len(tasks)`` on the next (scenario, map)
-    pair in turn, so that every combination gets its share.
+    """Success rate of ``planner`` on held-out seeds (20 pedestrians, 180 s): overall, per task and per map
+    (the episodes of :func:`~hybridnav.scenarios.rotation`).
     """
-    conditions = [(s, m) for s in scenario_names for m in maps]
     per: dict[str, list[bool]] = {}
-    for k in range(episodes):
-        task = tasks[k % len(tasks)]
-        name, the_map = conditions[(k // len(tasks)) % len(conditions)]
-        res = run_episode(scenarios.make(name, seed=seed0 + k, task=task, map=the_map), planner)
-        ok = res.outcome == "success"
-        for key in ("success", f"success_{task}", f"success_{the_map}"):
+    for scenario in scenarios.rotation(episodes, seed0, scenario_names, tasks, maps):
+        ok = run_episode(scenario, planner).outcome == "success"
+        for key in ("success", f"success_{scenario.task}", f"success_{scenario.params.map}"):
             per.setdefault(key, []).append(ok)
     return {key: float(np.mean(v)) for key, v in per.items()}
 
@@ -287,6 +283,8 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
     if progress_log.exists():  # a resumed run: SB3's CSV logger starts its file afresh, so keep the old one
         progress_log.rename(progress_log.with_name(f"progress-{model.num_timesteps}.csv"))
     model.set_logger(configure(str(out / "logs"), formats))
+    if config.demonstrations and model.num_timesteps == 0:
+        imitate(config, model, callback, out)
     if callback.stage:
         callback.init_callback(model)
         callback._set_stage(callback.stage)
@@ -302,6 +300,31 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
     env.close()
     plot_learning_curve(out)
     return out
+
+
+def imitate(config: TrainConfig, model: PPO, callback: CurriculumCallback, out: Path) -> None:
+    """Clone ``model``'s policy from ``config.demonstrations`` (:mod:`hybridnav.agents.imitation`), record the
+    fit in ``out/imitation.json`` and evaluate the clone (the learning curve's step 0; it is ``best`` so far)."""
+    path = Path(config.demonstrations)
+    if not path.is_file():
+        raise ValueError(
+            f"TrainConfig.demonstrations={config.demonstrations!r} is invalid; allowed: a file written by "
+            "`hybridnav demonstrate`"
+        )
+    demonstrations = Demonstrations.load(path)
+    started = time.time()
+    losses = clone(model.policy, demonstrations, config.agent, epochs=config.imitation_epochs, seed=config.seed)
+    record = {
+        "demonstrations": str(path),
+        "steps": len(demonstrations.actions),
+        "episodes": len(demonstrations.outcomes),
+        "teacher_outcomes": dict(Counter(demonstrations.outcomes)),
+        "losses": losses,
+        "wall_time_s": round(time.time() - started, 1),
+    }
+    (out / "imitation.json").write_text(json.dumps(record, indent=2) + "\n")
+    callback.init_callback(model)
+    callback._evaluate()
 
 
 def _has_tensorboard() -> bool:

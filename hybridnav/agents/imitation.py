@@ -1,0 +1,171 @@
+"""Behaviour cloning from a teacher planner: where the agents' PPO starts (beyond the paper).
+
+Why, measured (2026-12-17): PPO alone, over twelve runs of 3 M steps and two curricula, plateaus at a
+validation success of about 0.33, the drive-at-the-goal reference planner's level, while the casadi MPC
+with its commands snapped to the six discrete actions (:func:`nearest_action`) succeeds in 18 of 20
+open-room navigation episodes, as many as the MPC itself: a policy in the agents' own action space that
+avoids people who do not make way exists; PPO from a random start does not find it. SARL (Chen et al.
+2019), whose network the agents use, starts its reinforcement learning the same way, from imitation of
+ORCA demonstrations.
+
+:func:`demonstrate` runs the teacher (a planner by name, ``ompl+mpc`` by default) on episodes of
+:func:`~hybridnav.scenarios.rotation` and records, every step, the ``complete`` observation vector the
+agents would see and the discrete action nearest to the teacher's command, which is what the robot then
+executes (the states are the discretised teacher's own). The other variants' vectors are the same with
+their masked fields overwritten (:meth:`Demonstrations.observations`), so one set of demonstrations
+serves all four agents. :func:`clone` fits a policy's action head to them by cross-entropy.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
+from dataclasses import dataclass
+from functools import partial
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from hybridnav import scenarios
+from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.observation import INVALID, ObservationEncoder
+from hybridnav.episode import run_episode
+from hybridnav.interface import Command, EpisodeInfo, Observation
+from hybridnav.planners import make_planner
+from hybridnav.tasks import TASKS
+
+__all__ = ["DEMONSTRATION_SEED_OFFSET", "Demonstrations", "clone", "demonstrate", "nearest_action"]
+
+DEMONSTRATION_SEED_OFFSET = 1_200_000
+"""First scenario seed of the demonstrations (held-out evaluation: from 1,000,000; validation: from 1,100,000)."""
+
+_V_SCALE, _W_SCALE = 0.22, 1.0  # [m/s], [rad/s]: the discrete actions' largest |v| and |w|
+
+
+def nearest_action(v: float, w: float) -> int:
+    """The row of :data:`~hybridnav.agents.env.DISCRETE_ACTIONS` nearest to ``(v, w)`` (each axis scaled
+    by the actions' largest magnitude on it)."""
+    d = ((DISCRETE_ACTIONS[:, 0] - v) / _V_SCALE) ** 2 + ((DISCRETE_ACTIONS[:, 1] - w) / _W_SCALE) ** 2
+    return int(np.argmin(d))
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """A teacher's steps: ``complete`` observation vectors ``(N, 504)`` float32, actions ``(N,)``, and one
+    outcome per episode."""
+
+    observations_complete: np.ndarray
+    actions: np.ndarray
+    outcomes: tuple[str, ...]
+
+    def observations(self, variant: str) -> np.ndarray:
+        """The vectors as ``variant`` sees them (its masked fields :data:`INVALID`), a copy."""
+        x = self.observations_complete.copy()
+        x[:, ObservationEncoder(variant).mask] = INVALID
+        return x
+
+    def save(self, path: str | Path) -> None:
+        np.savez_compressed(
+            path, observations=self.observations_complete, actions=self.actions, outcomes=np.array(self.outcomes)
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> Demonstrations:
+        with np.load(path) as f:
+            return cls(f["observations"], f["actions"], tuple(str(o) for o in f["outcomes"]))
+
+
+class _Recorder:
+    """A planner that asks the teacher, executes the nearest discrete action and records both."""
+
+    def __init__(self, teacher, waypoints: bool) -> None:
+        self.teacher = teacher
+        self.encoder = ObservationEncoder("complete", waypoints=waypoints)
+        self.observations: list[np.ndarray] = []
+        self.actions: list[int] = []
+
+    def reset(self, info: EpisodeInfo) -> None:
+        self.teacher.reset(info)
+        self.encoder.reset(info)
+
+    def act(self, obs: Observation) -> Command:
+        x = self.encoder.encode(obs).astype(np.float32)
+        command = self.teacher.act(obs)
+        action = nearest_action(float(command.v), float(command.w))
+        self.observations.append(x)
+        self.actions.append(action)
+        v, w = DISCRETE_ACTIONS[action]
+        return Command(float(v), float(w))
+
+
+def _episode(scenario: scenarios.Scenario, teacher: str, waypoints: bool) -> tuple[np.ndarray, np.ndarray, str]:
+    torch.set_num_threads(1)
+    recorder = _Recorder(make_planner(teacher), waypoints)
+    outcome = run_episode(scenario, recorder).outcome
+    x = np.array(recorder.observations, dtype=np.float32).reshape(-1, ObservationEncoder("complete").size)
+    return x, np.array(recorder.actions, dtype=np.int64), outcome
+
+
+def demonstrate(
+    episodes: int,
+    scenario_names: tuple[str, ...],
+    map_names: tuple[str, ...],
+    seed0: int = DEMONSTRATION_SEED_OFFSET,
+    tasks: tuple[str, ...] = TASKS,
+    teacher: str = "ompl+mpc",
+    waypoints: bool = True,
+    workers: int = 1,
+    progress: bool = False,
+) -> Demonstrations:
+    """The discretised ``teacher``'s steps on ``episodes`` episodes of :func:`~hybridnav.scenarios.rotation`
+    from seed ``seed0`` (a new teacher planner per episode), over ``workers`` processes; the result does not
+    depend on their number."""
+    runs = list(scenarios.rotation(episodes, seed0, scenario_names, tasks, map_names))
+    work = partial(_episode, teacher=teacher, waypoints=waypoints)
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) if workers > 1 else nullcontext() as pool:
+        results = pool.map(work, runs) if pool is not None else map(work, runs)
+        if progress:
+            from tqdm import tqdm
+
+            results = tqdm(results, total=episodes, desc=f"demonstrations ({teacher})", unit="episode")
+        parts = list(results)
+    return Demonstrations(
+        np.concatenate([x for x, _, _ in parts]),
+        np.concatenate([a for _, a, _ in parts]),
+        tuple(o for _, _, o in parts),
+    )
+
+
+def clone(
+    policy: ActorCriticPolicy,
+    demonstrations: Demonstrations,
+    variant: str,
+    epochs: int = 10,
+    batch_size: int = 512,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> list[float]:
+    """Fit ``policy``'s actions to the demonstrations as ``variant`` sees them (cross-entropy, Adam);
+    returns the mean loss of each epoch."""
+    x = torch.as_tensor(demonstrations.observations(variant))
+    y = torch.as_tensor(demonstrations.actions)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=learning_rate)
+    generator = torch.Generator().manual_seed(seed)
+    policy.set_training_mode(True)
+    losses = []
+    for _ in range(epochs):
+        order = torch.randperm(len(y), generator=generator)
+        total = 0.0
+        for start in range(0, len(y), batch_size):
+            batch = order[start : start + batch_size]
+            loss = -policy.get_distribution(x[batch]).log_prob(y[batch]).mean()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(batch)
+        losses.append(total / len(y))
+    policy.set_training_mode(False)
+    return losses

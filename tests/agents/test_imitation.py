@@ -1,0 +1,125 @@
+"""Behaviour cloning: the teacher's actions as the agents' discrete actions, every variant's view of the
+demonstrations, the fit, and a training run that starts from it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hybridnav import run_episode, scenarios
+from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.imitation import Demonstrations, clone, demonstrate, nearest_action
+from hybridnav.agents.observation import VARIANTS, ObservationEncoder
+from hybridnav.agents.train import STAGES, TrainConfig, make_env, make_model, train
+from hybridnav.episode import Episode
+from hybridnav.interface import Command
+
+CONDITIONS = (("random", "running"), ("open", "indoor"))
+
+
+@pytest.fixture(scope="module")
+def demonstrations() -> Demonstrations:
+    return demonstrate(4, *CONDITIONS, teacher="reference")
+
+
+def test_nearest_action_maps_each_action_to_itself_and_a_command_to_the_closest():
+    assert [nearest_action(v, w) for v, w in DISCRETE_ACTIONS] == list(range(len(DISCRETE_ACTIONS)))
+    assert nearest_action(0.2, 0.1) == 0  # nearly straight at speed: forward
+    assert nearest_action(0.01, 0.0) == 1  # stop
+    assert nearest_action(0.12, 0.6) == 2 and nearest_action(0.12, -0.6) == 3
+    assert nearest_action(0.0, 2.0) == 4 and nearest_action(0.02, -1.5) == 5
+
+
+def test_demonstrations_record_every_step_of_the_executed_discrete_actions(demonstrations: Demonstrations):
+    assert len(demonstrations.outcomes) == 4
+    assert demonstrations.observations_complete.shape == (len(demonstrations.actions), 504)
+    assert demonstrations.observations_complete.dtype == np.float32
+    assert set(np.unique(demonstrations.actions)) <= set(range(len(DISCRETE_ACTIONS)))
+    # The teacher drives the discrete action nearest to its command: the episodes' step counts add up, and the
+    # first episode replayed with the recorded actions ends the same way.
+    first = next(
+        scenarios.rotation(1, 1_200_000, *CONDITIONS[:1], ("navigation", "guiding", "following"), CONDITIONS[1])
+    )
+    replay = _Replay(demonstrations.actions)
+    result = run_episode(first, replay)
+    assert result.outcome == demonstrations.outcomes[0]
+    assert np.array_equal(np.array(replay.seen), demonstrations.observations_complete[: result.steps])
+
+
+class _Replay:
+    """Drives the recorded actions and encodes what it sees, as the recorder does."""
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions, self.seen = iter(actions), []
+        self.encoder = ObservationEncoder("complete", waypoints=True)
+
+    def reset(self, info) -> None:
+        self.encoder.reset(info)
+
+    def act(self, obs):
+        self.seen.append(self.encoder.encode(obs).astype(np.float32))
+        v, w = DISCRETE_ACTIONS[next(self.actions)]
+        return Command(float(v), float(w))
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_every_variant_sees_the_demonstrations_as_its_encoder_would(variant: str):
+    sc = scenarios.make("crowd", seed=3, task="guiding", map="indoor")
+    complete, own = ObservationEncoder("complete", waypoints=True), ObservationEncoder(variant, waypoints=True)
+    episode = Episode(sc)
+    complete.reset(episode.info)
+    own.reset(episode.info)
+    rows, expected = [], []
+    for _ in range(30):
+        obs = episode.observe()
+        rows.append(complete.encode(obs).astype(np.float32))
+        expected.append(own.encode(obs).astype(np.float32))
+        episode.step(0.2, 0.3)
+    d = Demonstrations(np.array(rows), np.zeros(len(rows), dtype=np.int64), ("running",))
+    assert np.array_equal(d.observations(variant), np.array(expected))
+
+
+def test_demonstrations_do_not_depend_on_the_worker_count_and_read_back(demonstrations: Demonstrations, tmp_path: Path):
+    parallel = demonstrate(4, *CONDITIONS, teacher="reference", workers=2)
+    assert np.array_equal(parallel.observations_complete, demonstrations.observations_complete)
+    assert np.array_equal(parallel.actions, demonstrations.actions) and parallel.outcomes == demonstrations.outcomes
+    demonstrations.save(tmp_path / "d.npz")
+    back = Demonstrations.load(tmp_path / "d.npz")
+    assert np.array_equal(back.observations_complete, demonstrations.observations_complete)
+    assert np.array_equal(back.actions, demonstrations.actions) and back.outcomes == demonstrations.outcomes
+
+
+def test_clone_fits_the_policy_to_the_teachers_actions(demonstrations: Demonstrations):
+    torch.manual_seed(0)
+    model = make_model(TrainConfig(n_envs=2, batch_size=128), make_env(TrainConfig(n_envs=2), STAGES[0]))
+    x = torch.as_tensor(demonstrations.observations("complete"))
+    y = torch.as_tensor(demonstrations.actions)
+
+    def accuracy() -> float:
+        with torch.no_grad():
+            return float((model.policy.get_distribution(x).distribution.probs.argmax(1) == y).float().mean())
+
+    before = accuracy()
+    losses = clone(model.policy, demonstrations, "complete", epochs=8)
+    assert losses[-1] < 0.5 * losses[0]
+    majority = np.bincount(demonstrations.actions).max() / len(demonstrations.actions)
+    assert accuracy() >= max(0.9, majority) > before
+
+
+def test_a_run_starts_from_the_clone_and_records_it(demonstrations: Demonstrations, tmp_path: Path):
+    demonstrations.save(tmp_path / "d.npz")
+    config = TrainConfig(
+        steps=256, n_envs=2, n_steps=128, batch_size=128, eval_every=256, eval_episodes=3,
+        demonstrations=str(tmp_path / "d.npz"), imitation_epochs=2,
+    )  # fmt: skip
+    out = train(config, tmp_path / "run", progress=False)
+    record = json.loads((out / "imitation.json").read_text())
+    assert record["steps"] == len(demonstrations.actions) and len(record["losses"]) == 2
+    rows = (out / "eval.csv").read_text().splitlines()
+    assert rows[1].startswith("0,")  # the clone is evaluated before PPO's first step
+    with pytest.raises(ValueError, match=r"TrainConfig\.demonstrations='nowhere\.npz' is invalid"):
+        train(TrainConfig(steps=256, n_envs=2, demonstrations="nowhere.npz"), tmp_path / "other", progress=False)
