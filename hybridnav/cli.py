@@ -49,8 +49,9 @@ from tqdm import tqdm
 
 from hybridnav import scenarios
 from hybridnav.episode import MAX_TIME, Episode, run_episode
-from hybridnav.options import Formatter, add_fields, add_parser, field_error, int_at_least, positive_float
+from hybridnav.options import Formatter, add_fields, add_parser, field_error, int_at_least, option_type, positive_float
 from hybridnav.planners import available_planners, make_planner
+from hybridnav.settings import number
 from hybridnav.sim import catalog
 
 __all__ = ["build_parser", "main"]
@@ -296,6 +297,7 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         final.scenarios,
         final.maps,
         teacher=args.teacher,
+        noise=args.noise,
         workers=args.workers,
         progress=not args.no_progress,
     )
@@ -309,6 +311,8 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 
 
 def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
+    from hybridnav.agents.config import DEMONSTRATION_NOISE  # no torch
+
     p = add_parser(
         subparsers,
         "demonstrate",
@@ -319,6 +323,12 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--episodes", type=int_at_least(1), default=252, help="episodes to record")
     p.add_argument("--teacher", default="ompl+mpc", help="the planner to imitate (a `hybridnav planners` name)")
+    p.add_argument(
+        "--noise",
+        type=option_type(float, number(ge=0, le=1)),
+        default=DEMONSTRATION_NOISE,
+        help="share of steps that execute a random action (labels: the teacher's)",
+    )
     p.add_argument("--workers", type=int_at_least(1), default=1, help="processes to run the episodes on")
     p.add_argument("--out", type=Path, required=True, help="the demonstrations file to write (.npz)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

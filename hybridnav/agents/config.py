@@ -15,12 +15,20 @@ from hybridnav.agents.observation import VARIANTS
 from hybridnav.settings import Check, Rule, boolean, checked_init, integer, names, number, one_of, setting
 from hybridnav.tasks import TASKS
 
-__all__ = ["NETWORKS", "VALIDATION_EPISODES", "TrainConfig"]
+__all__ = ["DEMONSTRATION_NOISE", "NETWORKS", "VALIDATION_EPISODES", "TrainConfig"]
 
 NETWORKS = ("sarl", "mlp")
 """The agents' network kinds (:func:`hybridnav.agents.policy.policy_kwargs`)."""
 VALIDATION_EPISODES = 60
 """Episodes on which a run's ``best`` and ``final`` weights are validated before one ships (``hybridnav ship``)."""
+
+DEMONSTRATION_NOISE = 0.2
+"""Share of the demonstrations' steps on which a random action is executed instead of the teacher's (its
+label stays the teacher's). Without it the clone copies its last command: the observation holds the last
+turn rate and the teacher's actions come in runs, so "repeat the last turn" fits 97 % of the labels; the
+clone of noiseless demonstrations drove straight with the goal behind it and turned whenever its last
+command had (measured 2026-12-17, hybridnav.agents.imitation). Executed noise puts a label that differs
+from the last command in a fifth of the steps, and shows the teacher recovering (DART, Laskey et al. 2017)."""
 
 _PATH = Check("a file path, or empty", lambda value: isinstance(value, str))
 _REWARD = Check("a dict of RewardConfig settings", lambda value: isinstance(value, Mapping))

@@ -30,6 +30,7 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybridnav import scenarios
+from hybridnav.agents.config import DEMONSTRATION_NOISE
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.observation import INVALID, ObservationEncoder
 from hybridnav.episode import run_episode
@@ -79,10 +80,11 @@ class Demonstrations:
 
 
 class _Recorder:
-    """A planner that asks the teacher, executes the nearest discrete action and records both."""
+    """A planner that asks the teacher and records the nearest discrete action; it executes that action, or with
+    probability ``noise`` a uniformly random one (``rng``)."""
 
-    def __init__(self, teacher, waypoints: bool) -> None:
-        self.teacher = teacher
+    def __init__(self, teacher, waypoints: bool, noise: float, rng: np.random.Generator) -> None:
+        self.teacher, self.noise, self.rng = teacher, noise, rng
         self.encoder = ObservationEncoder("complete", waypoints=waypoints)
         self.observations: list[np.ndarray] = []
         self.actions: list[int] = []
@@ -97,13 +99,17 @@ class _Recorder:
         action = nearest_action(float(command.v), float(command.w))
         self.observations.append(x)
         self.actions.append(action)
+        if self.rng.random() < self.noise:
+            action = int(self.rng.integers(len(DISCRETE_ACTIONS)))
         v, w = DISCRETE_ACTIONS[action]
         return Command(float(v), float(w))
 
 
-def _episode(scenario: scenarios.Scenario, teacher: str, waypoints: bool) -> tuple[np.ndarray, np.ndarray, str]:
+def _episode(
+    scenario: scenarios.Scenario, teacher: str, waypoints: bool, noise: float
+) -> tuple[np.ndarray, np.ndarray, str]:
     torch.set_num_threads(1)
-    recorder = _Recorder(make_planner(teacher), waypoints)
+    recorder = _Recorder(make_planner(teacher), waypoints, noise, np.random.default_rng(scenario.seed))
     outcome = run_episode(scenario, recorder).outcome
     x = np.array(recorder.observations, dtype=np.float32).reshape(-1, ObservationEncoder("complete").size)
     return x, np.array(recorder.actions, dtype=np.int64), outcome
@@ -117,14 +123,16 @@ def demonstrate(
     tasks: tuple[str, ...] = TASKS,
     teacher: str = "ompl+mpc",
     waypoints: bool = True,
+    noise: float = DEMONSTRATION_NOISE,
     workers: int = 1,
     progress: bool = False,
 ) -> Demonstrations:
     """The discretised ``teacher``'s steps on ``episodes`` episodes of :func:`~hybridnav.scenarios.rotation`
-    from seed ``seed0`` (a new teacher planner per episode), over ``workers`` processes; the result does not
-    depend on their number."""
+    from seed ``seed0`` (a new teacher planner per episode), a random action executed instead of the teacher's
+    on a share ``noise`` of the steps (the label stays the teacher's), over ``workers`` processes; the result
+    does not depend on their number."""
     runs = list(scenarios.rotation(episodes, seed0, scenario_names, tasks, map_names))
-    work = partial(_episode, teacher=teacher, waypoints=waypoints)
+    work = partial(_episode, teacher=teacher, waypoints=waypoints, noise=noise)
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) if workers > 1 else nullcontext() as pool:
         results = pool.map(work, runs) if pool is not None else map(work, runs)
         if progress:

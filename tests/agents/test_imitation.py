@@ -3,6 +3,7 @@ demonstrations, the fit, and a training run that starts from it."""
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -12,11 +13,12 @@ import torch
 
 from hybridnav import run_episode, scenarios
 from hybridnav.agents.env import DISCRETE_ACTIONS
-from hybridnav.agents.imitation import Demonstrations, clone, demonstrate, nearest_action
-from hybridnav.agents.observation import VARIANTS, ObservationEncoder
+from hybridnav.agents.imitation import DEMONSTRATION_SEED_OFFSET, Demonstrations, clone, demonstrate, nearest_action
+from hybridnav.agents.observation import VARIANTS, ObservationEncoder, index_table
 from hybridnav.agents.train import STAGES, TrainConfig, make_env, make_model, train
 from hybridnav.episode import Episode
 from hybridnav.interface import Command
+from hybridnav.tasks import TASKS
 
 CONDITIONS = (("random", "running"), ("open", "indoor"))
 
@@ -39,15 +41,29 @@ def test_demonstrations_record_every_step_of_the_executed_discrete_actions(demon
     assert demonstrations.observations_complete.shape == (len(demonstrations.actions), 504)
     assert demonstrations.observations_complete.dtype == np.float32
     assert set(np.unique(demonstrations.actions)) <= set(range(len(DISCRETE_ACTIONS)))
-    # The teacher drives the discrete action nearest to its command: the episodes' step counts add up, and the
-    # first episode replayed with the recorded actions ends the same way.
-    first = next(
-        scenarios.rotation(1, 1_200_000, *CONDITIONS[:1], ("navigation", "guiding", "following"), CONDITIONS[1])
-    )
-    replay = _Replay(demonstrations.actions)
+    # Without noise the robot drives the labels: the first episode replayed with them ends the same way and
+    # shows the same observations.
+    quiet = demonstrate(1, *CONDITIONS, teacher="reference", noise=0.0)
+    first = next(scenarios.rotation(1, DEMONSTRATION_SEED_OFFSET, CONDITIONS[0], TASKS, CONDITIONS[1]))
+    replay = _Replay(quiet.actions)
     result = run_episode(first, replay)
-    assert result.outcome == demonstrations.outcomes[0]
-    assert np.array_equal(np.array(replay.seen), demonstrations.observations_complete[: result.steps])
+    assert result.outcome == quiet.outcomes[0] and result.steps == len(quiet.actions)
+    assert np.array_equal(np.array(replay.seen), quiet.observations_complete)
+
+
+def test_noise_executes_random_actions_and_keeps_the_teachers_labels():
+    w = next(r["index"] for r in index_table("complete") if r["name"].endswith("robot_w"))
+
+    def executed_differs(d: Demonstrations) -> float:
+        """Share of steps whose next observation's last turn rate is not the label's."""
+        return float(np.mean(d.observations_complete[1:, w] != DISCRETE_ACTIONS[d.actions[:-1], 1]))
+
+    quiet = demonstrate(1, *CONDITIONS, teacher="reference", noise=0.0)
+    noisy = demonstrate(1, *CONDITIONS, teacher="reference", noise=0.5)
+    assert executed_differs(quiet) == 0.0
+    assert 0.2 < executed_differs(noisy) < 0.6  # half the steps random, a third of those the label's turn rate
+    assert noisy.actions[0] == quiet.actions[0]  # the same first situation gets the same label
+    assert np.array_equal(noisy.observations_complete[0], quiet.observations_complete[0])
 
 
 class _Replay:
@@ -105,9 +121,10 @@ def test_clone_fits_the_policy_to_the_teachers_actions(demonstrations: Demonstra
 
     before = accuracy()
     losses = clone(model.policy, demonstrations, "complete", epochs=8)
+    assert all(b < a for a, b in itertools.pairwise(losses))
     assert losses[-1] < 0.5 * losses[0]
     majority = np.bincount(demonstrations.actions).max() / len(demonstrations.actions)
-    assert accuracy() >= max(0.9, majority) > before
+    assert accuracy() >= 0.8 > majority + 0.3 > before  # far above always taking the commonest action
 
 
 def test_a_run_starts_from_the_clone_and_records_it(demonstrations: Demonstrations, tmp_path: Path):
