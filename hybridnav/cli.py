@@ -285,8 +285,10 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
 
 def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``hybridnav demonstrate``: a teacher planner's steps on the curriculum's last stage, for behaviour cloning."""
-    if args.teacher not in available_planners() and "+" not in args.teacher:
-        parser.error(f"--teacher={args.teacher!r} is invalid; allowed: a planner of `hybridnav planners`")
+    try:
+        make_planner(args.teacher)
+    except ValueError as e:
+        parser.error(f"--teacher={args.teacher!r} is invalid: {e}")
     from hybridnav.agents.imitation import demonstrate
     from hybridnav.agents.train import STAGES
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from hybridnav import run_episode, scenarios
+from hybridnav import cli, run_episode, scenarios
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.imitation import DEMONSTRATION_SEED_OFFSET, Demonstrations, clone, demonstrate, nearest_action
 from hybridnav.agents.observation import VARIANTS, ObservationEncoder, index_table
@@ -140,3 +140,10 @@ def test_a_run_starts_from_the_clone_and_records_it(demonstrations: Demonstratio
     assert rows[1].startswith("0,")  # the clone is evaluated before PPO's first step
     with pytest.raises(ValueError, match=r"TrainConfig\.demonstrations='nowhere\.npz' is invalid"):
         train(TrainConfig(steps=256, n_envs=2, demonstrations="nowhere.npz"), tmp_path / "other", progress=False)
+
+
+def test_the_demonstrate_command_names_an_unknown_teacher(tmp_path: Path, capsys: pytest.CaptureFixture):
+    with pytest.raises(SystemExit):
+        cli.main(["demonstrate", "--teacher", "ompl+nowhere", "--out", str(tmp_path / "d.npz")])
+    assert "--teacher='ompl+nowhere' is invalid: planner 'nowhere' is unknown" in capsys.readouterr().err
+    assert not (tmp_path / "d.npz").exists()
