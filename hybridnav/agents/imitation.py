@@ -6,7 +6,10 @@ with its commands snapped to the six discrete actions (:func:`nearest_action`) s
 open-room navigation episodes, as many as the MPC itself: a policy in the agents' own action space that
 avoids people who do not make way exists; PPO from a random start does not find it. SARL (Chen et al.
 2019), whose network the agents use, starts its reinforcement learning the same way, from imitation of
-ORCA demonstrations.
+ORCA demonstrations. What it gave (seed 0 of complete and raw, ``benchmarks/results/agents_v5/README.md``):
+the clone validates at 0.18–0.20, PPO from it ends where PPO from a random start does (0.22–0.42), because
+the teacher itself succeeds in only 0.40 of the last stage's episodes; so it is off by default
+(``TrainConfig.demonstrations`` empty).
 
 :func:`demonstrate` runs the teacher (a planner by name, ``ompl+mpc`` by default) on episodes of
 :func:`~hybridnav.scenarios.rotation` and records, every step, the ``complete`` observation vector the
@@ -43,13 +46,13 @@ __all__ = ["DEMONSTRATION_SEED_OFFSET", "Demonstrations", "clone", "demonstrate"
 DEMONSTRATION_SEED_OFFSET = 1_200_000
 """First scenario seed of the demonstrations (held-out evaluation: from 1,000,000; validation: from 1,100,000)."""
 
-_V_SCALE, _W_SCALE = 0.22, 1.0  # [m/s], [rad/s]: the discrete actions' largest |v| and |w|
+_SCALE = np.abs(DISCRETE_ACTIONS).max(axis=0)  # the discrete actions' largest |v| [m/s] and |w| [rad/s]
 
 
 def nearest_action(v: float, w: float) -> int:
     """The row of :data:`~hybridnav.agents.env.DISCRETE_ACTIONS` nearest to ``(v, w)`` (each axis scaled
     by the actions' largest magnitude on it)."""
-    d = ((DISCRETE_ACTIONS[:, 0] - v) / _V_SCALE) ** 2 + ((DISCRETE_ACTIONS[:, 1] - w) / _W_SCALE) ** 2
+    d = (((DISCRETE_ACTIONS - (v, w)) / _SCALE) ** 2).sum(axis=1)
     return int(np.argmin(d))
 
 
