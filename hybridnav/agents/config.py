@@ -105,7 +105,8 @@ class TrainConfig:
         check=integer(ge=0),
         doc="beyond the paper: stage k starts after k × this many steps at the latest, whatever the rolling "
         "success, and the fall-back goes no lower (0: success alone decides), so that a run trains on the last "
-        "stage's conditions; at 0.65 alone two runs spent 2.2 of 3 M steps on the third stage",
+        "stage's conditions; at 0.65 alone two runs spent 2.2 of 3 M steps on the third stage (with the floor they "
+        "train on the last from 2 M steps on and validate no better: benchmarks/results/agents_v5)",
     )
     window: int = setting(200, unit="episodes", check=integer(ge=1), doc="episodes in the rolling success rate")
     eval_every: int = setting(
