@@ -313,7 +313,7 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 
 
 def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
-    from hybridnav.agents.config import DEMONSTRATION_NOISE  # no torch
+    from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER  # no torch
 
     p = add_parser(
         subparsers,
@@ -324,7 +324,9 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
         "`hybridnav train --demonstrations FILE` clones the policy from them before PPO.",
     )
     p.add_argument("--episodes", type=int_at_least(1), default=252, help="episodes to record")
-    p.add_argument("--teacher", default="ompl+mpc", help="the planner to imitate (a `hybridnav planners` name)")
+    p.add_argument(
+        "--teacher", default=DEMONSTRATION_TEACHER, help="the planner to imitate (a `hybridnav planners` name)"
+    )
     p.add_argument(
         "--noise",
         type=option_type(float, number(ge=0, le=1)),

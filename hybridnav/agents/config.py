@@ -15,13 +15,15 @@ from hybridnav.agents.observation import VARIANTS
 from hybridnav.settings import Check, Rule, boolean, checked_init, integer, names, number, one_of, setting
 from hybridnav.tasks import TASKS
 
-__all__ = ["DEMONSTRATION_NOISE", "NETWORKS", "VALIDATION_EPISODES", "TrainConfig"]
+__all__ = ["DEMONSTRATION_NOISE", "DEMONSTRATION_TEACHER", "NETWORKS", "VALIDATION_EPISODES", "TrainConfig"]
 
 NETWORKS = ("sarl", "mlp")
 """The agents' network kinds (:func:`hybridnav.agents.policy.policy_kwargs`)."""
 VALIDATION_EPISODES = 60
 """Episodes on which a run's ``best`` and ``final`` weights are validated before one ships (``hybridnav ship``)."""
 
+DEMONSTRATION_TEACHER = "ompl+mpc"
+"""The planner the agents' behaviour cloning imitates by default (``hybridnav demonstrate --teacher``)."""
 DEMONSTRATION_NOISE = 0.2
 """Share of the demonstrations' steps on which a random action is executed instead of the teacher's (its
 label stays the teacher's). Without it the clone copies its last command: the observation holds the last

@@ -11,7 +11,7 @@ the clone validates at 0.18–0.20, PPO from it ends where PPO from a random sta
 the teacher itself succeeds in only 0.40 of the last stage's episodes; so it is off by default
 (``TrainConfig.demonstrations`` empty).
 
-:func:`demonstrate` runs the teacher (a planner by name, ``ompl+mpc`` by default) on episodes of
+:func:`demonstrate` runs the teacher (a planner by name, ``DEMONSTRATION_TEACHER`` by default) on episodes of
 :func:`~hybridnav.scenarios.rotation` and records, every step, the ``complete`` observation vector the
 agents would see and the discrete action nearest to the teacher's command, which is what the robot then
 executes (the states are the discretised teacher's own). The other variants' vectors are the same with
@@ -33,7 +33,7 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybridnav import scenarios
-from hybridnav.agents.config import DEMONSTRATION_NOISE
+from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.observation import INVALID, ObservationEncoder
 from hybridnav.episode import run_episode
@@ -124,7 +124,7 @@ def demonstrate(
     map_names: tuple[str, ...],
     seed0: int = DEMONSTRATION_SEED_OFFSET,
     tasks: tuple[str, ...] = TASKS,
-    teacher: str = "ompl+mpc",
+    teacher: str = DEMONSTRATION_TEACHER,
     waypoints: bool = True,
     noise: float = DEMONSTRATION_NOISE,
     workers: int = 1,
