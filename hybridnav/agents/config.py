@@ -19,8 +19,9 @@ __all__ = ["DEMONSTRATION_NOISE", "DEMONSTRATION_TEACHER", "NETWORKS", "VALIDATI
 
 NETWORKS = ("sarl", "mlp")
 """The agents' network kinds (:func:`hybridnav.agents.policy.policy_kwargs`)."""
-VALIDATION_EPISODES = 60
-"""Episodes on which a run's ``best`` and ``final`` weights are validated before one ships (``hybridnav ship``)."""
+VALIDATION_EPISODES = 180
+"""Episodes on which a run's ``best`` and ``final`` weights are validated before one ships (``hybridnav ship``):
+30 per held-out condition (``hybridnav.agents.train.HELD_OUT``), about ±0.07 on a rate near 0.6."""
 
 DEMONSTRATION_TEACHER = "ompl+mpc"
 """The planner the agents' behaviour cloning imitates by default (``hybridnav demonstrate --teacher``)."""
@@ -56,6 +57,13 @@ class TrainConfig:
     )
     tasks: tuple[str, ...] = setting(
         TASKS, check=names(TASKS, empty=False), doc="tasks the episodes draw from, and the held-out evaluation runs"
+    )
+    action_repeat: int = setting(
+        1,
+        unit="world steps",
+        check=integer(ge=1),
+        doc="beyond the paper: world steps (0.1 s) each action is held for (hybridnav.agents.env.CrowdEnv; the "
+        "shipped agent holds its commands as long); 1: the paper's, an action every 0.1 s",
     )
     n_steps: int = setting(128, unit="steps", check=integer(ge=1), doc="rollout length per sub-environment")
     batch_size: int = setting(512, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")
@@ -112,9 +120,14 @@ class TrainConfig:
     )
     window: int = setting(200, unit="episodes", check=integer(ge=1), doc="episodes in the rolling success rate")
     eval_every: int = setting(
-        100_000, unit="steps", check=integer(ge=1), doc="evaluate on held-out seeds every this many steps"
+        200_000, unit="steps", check=integer(ge=1), doc="evaluate on held-out seeds every this many steps"
     )
-    eval_episodes: int = setting(30, check=integer(ge=1), doc="held-out episodes per evaluation (split over the tasks)")
+    eval_episodes: int = setting(
+        60,
+        check=integer(ge=1),
+        doc="held-out episodes per evaluation, split over the held-out conditions (hybridnav.agents.train.HELD_OUT; "
+        "30 every 100 k steps picked early 'best' weights that validated 0.1-0.3 lower: selection on noise)",
+    )
     waypoints: bool = setting(
         True,
         check=boolean(),

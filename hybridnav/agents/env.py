@@ -151,6 +151,12 @@ class CrowdEnv(gym.Env):
     * ``observation``: the observation variant.
     * ``history``: frames stacked in the observation (>= 1).
     * ``actions``: ``"discrete"`` or ``"continuous"``.
+    * ``action_repeat``: world steps (0.1 s each) one action is held for (>= 1; the paper's: 1). The
+      observation is encoded after every world step (the encoder's state is the planner's, which holds
+      its command as long: :class:`~hybridnav.agents.policy.SDRLPlanner`), the rewards of the held steps
+      are summed (and their terms), and an episode that ends during them ends the step. Beyond the
+      paper: a command lasts at least ``action_repeat × 0.1`` s, and a learner's discount and
+      advantage horizons (per action) span that many times more of the world's time.
     * ``max_time``: episode time limit [s].
     * ``reward_config``: a :class:`~hybridnav.agents.reward.RewardConfig`, a dict
       of its fields, or ``None`` for the defaults.
@@ -181,6 +187,7 @@ class CrowdEnv(gym.Env):
         observation: str = "complete",
         history: int = 1,
         actions: str = "discrete",
+        action_repeat: int = 1,
         max_time: float = MAX_TIME,
         reward_config: RewardConfig | Mapping[str, Any] | None = None,
         scenario_params: Mapping[str, Any] | None = None,
@@ -198,6 +205,8 @@ class CrowdEnv(gym.Env):
             isinstance(max_time, numbers.Real) and math.isfinite(max_time) and max_time > 0
         ):
             raise ValueError(f"CrowdEnv max_time={max_time!r} is invalid; allowed: a time > 0 s")
+        if isinstance(action_repeat, bool) or not isinstance(action_repeat, numbers.Integral) or action_repeat < 1:
+            raise ValueError(f"CrowdEnv action_repeat={action_repeat!r} is invalid; allowed: an integer >= 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"CrowdEnv render_mode={render_mode!r} is invalid; allowed: None or {self.metadata['render_modes']}"
@@ -222,6 +231,7 @@ class CrowdEnv(gym.Env):
         self.observation_variant = observation
         self.history = history
         self.action_kind = actions
+        self.action_repeat = int(action_repeat)
         self.max_time = float(max_time)
         self.scenario_params = params
         self.render_mode = render_mode
@@ -304,13 +314,25 @@ class CrowdEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         episode = self.running()
-        episode.step(*self.command(action))
-        obs = self.encoder.encode(episode.observe())
-        reward, terms = self.reward_function(episode, self.encoder.subgoal)
-        info = step_info(episode, terms)
+        command = self.command(action)
+        total = Held()
+        for _ in range(self.action_repeat):
+            obs, reward, terms = self.world_step(command)
+            total.add(reward, terms)
+            if episode.done:
+                break
+        info = step_info(episode, total.terms())
         truncated = episode.outcome == "timeout"
         terminated = episode.done and not truncated
-        return obs, float(reward), terminated, truncated, info
+        return obs, total.reward, terminated, truncated, info
+
+    def world_step(self, command: tuple[float, float]) -> tuple[np.ndarray, float, dict[str, float]]:
+        """One world step of the running episode with ``command``: its observation, reward and reward terms."""
+        episode = self.episode
+        episode.step(*command)
+        obs = self.encoder.encode(episode.observe())
+        reward, terms = self.reward_function(episode, self.encoder.subgoal)
+        return obs, float(reward), terms
 
     @property
     def reward_config(self) -> RewardConfig:
@@ -375,6 +397,22 @@ class CrowdEnv(gym.Env):
         drawing.draw_frame(ax, e.world.map, frame, legend=False)
         canvas.draw()
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+class Held:
+    """The reward of one action over the world steps it is held for (``action_repeat``): summed in step
+    order, terms too (so that they still sum to it); one step's alone, unchanged."""
+
+    def __init__(self) -> None:
+        self.reward, self._terms = 0.0, [0.0] * len(TERMS)
+
+    def add(self, reward: float, terms: Mapping[str, float] | Sequence[float]) -> None:
+        values = [terms[name] for name in TERMS] if isinstance(terms, Mapping) else terms
+        self.reward += reward
+        self._terms = [a + b for a, b in zip(self._terms, values, strict=True)]
+
+    def terms(self) -> dict[str, float]:
+        return dict(zip(TERMS, self._terms, strict=True))
 
 
 def step_info(episode: Episode, terms: dict[str, float]) -> dict[str, Any]:
@@ -475,13 +513,39 @@ class EnvBatch:
         self._limits[:, i] = rc.radius, rc.v_max, rc.w_max
 
     def step(self, actions: np.ndarray) -> tuple[list[dict], dict[int, dict]]:
-        """Step every env with its action, resetting those that end; returns ``(infos, reset_infos)``."""
+        """Step every env with its action, resetting those that end; returns ``(infos, reset_infos)``.
+
+        Batched, an action held for ``action_repeat`` world steps is that many batched world steps while
+        every env runs; once one has ended, the others finish their held steps one env at a time
+        (:meth:`CrowdEnv.world_step`, the same kernels on the same stacked arrays).
+        """
         if not self.batched:
             results = [env.step(actions[i]) for i, env in enumerate(self.envs)]
             return self._finish([r[0] for r in results], [r[1] for r in results], [r[4] for r in results])
         episodes = [env.running() for env in self.envs]
-        for i, env in enumerate(self.envs):
-            episodes[i].begin_step(*env.command(actions[i]))
+        commands = [env.command(actions[i]) for i, env in enumerate(self.envs)]
+        held = [Held() for _ in self.envs]
+        running = list(range(len(self.envs)))
+        for _ in range(self.envs[0].action_repeat):
+            if len(running) == len(self.envs):
+                self._world_step(episodes, commands)
+                for i, terms in enumerate(self._terms.tolist()):
+                    held[i].add(float(self._reward[i]), terms)
+            else:
+                for i in running:
+                    self.obs[i], reward, terms = self.envs[i].world_step(commands[i])
+                    held[i].add(reward, terms)
+            running = [i for i in running if not episodes[i].done]
+            if not running:
+                break
+        infos = [step_info(e, h.terms()) for e, h in zip(episodes, held, strict=True)]
+        return self._finish(None, [h.reward for h in held], infos)
+
+    def _world_step(self, episodes: list[Episode], commands: list[tuple[float, float]]) -> None:
+        """One world step of every env, batched: observations into :attr:`obs`, rewards and terms into
+        ``_reward`` and ``_terms``."""
+        for e, command in zip(episodes, commands, strict=True):
+            e.begin_step(*command)
         s, counts, scans = self._stacks.arrays, self._stacks.counts, self._scans
         world = episodes[0].world  # one config: the envs share their arguments
         a = world.awareness if world.awareness is not None else world._unaware
@@ -596,10 +660,6 @@ class EnvBatch:
             self._steps,
             self._max_steps,
         )
-        infos = [
-            step_info(e, dict(zip(TERMS, t, strict=True))) for e, t in zip(episodes, self._terms.tolist(), strict=True)
-        ]
-        return self._finish(None, self._reward, infos)
 
     def _finish(
         self, obs: list[np.ndarray] | None, rewards: Any, infos: list[dict]

@@ -112,9 +112,12 @@ class SDRLPlanner:
         agent: a shipped agent's name (``sdrl-complete``, ``sdrl-safe``,
             ``sdrl-nosafe``, ``sdrl-raw``) or the path of a ``.pt``/``.json`` pair.
         deterministic: take the most likely action (else sample).
-        policy, variant, history, waypoints: a live policy instead of a file (training's evaluation);
-            ``waypoints``: its observation's (:class:`~hybridnav.agents.observation.ObservationEncoder`; an
-            agent file says in its metadata, absent meaning no).
+        policy, variant, history, waypoints, action_repeat: a live policy instead of a file (training's
+            evaluation); ``waypoints``: its observation's (:class:`~hybridnav.agents.observation.ObservationEncoder`;
+            an agent file says in its metadata, absent meaning no); ``action_repeat``: the policy decides on
+            every ``action_repeat``-th call and holds its command in between, as in training
+            (:class:`~hybridnav.agents.env.CrowdEnv`; an agent file says, absent meaning 1). Every call's
+            observation is encoded, held or not, as the env encodes every world step.
     """
 
     agent: str | Path = "sdrl-complete"
@@ -123,6 +126,7 @@ class SDRLPlanner:
     variant: str | None = None
     history: int = 1
     waypoints: bool = False
+    action_repeat: int = 1
 
     def __post_init__(self) -> None:
         if self.policy is None:
@@ -132,15 +136,23 @@ class SDRLPlanner:
             self.policy, self.metadata = load_policy(path)
             self.variant, self.history = self.metadata["variant"], self.metadata["history"]
             self.waypoints = bool(self.metadata.get("waypoints", False))
+            self.action_repeat = int(self.metadata.get("action_repeat", 1))
         elif self.variant is None:
             raise ValueError("SDRLPlanner: a live policy needs its observation variant")
+        if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
+            raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
         self.encoder = ObservationEncoder(self.variant, self.history, waypoints=self.waypoints)
+        self._calls, self._held = 0, Command(0.0, 0.0)
 
     def reset(self, info: EpisodeInfo) -> None:
         self.encoder.reset(info)
+        self._calls = 0
 
     def act(self, obs: Observation) -> Command:
         x = torch.as_tensor(self.encoder.encode(obs)).unsqueeze(0)
+        self._calls += 1
+        if (self._calls - 1) % self.action_repeat:
+            return self._held
         # The policy's modules called directly: SB3's predict() costs ~2 ms of
         # bookkeeping per single observation, this path ~0.3 ms.
         p = self.policy
@@ -152,7 +164,8 @@ class SDRLPlanner:
         else:
             action = int(torch.distributions.Categorical(logits=logits).sample())
         v, w = DISCRETE_ACTIONS[action]
-        return Command(float(v), float(w))
+        self._held = Command(float(v), float(w))
+        return self._held
 
 
 def shipped_agent(name: str) -> Callable[..., SDRLPlanner]:

@@ -16,8 +16,10 @@ import json
 import platform
 import time
 from collections import Counter, deque
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import stable_baselines3
@@ -37,7 +39,9 @@ from hybridnav.tasks import TASKS
 
 __all__ = [
     "CANDIDATES",
+    "HELD_OUT",
     "STAGES",
+    "Condition",
     "CurriculumCallback",
     "Stage",
     "TrainConfig",
@@ -108,6 +112,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         scenario=stage_scenarios(config, stage),
         task=config.tasks,
         observation=config.agent,
+        action_repeat=config.action_repeat,
         max_time=config.max_time,
         reward_config=stage_reward(config, stage),
         scenario_params={"n_pedestrians": stage.n_pedestrians},
@@ -137,23 +142,52 @@ def make_model(config: TrainConfig, env) -> PPO:
     )
 
 
+@dataclass(frozen=True)
+class Condition:
+    """A held-out condition of the agents' evaluations: a scenario, a task and the scenario's parameters."""
+
+    label: str
+    scenario: str
+    task: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def make(self, seed: int) -> scenarios.Scenario:
+        return scenarios.make(self.scenario, seed=seed, task=self.task, **self.params)
+
+
+HELD_OUT = (
+    Condition("random", "random", "navigation", {"n_pedestrians": 20, "speed": 0.3}),
+    Condition("crowd", "crowd", "navigation", {"n_pedestrians": 20, "speed": 0.3}),
+    Condition("running", "running", "navigation", {"n_pedestrians": 20, "speed": 1.0}),
+    Condition("indoor", "crowd", "navigation", {"map": "indoor", "n_pedestrians": 15, "speed": 0.3}),
+    Condition("guiding-random", "random", "guiding", {"n_pedestrians": 20, "speed": 0.3}),
+    Condition("following-random", "random", "following", {"n_pedestrians": 20, "speed": 0.3}),
+)
+"""The conditions a run is evaluated (during training) and validated (before it ships) on: the cells of the
+agents' benchmark, ``eval/protocols/agents.toml`` (a test keeps them equal), on seeds of their own. The last
+curriculum stage's mix (runners on indoor floors among 20 people) was tried first: there every planner,
+the MPC included, scored 0.22–0.42 and no selection could tell a good run from the trivial reference planner
+(``benchmarks/results/agents_v5``); on these cells the MPC leads the reference by 15–20 points."""
+
+
+def held_out(tasks: tuple[str, ...] = TASKS) -> tuple[Condition, ...]:
+    """The :data:`HELD_OUT` conditions of ``tasks`` (a run trained on some tasks is evaluated on those)."""
+    return tuple(c for c in HELD_OUT if c.task in tasks)
+
+
 def evaluate(
-    planner,
-    episodes: int,
-    seed0: int = EVAL_SEED_OFFSET,
-    scenario_names: tuple[str, ...] = ("random",),
-    tasks: tuple[str, ...] = TASKS,
-    maps: tuple[str, ...] = ("open",),
+    planner, episodes: int, seed0: int = EVAL_SEED_OFFSET, conditions: tuple[Condition, ...] = HELD_OUT
 ) -> dict[str, float]:
-    """Success rate of ``planner`` on held-out seeds (20 pedestrians, 180 s): overall, per task and per map
-    (the episodes of :func:`~hybridnav.scenarios.rotation`).
-    """
+    """Success rate of ``planner`` on ``episodes`` held-out episodes: overall (every condition weighs the same)
+    and per condition (``success_<label>``). Episode ``k`` runs condition ``k mod len(conditions)`` with seed
+    ``seed0 + k``."""
     per: dict[str, list[bool]] = {}
-    for scenario in scenarios.rotation(episodes, seed0, scenario_names, tasks, maps):
-        ok = run_episode(scenario, planner).outcome == "success"
-        for key in ("success", f"success_{scenario.task}", f"success_{scenario.params.map}"):
-            per.setdefault(key, []).append(ok)
-    return {key: float(np.mean(v)) for key, v in per.items()}
+    for k in range(episodes):
+        condition = conditions[k % len(conditions)]
+        ok = run_episode(condition.make(seed0 + k), planner).outcome == "success"
+        per.setdefault(f"success_{condition.label}", []).append(ok)
+    rates = {key: float(np.mean(v)) for key, v in per.items()}
+    return {"success": float(np.mean(list(rates.values()))), **rates}
 
 
 def next_stage(config: TrainConfig, n_stages: int, stage: int, rate: float | None, steps: int) -> int:
@@ -207,17 +241,15 @@ class CurriculumCallback(BaseCallback):
         return True
 
     def _evaluate(self) -> None:
-        planner = SDRLPlanner(policy=self.model.policy, variant=self.config.agent, waypoints=self.config.waypoints)
-        self.model.policy.set_training_mode(False)
-        # Always the last stage's conditions: one learning curve over the whole run.
-        final = self.stages[-1]
-        scores = evaluate(
-            planner,
-            self.config.eval_episodes,
-            scenario_names=stage_scenarios(self.config, final),
-            tasks=self.config.tasks,
-            maps=final.maps,
+        planner = SDRLPlanner(
+            policy=self.model.policy,
+            variant=self.config.agent,
+            waypoints=self.config.waypoints,
+            action_repeat=self.config.action_repeat,
         )
+        self.model.policy.set_training_mode(False)
+        # Always the same held-out conditions, whatever the stage: one learning curve over the whole run.
+        scores = evaluate(planner, self.config.eval_episodes, conditions=held_out(self.config.tasks))
         row = {
             "steps": self.num_timesteps,
             "wall_s": round(time.time() - self.started, 1),
@@ -241,6 +273,7 @@ class CurriculumCallback(BaseCallback):
             "variant": self.config.agent,
             "history": 1,
             "waypoints": self.config.waypoints,
+            "action_repeat": self.config.action_repeat,
             "network": self.config.network,
             "steps": self.num_timesteps,
             "wall_time_s": round(time.time() - self.started, 1),
@@ -383,28 +416,26 @@ CANDIDATES = ("final", "best")
 
 
 def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, dict[str, float]]:
-    """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the last stage's conditions,
-    seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json`` so that a rerun reads them
-    (while the episode count and the candidates' step counts are the same: a resumed run is validated anew)."""
+    """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the :data:`HELD_OUT`
+    conditions of the run's tasks, seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json``
+    so that a rerun reads them (while the episode count, the conditions and the candidates' step counts are the
+    same: a resumed run is validated anew)."""
     run = Path(run)
     cache = run / "validation.json"
-    steps = {c: json.loads((run / f"{c}.json").read_text())["steps"] for c in CANDIDATES}
+    metadata = {c: json.loads((run / f"{c}.json").read_text()) for c in CANDIDATES}
+    steps = {c: meta["steps"] for c, meta in metadata.items()}
+    conditions = held_out(tuple(metadata["final"].get("config", {}).get("tasks", TASKS)))
+    labels = [c.label for c in conditions]
     stored = json.loads(cache.read_text()) if cache.exists() else {}
-    if stored.get("episodes") == episodes and stored.get("steps") == steps:
+    if stored.get("episodes") == episodes and stored.get("steps") == steps and stored.get("conditions") == labels:
         return stored["scores"]
     torch.set_num_threads(1)
-    final = STAGES[-1]
     scores = {
-        candidate: evaluate(
-            SDRLPlanner(run / candidate),
-            episodes,
-            seed0=VALIDATION_SEED_OFFSET,
-            scenario_names=final.scenarios,
-            maps=final.maps,
-        )
+        candidate: evaluate(SDRLPlanner(run / candidate), episodes, seed0=VALIDATION_SEED_OFFSET, conditions=conditions)
         for candidate in CANDIDATES
     }
-    cache.write_text(json.dumps({"episodes": episodes, "steps": steps, "scores": scores}, indent=2) + "\n")
+    record = {"episodes": episodes, "steps": steps, "conditions": labels, "scores": scores}
+    cache.write_text(json.dumps(record, indent=2) + "\n")
     return scores
 
 

@@ -181,12 +181,42 @@ def test_timeout_truncates_and_other_ends_terminate():
     assert outcome in {"collision", "success"} and terminated and not truncated
 
 
+@pytest.mark.parametrize("task", TASKS)
+def test_an_action_repeated_is_the_world_steps_it_holds(task):
+    """action_repeat=3: one step is three world steps of the same command, their rewards and terms summed, and
+    an episode that ends during them ends the step."""
+    held, single = CrowdEnv(task=task, action_repeat=3, max_time=4.0), CrowdEnv(task=task, max_time=4.0)
+    obs, _ = held.reset(seed=4)
+    np.testing.assert_array_equal(obs, single.reset(seed=4)[0])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        action = int(rng.integers(6))
+        obs, reward, terminated, truncated, info = held.step(action)
+        total, terms, steps = 0.0, dict.fromkeys(info["reward_terms"], 0.0), 0
+        while steps < 3:
+            o, r, term, trunc, i = single.step(action)
+            total, steps = total + r, steps + 1
+            terms = {k: terms[k] + i["reward_terms"][k] for k in terms}
+            if term or trunc:
+                break
+        np.testing.assert_array_equal(obs, o)
+        assert reward == total and info["reward_terms"] == terms and info["outcome"] == i["outcome"]
+        assert (terminated, truncated) == (term, trunc)
+        if terminated or truncated:
+            assert held.episode.world.steps == single.episode.world.steps <= 40  # no step past the end
+            break
+    else:
+        pytest.fail("no episode ended in 60 world steps of a 40-step time limit")
+
+
 def test_invalid_arguments_name_the_argument():
     for kwargs, field in [
         ({"scenario": "park"}, "scenario"),
         ({"task": ("navigation", "dancing")}, "task"),
         ({"observation": "full"}, "observation"),
         ({"actions": "hybrid"}, "actions"),
+        ({"action_repeat": 0}, "action_repeat"),
+        ({"action_repeat": 2.0}, "action_repeat"),
         ({"max_time": 0.0}, "max_time"),
         ({"render_mode": "human"}, "render_mode"),
         ({"scenario_params": {"task": "guiding"}}, "task"),

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from hybridnav import cli, run_episode, scenarios
-from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.env import DISCRETE_ACTIONS, CrowdEnv
 from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner, load_policy
 from hybridnav.agents.train import TrainConfig, median_run, ship, train, validate
 from hybridnav.episode import Episode
@@ -40,11 +40,12 @@ def test_tiny_run_writes_weights_logs_and_curve(tiny_run: Path):
     meta = json.loads((tiny_run / "final.json").read_text())
     assert meta["variant"] == "complete" and meta["steps"] >= 512
     assert meta["stage"] == 2  # the schedule's floor after 512 steps at 256 per stage
-    assert set(meta["eval"]) >= {"success", "success_open", *(f"success_{t}" for t in TASKS)}
+    rates = {key for key in meta["eval"] if key.startswith("success")}
+    assert rates == {"success", "success_random", "success_crowd", "success_running"}  # 3 held-out episodes
 
 
 def test_the_curriculum_ends_at_the_benchmarks_conditions_with_walls():
-    from hybridnav.agents.train import STAGES, evaluate, make_env, stage_reward
+    from hybridnav.agents.train import STAGES, make_env, stage_reward
 
     last = STAGES[-1]
     assert set(last.scenarios) == {"random", "crowd", "running"} and last.n_pedestrians >= 20
@@ -57,9 +58,36 @@ def test_the_curriculum_ends_at_the_benchmarks_conditions_with_walls():
     env.set_attr("reward_config", stage_reward(TrainConfig(), STAGES[2]))
     assert all(r.smooth_flip == 0.05 and r.smooth_w == 0.05 for r in env.get_attr("reward_config"))
     env.close()
-    # The held-out evaluation covers every (scenario, map) pair of the stage and reports each map and task.
-    scores = evaluate(make_planner("reference"), 12, scenario_names=("random", "crowd"), maps=("open", "indoor"))
-    assert set(scores) == {"success", "success_open", "success_indoor", *(f"success_{t}" for t in TASKS)}
+
+
+def test_the_held_out_conditions_are_the_agents_benchmark_cells():
+    from eval import protocol
+    from hybridnav.agents.train import HELD_OUT, evaluate, held_out
+
+    cells = protocol.load("agents").cells
+    assert [(c.label, c.scenario, c.task, dict(c.params)) for c in cells] == [
+        (c.label, c.scenario, c.task, dict(c.params)) for c in HELD_OUT
+    ]
+    assert [c.label for c in held_out(("guiding", "following"))] == ["guiding-random", "following-random"]
+
+    # Every condition gets its share of the episodes, and the overall rate weighs them alike.
+    class Counting:
+        def __init__(self):
+            self.planner, self.tasks = make_planner("reference"), []
+
+        def reset(self, info):
+            self.tasks.append((info.task, info.map.name))
+            self.planner.reset(info)
+
+        def act(self, obs):
+            return self.planner.act(obs)
+
+    counting = Counting()
+    scores = evaluate(counting, 6, conditions=HELD_OUT)
+    assert set(scores) == {"success", *(f"success_{c.label}" for c in HELD_OUT)}
+    assert scores["success"] == pytest.approx(np.mean([scores[f"success_{c.label}"] for c in HELD_OUT]))
+    assert [task for task, _ in counting.tasks] == [c.task for c in HELD_OUT]
+    assert [m.startswith("indoor") for _, m in counting.tasks] == [c.label == "indoor" for c in HELD_OUT]
 
 
 def test_the_curriculum_advances_by_success_and_at_the_latest_by_the_schedule():
@@ -93,6 +121,38 @@ def test_reload_gives_the_same_actions(tiny_run: Path):
         episode.step(a.v, a.w)
         if episode.done:
             break
+
+
+def test_an_agent_trained_with_held_actions_holds_them_as_in_training(tiny_run: Path):
+    """action_repeat=3: the planner, called every world step, decides on calls 0, 3, 6, ... and repeats the
+    command in between; it sees what the env with action_repeat=3 returns after each held action."""
+    live, _ = load_policy(tiny_run / "final")
+    planner = SDRLPlanner(policy=live, variant="complete", action_repeat=3)
+    seen = []
+    encode = planner.encoder.encode
+    planner.encoder.encode = lambda obs: seen.append(encode(obs)) or seen[-1]
+    episode = Episode(scenarios.make("random", seed=5, task="guiding"))
+    env = CrowdEnv(action_repeat=3)
+    obs, _ = env.reset(options={"scenario": "random", "task": "guiding", "scenario_seed": 5})
+    planner.reset(episode.info)
+    commands = []
+    for call in range(30):
+        commands.append(planner.act(episode.observe()))
+        if call % 3 == 0:
+            np.testing.assert_array_equal(seen[-1], obs)  # the env's observation after the held steps
+            action = int(np.flatnonzero((DISCRETE_ACTIONS == [commands[-1].v, commands[-1].w]).all(1))[0])
+            obs, *_ = env.step(action)
+        episode.step(commands[-1].v, commands[-1].w)
+        if episode.done:
+            break
+    assert len(seen) == len(commands)  # every call's observation encoded, held or not
+    assert all(commands[k] == commands[k - k % 3] for k in range(len(commands)))
+    for k in range(0, len(commands), 3):  # each decision is the policy's for that call's observation
+        action, _ = live.predict(seen[k], deterministic=True)
+        assert DISCRETE_ACTIONS[int(action)].tolist() == [commands[k].v, commands[k].w]
+    with pytest.raises(ValueError, match="action_repeat"):
+        SDRLPlanner(policy=live, variant="complete", action_repeat=0)
+    assert SDRLPlanner(tiny_run / "final").action_repeat == 1  # the run's, from its metadata
 
 
 def test_resume_continues_the_step_count(tiny_run: Path):
@@ -171,7 +231,8 @@ def test_validate_keeps_its_scores_in_the_run(tiny_run: Path):
     assert set(scores) == {"best", "final"} and all(0 <= s["success"] <= 1 for s in scores.values())
     stored = json.loads((tiny_run / "validation.json").read_text())
     steps = {c: json.loads((tiny_run / f"{c}.json").read_text())["steps"] for c in ("final", "best")}
-    assert stored == {"episodes": 2, "steps": steps, "scores": scores}
+    labels = ["random", "crowd", "running", "indoor", "guiding-random", "following-random"]
+    assert stored == {"episodes": 2, "steps": steps, "conditions": labels, "scores": scores}
     assert validate(tiny_run, episodes=2) == scores  # read back, not rerun
 
 
@@ -183,7 +244,9 @@ def test_ship_installs_the_median_seeds_better_candidate(tiny_run: Path, tmp_pat
         shutil.copytree(tiny_run, run)
         scores = {"final": {"success": final}, "best": {"success": best}}
         steps = {c: json.loads((run / f"{c}.json").read_text())["steps"] for c in ("final", "best")}
-        (run / "validation.json").write_text(json.dumps({"episodes": 2, "steps": steps, "scores": scores}))
+        labels = ["random", "crowd", "running", "indoor", "guiding-random", "following-random"]
+        record = {"episodes": 2, "steps": steps, "conditions": labels, "scores": scores}
+        (run / "validation.json").write_text(json.dumps(record))
         runs.append(run)
     meta = ship(runs, "sdrl-test", episodes=2, weights_dir=tmp_path / "weights")
     # Each run's better candidate: 0.9 (final), 0.6 (best), 0.4 (best); the median is seed1's best.

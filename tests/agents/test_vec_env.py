@@ -20,13 +20,18 @@ def actions_for(env: CrowdEnv, n: int, steps: int, seed: int = 0) -> np.ndarray:
     return np.array([[space.sample() for _ in range(n)] for _ in range(steps)])
 
 
-def compare_with_singles(venv: CrowdVecEnv, seeds: list[int], actions: np.ndarray, obs: np.ndarray) -> int:
-    """Step ``venv`` and single envs reset with ``seeds`` side by side; returns the episodes ended."""
+def compare_with_singles(
+    venv: CrowdVecEnv, seeds: list[int], actions: np.ndarray, obs: np.ndarray, apart: list | None = None
+) -> int:
+    """Step ``venv`` and single envs reset with ``seeds`` side by side; returns the episodes ended. ``apart``
+    collects the world step of every episode that ended within its held action while another env ran on."""
     singles = [CrowdEnv(**venv.env_kwargs) for _ in seeds]
     first = np.stack([env.reset(seed=s)[0] for env, s in zip(singles, seeds, strict=True)])
     np.testing.assert_array_equal(obs, first)
     ended = 0
     for step_actions in actions:
+        before = [env.episode.world.steps for env in singles]
+        within: list[int] = []  # world steps of the episodes that ended within the held action
         obs, rewards, dones, infos = venv.step(step_actions)
         assert obs.dtype == np.float32 and rewards.dtype == np.float32 and dones.dtype == bool
         for i, env in enumerate(singles):
@@ -39,11 +44,15 @@ def compare_with_singles(venv: CrowdVecEnv, seeds: list[int], actions: np.ndarra
             if dones[i]:
                 ended += 1
                 np.testing.assert_array_equal(infos[i]["terminal_observation"], o)
+                if env.episode.world.steps - before[i] < env.action_repeat:
+                    within.append(env.episode.world.steps)
                 o, reset_info = env.reset()
                 assert venv.reset_infos[i] == reset_info
             else:
                 assert "terminal_observation" not in infos[i]
             np.testing.assert_array_equal(obs[i], o)
+        if apart is not None and not dones.all():
+            apart += within
     return ended
 
 
@@ -59,6 +68,22 @@ def test_batch_equals_single_envs_across_auto_resets(workers, actions, batched):
         acts = actions_for(CrowdEnv(actions=actions), 5, 80)
         ended = compare_with_singles(venv, [3 + i for i in range(5)], acts, obs)
         assert ended >= 10  # every env crossed at least two resets
+    finally:
+        venv.close()
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_held_actions_batched_equal_single_envs_when_episodes_end_apart(workers):
+    """action_repeat=3 among runners who ignore the robot: episodes end (collisions, the 20.5 s limit) on world
+    steps that are no multiple of 3, so the batch steps some envs on while others ended within the held action."""
+    crowd = {"n_pedestrians": 24, "crowd_behaviour": "oblivious"}
+    kwargs = dict(scenario="running", task="mixed", max_time=20.5, action_repeat=3, scenario_params=crowd)
+    venv = CrowdVecEnv(6, seed=11, workers=workers, **kwargs)
+    try:
+        apart: list[int] = []
+        obs = venv.reset()
+        compare_with_singles(venv, [11 + i for i in range(6)], actions_for(CrowdEnv(), 6, 120), obs, apart)
+        assert apart, "no episode ended within a held action while another ran on"
     finally:
         venv.close()
 
@@ -142,6 +167,7 @@ def random_case(seed: int) -> tuple[int, int, dict]:
         observation=VARIANTS[seed % len(VARIANTS)],
         history=pick([1, 1, 2]),
         actions=pick(["discrete", "continuous"]),
+        action_repeat=pick([1, 1, 3]),
         max_time=float(pick([2.0, 3.0, 5.0])),
         maps=pick([None, ("open", "indoor"), ("station",)]),
         scenario_params={
@@ -184,4 +210,5 @@ def test_the_random_cases_cover_every_variant_task_and_map():
     assert {c["maps"] for c in cases} == {None, ("open", "indoor"), ("station",)}
     assert {c["waypoints"] for c in cases} == {False, True}
     assert {c["reward_config"] is None for c in cases} == {False, True}
+    assert {c["action_repeat"] for c in cases} == {1, 3}
     assert any(c["waypoints"] and c["maps"] for c in cases)  # waypoints where there are walls
