@@ -37,7 +37,16 @@ _PATH = Check("a file path, or empty", lambda value: isinstance(value, str))
 _REWARD = Check("a dict of RewardConfig settings", lambda value: isinstance(value, Mapping))
 
 
-@checked_init(rules=[Rule("workers", "<= n_envs", lambda c: c.workers <= c.n_envs)])
+@checked_init(
+    rules=[
+        Rule("workers", "<= n_envs", lambda c: c.workers <= c.n_envs),
+        Rule(
+            "demonstrations",
+            "empty unless history is 1 (they hold one frame a step)",
+            lambda c: not c.demonstrations or c.history == 1,
+        ),
+    ]
+)
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run. Defaults are the authors' PPO settings where they gave them.
@@ -57,6 +66,12 @@ class TrainConfig:
     )
     tasks: tuple[str, ...] = setting(
         TASKS, check=names(TASKS, empty=False), doc="tasks the episodes draw from, and the held-out evaluation runs"
+    )
+    history: int = setting(
+        1,
+        unit="frames",
+        check=integer(ge=1),
+        doc="observation frames the policy sees, the newest last (the paper's: 1; the network encodes each alike)",
     )
     action_repeat: int = setting(
         1,

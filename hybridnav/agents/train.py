@@ -112,6 +112,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         scenario=stage_scenarios(config, stage),
         task=config.tasks,
         observation=config.agent,
+        history=config.history,
         action_repeat=config.action_repeat,
         max_time=config.max_time,
         reward_config=stage_reward(config, stage),
@@ -244,6 +245,7 @@ class CurriculumCallback(BaseCallback):
         planner = SDRLPlanner(
             policy=self.model.policy,
             variant=self.config.agent,
+            history=self.config.history,
             waypoints=self.config.waypoints,
             action_repeat=self.config.action_repeat,
         )
@@ -271,7 +273,7 @@ class CurriculumCallback(BaseCallback):
     def metadata(self, scores: dict[str, float]) -> dict:
         return {
             "variant": self.config.agent,
-            "history": 1,
+            "history": self.config.history,
             "waypoints": self.config.waypoints,
             "action_repeat": self.config.action_repeat,
             "network": self.config.network,
@@ -371,7 +373,7 @@ def _has_tensorboard() -> bool:
 def plot_learning_curve(out: Path) -> Path | None:
     """``learning_curve.png``: episode reward; rolling training success and stage; held-out success by task and map.
 
-    The held-out evaluations (``eval.csv``) run the last stage's conditions throughout, so their curves
+    The held-out evaluations (``eval.csv``) run the :data:`HELD_OUT` conditions throughout, so their curves
     compare across stages; the stage is drawn beside them.
     """
     # A resumed run's earlier parts (progress-<steps at the resume>.csv) first, the running one last.
@@ -405,7 +407,7 @@ def plot_learning_curve(out: Path) -> Path | None:
     for a in ax:
         a.set_xlabel("env steps")
         a.legend(fontsize=7, loc="best")
-    ax[2].set_title("held-out: the last stage's scenarios, maps and tasks", fontsize=8)
+    ax[2].set_title("held-out: the agents benchmark's cells (HELD_OUT), own seeds", fontsize=8)
     path = out / "learning_curve.png"
     fig.savefig(path, dpi=80)
     return path
@@ -456,7 +458,7 @@ def ship(
 ) -> dict:
     """Copy the median of ``runs`` (one agent's trainings over seeds) into the package as ``weights_dir/name``.
 
-    Each run's ``best`` (chosen on 30 noisy held-out episodes during training)
+    Each run's ``best`` (chosen on the held-out evaluations during training)
     and ``final`` weights are compared on ``episodes`` fresh validation
     episodes (:func:`validate`); the better one (:func:`choice`) is the run's
     score, and the run whose score is the median of the runs' ships

@@ -14,6 +14,7 @@ import torch
 
 from hybridnav import cli, run_episode, scenarios
 from hybridnav.agents.env import DISCRETE_ACTIONS, CrowdEnv
+from hybridnav.agents.observation import VARIANTS
 from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner, load_policy
 from hybridnav.agents.train import TrainConfig, median_run, ship, train, validate
 from hybridnav.episode import Episode
@@ -153,6 +154,25 @@ def test_an_agent_trained_with_held_actions_holds_them_as_in_training(tiny_run: 
     with pytest.raises(ValueError, match="action_repeat"):
         SDRLPlanner(policy=live, variant="complete", action_repeat=0)
     assert SDRLPlanner(tiny_run / "final").action_repeat == 1  # the run's, from its metadata
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_every_variant_trains_end_to_end_deterministically_with_history_and_held_actions(variant, tmp_path: Path):
+    config = TrainConfig(
+        agent=variant, steps=256, n_envs=2, n_steps=64, batch_size=64, eval_every=256, eval_episodes=2,
+        history=2, action_repeat=2,
+    )  # fmt: skip
+    runs = [train(config, tmp_path / f"run{k}", resume=False, progress=False) for k in range(2)]
+    first, second = (torch.load(run / "final.pt", weights_only=True) for run in runs)
+    assert all(torch.equal(first[name], second[name]) for name in first)  # same seed, same weights
+    meta = json.loads((runs[0] / "final.json").read_text())
+    assert (meta["variant"], meta["history"], meta["action_repeat"]) == (variant, 2, 2)
+    planner = SDRLPlanner(runs[0] / "final")
+    assert (planner.variant, planner.history, planner.action_repeat) == (variant, 2, 2)
+    result = run_episode(scenarios.make("random", seed=3, task="following"), planner, max_time=5.0)
+    assert result.outcome in OUTCOMES and result.outcome != "error"
+    with pytest.raises(ValueError, match="demonstrations"):
+        TrainConfig(history=2, demonstrations="demonstrations.npz")
 
 
 def test_resume_continues_the_step_count(tiny_run: Path):
