@@ -1,0 +1,18 @@
+"""The reference planner's demonstrations for the quick trials F, H, I (200 navigation episodes, random
+scenario, open room, 20 people, 20 % executed noise):
+
+    .venv/bin/python benchmarks/results/agents_v6/scripts/demo_ref.py runs/quick/demonstrations-reference.npz
+"""
+
+import collections
+import sys
+import time
+
+import numpy as np
+
+from hybridnav.agents.imitation import demonstrate
+
+t0 = time.time()
+d = demonstrate(200, scenario_names=("random",), map_names=("open",), tasks=("navigation",), teacher="reference")
+d.save(sys.argv[1])
+print(len(d.actions), collections.Counter(d.outcomes), np.bincount(d.actions, minlength=6), round(time.time() - t0, 1))
