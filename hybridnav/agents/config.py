@@ -45,6 +45,7 @@ _REWARD = Check("a dict of RewardConfig settings", lambda value: isinstance(valu
             "empty unless history is 1 (they hold one frame a step)",
             lambda c: not c.demonstrations or c.history == 1,
         ),
+        Rule("critic_warmup", "0 unless demonstrations are given", lambda c: not c.critic_warmup or c.demonstrations),
     ]
 )
 @dataclass(frozen=True)
@@ -156,3 +157,11 @@ class TrainConfig:
         "before PPO starts (hybridnav.agents.imitation); empty: PPO from a random start, the paper's",
     )
     imitation_epochs: int = setting(10, check=integer(ge=1), doc="epochs of behaviour cloning on the demonstrations")
+    critic_warmup: int = setting(
+        0,
+        unit="steps",
+        check=integer(ge=0),
+        doc="beyond the paper: after cloning, this many steps of PPO in which only the value function learns (the "
+        "policy's parameters frozen), so that the clone's first policy updates follow a trained critic "
+        "(benchmarks/results/agents_v6)",
+    )

@@ -213,6 +213,7 @@ class CurriculumCallback(BaseCallback):
         self.outcomes: deque[bool] = deque(maxlen=config.window)
         self.next_eval = config.eval_every
         self.best = -1.0
+        self.frozen: list[torch.nn.Parameter] = []  # the policy's, while only the critic learns
         self.history: list[dict] = []
         self.started = time.time()
 
@@ -225,7 +226,20 @@ class CurriculumCallback(BaseCallback):
         self.training_env.set_attr("reward_config", stage_reward(self.config, s))
         self.outcomes.clear()
 
+    def freeze_policy(self) -> None:
+        """Only the value function learns (``critic_warmup``) until :attr:`num_timesteps` reaches it: the
+        shared features, the policy's layers and its action head are frozen."""
+        p = self.model.policy
+        self.frozen = [*p.pi_features_extractor.parameters(), *p.mlp_extractor.policy_net.parameters()]
+        self.frozen += [*p.action_net.parameters()]
+        for parameter in self.frozen:
+            parameter.requires_grad_(False)
+
     def _on_step(self) -> bool:
+        if self.frozen and self.num_timesteps > self.config.critic_warmup:  # the rollouts up to it: frozen
+            for parameter in self.frozen:
+                parameter.requires_grad_(True)
+            self.frozen = []
         for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
             if done:
                 self.outcomes.append(bool(info.get("is_success", False)))
@@ -320,6 +334,9 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
     model.set_logger(configure(str(out / "logs"), formats))
     if config.demonstrations and model.num_timesteps == 0:
         imitate(config, model, callback, out)
+    if model.num_timesteps < config.critic_warmup:  # also when a run resumes within the warm-up
+        callback.init_callback(model)
+        callback.freeze_policy()
     if callback.stage:
         callback.init_callback(model)
         callback._set_stage(callback.stage)

@@ -142,6 +142,28 @@ def test_a_run_starts_from_the_clone_and_records_it(demonstrations: Demonstratio
         train(TrainConfig(steps=256, n_envs=2, demonstrations="nowhere.npz"), tmp_path / "other", progress=False)
 
 
+def test_a_critic_warmup_trains_the_value_function_alone(demonstrations: Demonstrations, tmp_path: Path):
+    """During ``critic_warmup`` steps after cloning, the policy stays the clone (saved as ``best`` at step 0);
+    the value function learns; afterwards both do."""
+    demonstrations.save(tmp_path / "d.npz")
+    runs = {}
+    for warmup in (256, 128):
+        config = TrainConfig(
+            steps=256, n_envs=2, n_steps=64, batch_size=64, eval_every=10**6, eval_episodes=2,
+            demonstrations=str(tmp_path / "d.npz"), imitation_epochs=1, critic_warmup=warmup,
+        )  # fmt: skip
+        out = train(config, tmp_path / f"warmup{warmup}", progress=False)
+        clone_, final = (torch.load(out / f"{c}.pt", weights_only=True) for c in ("best", "final"))
+        runs[warmup] = {name: torch.equal(clone_[name], final[name]) for name in final}
+    policy = [n for n in runs[256] if n.startswith(("features_extractor.", "mlp_extractor.policy_net", "action_net"))]
+    value = [n for n in runs[256] if n.startswith(("mlp_extractor.value_net", "value_net")) and n.endswith("weight")]
+    assert len(policy) >= 10 and len(value) == 3
+    assert all(runs[256][name] for name in policy) and not any(runs[256][name] for name in value)
+    assert not all(runs[128][name] for name in policy)  # thawed after 128 steps: the policy learns again
+    with pytest.raises(ValueError, match="critic_warmup"):
+        TrainConfig(critic_warmup=100)
+
+
 def test_the_demonstrate_command_names_an_unknown_teacher(tmp_path: Path, capsys: pytest.CaptureFixture):
     with pytest.raises(SystemExit):
         cli.main(["demonstrate", "--teacher", "ompl+nowhere", "--out", str(tmp_path / "d.npz")])

@@ -1,7 +1,8 @@
 """Quick mechanism trials: one curriculum stage (open room, random scenario, 20 people, no smoothness terms),
 navigation only, 1 M actions held 0.3 s each (action_repeat 3), seed 0; the held-out evaluations on the random
 and crowd conditions only (the aware crowd). Overrides of TrainConfig and its reward as JSON; ``"crowd"``: the
-training crowd's behaviour preset:
+training crowd's behaviour preset (``"critic_warmup"`` is TrainConfig's; trials J-M ran an equivalent patch
+of this script before the field existed, which thawed the policy one rollout earlier):
 
     .venv/bin/python benchmarks/results/agents_v6/scripts/quick_trial.py complete runs/quick/C-oblivious \
         '{"crowd": "oblivious"}'
