@@ -119,7 +119,7 @@ def test_a_60_s_gif_stays_under_2_mb(tmp_path: Path):
 def test_train_command_with_its_progress_bar(tmp_path: Path):
     """Items 1 and 11: `hybridnav train` with SB3's progress bar on (needs rich), its new options, TensorBoard logs."""
     argv = ["train", "--steps", "256", "--n-envs", "2", "--n-steps", "64", "--batch-size", "64", "--max-time", "5"]
-    argv += ["--eval-every", "128", "--eval-episodes", "2", "--scenarios", "crowd", "--tasks", "navigation,guiding"]
+    argv += ["--eval-every", "128", "--eval-episodes", "5", "--scenarios", "crowd", "--tasks", "navigation,guiding"]
     done = run(*argv, "--out", "run", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr and "trained complete for 256 steps" in done.stdout
@@ -130,9 +130,9 @@ def test_train_command_with_its_progress_bar(tmp_path: Path):
     with (out / "eval.csv").open() as f:
         evaluations = list(csv.DictReader(f))
     assert [int(r["steps"]) for r in evaluations] == [128, 256]
-    assert (
-        set(evaluations[0]) >= {"success_navigation", "success_guiding"} and "success_following" not in evaluations[0]
-    )
+    # Evaluated on the held-out conditions of the run's tasks: the navigation cells and guiding, no following.
+    rates = {key for key in evaluations[0] if key.startswith("success_")}
+    assert rates == {f"success_{c}" for c in ("random", "crowd", "running", "indoor", "guiding-random")}
     assert list((out / "logs").glob("events.out.tfevents.*")), "no TensorBoard log"
     again = run(*argv, "--out", "run", "--no-progress", "--fresh", cwd=tmp_path)
     assert again.returncode == 0 and "━" not in again.stdout + again.stderr, again.stderr
