@@ -388,7 +388,7 @@ def _has_tensorboard() -> bool:
 
 
 def plot_learning_curve(out: Path) -> Path | None:
-    """``learning_curve.png``: episode reward; rolling training success and stage; held-out success by task and map.
+    """``learning_curve.png``: episode reward; rolling training success and stage; held-out success per condition.
 
     The held-out evaluations (``eval.csv``) run the :data:`HELD_OUT` conditions throughout, so their curves
     compare across stages; the stage is drawn beside them.
