@@ -406,10 +406,9 @@ class Held:
     def __init__(self) -> None:
         self.reward, self._terms = 0.0, [0.0] * len(TERMS)
 
-    def add(self, reward: float, terms: Mapping[str, float] | Sequence[float]) -> None:
-        values = [terms[name] for name in TERMS] if isinstance(terms, Mapping) else terms
+    def add(self, reward: float, terms: Mapping[str, float]) -> None:
         self.reward += reward
-        self._terms = [a + b for a, b in zip(self._terms, values, strict=True)]
+        self._terms = [a + terms[name] for a, name in zip(self._terms, TERMS, strict=True)]
 
     def terms(self) -> dict[str, float]:
         return dict(zip(TERMS, self._terms, strict=True))
@@ -524,22 +523,24 @@ class EnvBatch:
             return self._finish([r[0] for r in results], [r[1] for r in results], [r[4] for r in results])
         episodes = [env.running() for env in self.envs]
         commands = [env.command(actions[i]) for i, env in enumerate(self.envs)]
-        held = [Held() for _ in self.envs]
+        # The held steps' sums, as Held sums them (in step order, from 0.0).
+        reward, terms = np.zeros(len(self.envs)), np.zeros((len(self.envs), len(TERMS)))
         running = list(range(len(self.envs)))
         for _ in range(self.envs[0].action_repeat):
             if len(running) == len(self.envs):
                 self._world_step(episodes, commands)
-                for i, terms in enumerate(self._terms.tolist()):
-                    held[i].add(float(self._reward[i]), terms)
+                reward += self._reward
+                terms += self._terms
             else:
                 for i in running:
-                    self.obs[i], reward, terms = self.envs[i].world_step(commands[i])
-                    held[i].add(reward, terms)
+                    self.obs[i], r, step_terms = self.envs[i].world_step(commands[i])
+                    reward[i] += r
+                    terms[i] += [step_terms[name] for name in TERMS]
             running = [i for i in running if not episodes[i].done]
             if not running:
                 break
-        infos = [step_info(e, h.terms()) for e, h in zip(episodes, held, strict=True)]
-        return self._finish(None, [h.reward for h in held], infos)
+        infos = [step_info(e, dict(zip(TERMS, t, strict=True))) for e, t in zip(episodes, terms.tolist(), strict=True)]
+        return self._finish(None, reward, infos)
 
     def _world_step(self, episodes: list[Episode], commands: list[tuple[float, float]]) -> None:
         """One world step of every env, batched: observations into :attr:`obs`, rewards and terms into
