@@ -227,8 +227,8 @@ class CurriculumCallback(BaseCallback):
         self.outcomes.clear()
 
     def freeze_policy(self) -> None:
-        """Only the value function learns (``critic_warmup``) until :attr:`num_timesteps` reaches it: the
-        shared features, the policy's layers and its action head are frozen."""
+        """Only the value function learns for the rollouts up to ``critic_warmup`` steps (thawed on the first
+        step past it, :meth:`_on_step`): the shared features, the policy's layers and its action head are frozen."""
         p = self.model.policy
         self.frozen = [*p.pi_features_extractor.parameters(), *p.mlp_extractor.policy_net.parameters()]
         self.frozen += [*p.action_net.parameters()]
@@ -236,7 +236,7 @@ class CurriculumCallback(BaseCallback):
             parameter.requires_grad_(False)
 
     def _on_step(self) -> bool:
-        if self.frozen and self.num_timesteps > self.config.critic_warmup:  # the rollouts up to it: frozen
+        if self.frozen and self.num_timesteps > self.config.critic_warmup:
             for parameter in self.frozen:
                 parameter.requires_grad_(True)
             self.frozen = []

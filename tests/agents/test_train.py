@@ -16,7 +16,7 @@ from hybridnav import cli, run_episode, scenarios
 from hybridnav.agents.env import DISCRETE_ACTIONS, CrowdEnv
 from hybridnav.agents.observation import VARIANTS
 from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner, load_policy
-from hybridnav.agents.train import TrainConfig, median_run, ship, train, validate
+from hybridnav.agents.train import TrainConfig, held_out, median_run, ship, train, validate
 from hybridnav.episode import Episode
 from hybridnav.planners import Command, make_planner
 from hybridnav.tasks import OUTCOMES, TASKS
@@ -264,8 +264,7 @@ def test_ship_installs_the_median_seeds_better_candidate(tiny_run: Path, tmp_pat
         shutil.copytree(tiny_run, run)
         scores = {"final": {"success": final}, "best": {"success": best}}
         steps = {c: json.loads((run / f"{c}.json").read_text())["steps"] for c in ("final", "best")}
-        labels = ["random", "crowd", "running", "indoor", "guiding-random", "following-random"]
-        record = {"episodes": 2, "steps": steps, "conditions": labels, "scores": scores}
+        record = {"episodes": 2, "steps": steps, "conditions": [c.label for c in held_out()], "scores": scores}
         (run / "validation.json").write_text(json.dumps(record))
         runs.append(run)
     meta = ship(runs, "sdrl-test", episodes=2, weights_dir=tmp_path / "weights")
