@@ -115,7 +115,7 @@ class SDRLPlanner:
         policy, variant, history, waypoints, action_repeat: a live policy instead of a file (training's
             evaluation); ``waypoints``: its observation's (:class:`~hybridnav.agents.observation.ObservationEncoder`;
             an agent file says in its metadata, absent meaning no); ``action_repeat``: the policy decides on
-            every ``action_repeat``-th call and holds its command in between, as in training
+            the steps ``0, k, 2k, ...`` of the episode (``obs.step``) and holds its command in between, as in training
             (:class:`~hybridnav.agents.env.CrowdEnv`; an agent file says, absent meaning 1). Every call's
             observation is encoded, held or not, as the env encodes every world step.
     """
@@ -142,16 +142,14 @@ class SDRLPlanner:
         if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
             raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
         self.encoder = ObservationEncoder(self.variant, self.history, waypoints=self.waypoints)
-        self._calls, self._held = 0, Command(0.0, 0.0)
+        self._held = Command(0.0, 0.0)
 
     def reset(self, info: EpisodeInfo) -> None:
         self.encoder.reset(info)
-        self._calls = 0
 
     def act(self, obs: Observation) -> Command:
         x = torch.as_tensor(self.encoder.encode(obs)).unsqueeze(0)
-        self._calls += 1
-        if (self._calls - 1) % self.action_repeat:
+        if obs.step % self.action_repeat:
             return self._held
         # The policy's modules called directly: SB3's predict() costs ~2 ms of
         # bookkeeping per single observation, this path ~0.3 ms.
