@@ -46,6 +46,11 @@ _REWARD = Check("a dict of RewardConfig settings", lambda value: isinstance(valu
             lambda c: not c.demonstrations or c.history == 1,
         ),
         Rule("critic_warmup", "0 unless demonstrations are given", lambda c: not c.critic_warmup or c.demonstrations),
+        Rule(
+            "imitation_weight",
+            "0 unless demonstrations are given",
+            lambda c: not c.imitation_weight or c.demonstrations,
+        ),
     ]
 )
 @dataclass(frozen=True)
@@ -164,4 +169,17 @@ class TrainConfig:
         doc="beyond the paper: after cloning, this many steps of PPO in which only the value function learns (the "
         "policy's parameters frozen), so that the clone's first policy updates follow a trained critic "
         "(benchmarks/results/agents_v6)",
+    )
+    imitation_weight: float = setting(
+        0.0,
+        check=number(ge=0),
+        doc="beyond the paper: after each PPO update, as many minibatches of behaviour cloning on the demonstrations "
+        "as the update had, at this fraction of the learning rate (hybridnav.agents.imitation.Rehearsal); 0: the "
+        "clone is only where PPO starts",
+    )
+    imitation_decay: int = setting(
+        0,
+        unit="steps",
+        check=integer(ge=0),
+        doc="imitation_weight falls linearly to 0 over this many steps (0: it stays)",
     )

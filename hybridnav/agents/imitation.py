@@ -41,7 +41,7 @@ from hybridnav.interface import Command, EpisodeInfo, Observation
 from hybridnav.planners import make_planner
 from hybridnav.tasks import TASKS
 
-__all__ = ["DEMONSTRATION_SEED_OFFSET", "Demonstrations", "clone", "demonstrate", "nearest_action"]
+__all__ = ["DEMONSTRATION_SEED_OFFSET", "Demonstrations", "Rehearsal", "clone", "demonstrate", "nearest_action"]
 
 DEMONSTRATION_SEED_OFFSET = 1_200_000
 """First scenario seed of the demonstrations (held-out evaluation: from 1,000,000; validation: from 1,100,000)."""
@@ -172,11 +172,40 @@ def clone(
         total = 0.0
         for start in range(0, len(y), batch_size):
             batch = order[start : start + batch_size]
-            loss = -policy.get_distribution(x[batch]).log_prob(y[batch]).mean()
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            total += float(loss.detach()) * len(batch)
+            total += _fit(policy, optimiser, x, y, batch) * len(batch)
         losses.append(total / len(y))
     policy.set_training_mode(False)
     return losses
+
+
+class Rehearsal:
+    """Behaviour cloning kept up alongside PPO (``TrainConfig.imitation_weight``): after each PPO update,
+    :meth:`step` fits the policy to random minibatches of the demonstrations again, with an Adam of its own,
+    so that PPO improves the clone without unlearning what it copied (PPO + BC, as in DAPG, Rajeswaran et
+    al. 2018, there as one loss). Why: PPO from a clone of the reference planner moved the most likely action
+    off braking within 0.2-0.6 M actions at any learning rate (``benchmarks/results/agents_v6``)."""
+
+    def __init__(self, policy: ActorCriticPolicy, demonstrations: Demonstrations, variant: str, seed: int = 0) -> None:
+        self.x = torch.as_tensor(demonstrations.observations(variant))
+        self.y = torch.as_tensor(demonstrations.actions)
+        self.optimiser = torch.optim.Adam(policy.parameters())
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def step(self, policy: ActorCriticPolicy, batches: int, batch_size: int, learning_rate: float) -> float:
+        """``batches`` minibatches of ``batch_size`` demonstration steps at ``learning_rate``; the mean loss."""
+        for group in self.optimiser.param_groups:
+            group["lr"] = learning_rate
+        policy.set_training_mode(True)
+        picks = torch.randint(len(self.y), (batches, batch_size), generator=self.generator)
+        loss = sum(_fit(policy, self.optimiser, self.x, self.y, batch) for batch in picks) / batches
+        policy.set_training_mode(False)
+        return loss
+
+
+def _fit(policy: ActorCriticPolicy, optimiser: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, batch) -> float:
+    """One Adam step on the cross-entropy of ``policy``'s actions against the labels ``y[batch]``; its loss."""
+    loss = -policy.get_distribution(x[batch]).log_prob(y[batch]).mean()
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+    return float(loss.detach())

@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 from hybridnav import scenarios
 from hybridnav.agents.config import VALIDATION_EPISODES, TrainConfig
-from hybridnav.agents.imitation import Demonstrations, clone
+from hybridnav.agents.imitation import Demonstrations, Rehearsal, clone
 from hybridnav.agents.policy import SDRLPlanner, policy_kwargs, save_policy
 from hybridnav.agents.vec_env import CrowdVecEnv
 from hybridnav.episode import run_episode
@@ -214,6 +214,7 @@ class CurriculumCallback(BaseCallback):
         self.next_eval = config.eval_every
         self.best = -1.0
         self.frozen: list[torch.nn.Parameter] = []  # the policy's, while only the critic learns
+        self.rehearsal: Rehearsal | None = None  # with imitation_weight: cloning kept up after each PPO update
         self.history: list[dict] = []
         self.started = time.time()
 
@@ -234,6 +235,19 @@ class CurriculumCallback(BaseCallback):
         self.frozen += [*p.action_net.parameters()]
         for parameter in self.frozen:
             parameter.requires_grad_(False)
+
+    def _on_rollout_start(self) -> None:
+        """After each PPO update (a rollout starts after one, but for the run's first): the rehearsal's
+        minibatches, as many as the update had, at ``imitation_weight`` × the learning rate, decaying."""
+        if self.rehearsal is None or self.frozen or self.num_timesteps == 0:
+            return
+        c = self.config
+        weight = c.imitation_weight * (max(0.0, 1 - self.num_timesteps / c.imitation_decay) if c.imitation_decay else 1)
+        if weight > 0:
+            batches = c.n_epochs * -(-c.n_envs * c.n_steps // c.batch_size)
+            loss = self.rehearsal.step(self.model.policy, batches, c.batch_size, weight * c.learning_rate)
+            self.logger.record("imitation/loss", loss)
+        self.logger.record("imitation/weight", weight)
 
     def _on_step(self) -> bool:
         if self.frozen and self.num_timesteps > self.config.critic_warmup:
@@ -334,6 +348,8 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
     model.set_logger(configure(str(out / "logs"), formats))
     if config.demonstrations and model.num_timesteps == 0:
         imitate(config, model, callback, out)
+    if config.imitation_weight:
+        callback.rehearsal = Rehearsal(model.policy, demonstrations(config), config.agent, seed=config.seed)
     if model.num_timesteps < config.critic_warmup:  # also when a run resumes within the warm-up
         callback.init_callback(model)
         callback.freeze_policy()
@@ -357,26 +373,31 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
 def imitate(config: TrainConfig, model: PPO, callback: CurriculumCallback, out: Path) -> None:
     """Clone ``model``'s policy from ``config.demonstrations`` (:mod:`hybridnav.agents.imitation`), record the
     fit in ``out/imitation.json`` and evaluate the clone (the learning curve's step 0; it is ``best`` so far)."""
-    path = Path(config.demonstrations)
-    if not path.is_file():
-        raise ValueError(
-            f"TrainConfig.demonstrations={config.demonstrations!r} is invalid; allowed: a file written by "
-            "`hybridnav demonstrate`"
-        )
-    demonstrations = Demonstrations.load(path)
+    fit = demonstrations(config)
     started = time.time()
-    losses = clone(model.policy, demonstrations, config.agent, epochs=config.imitation_epochs, seed=config.seed)
+    losses = clone(model.policy, fit, config.agent, epochs=config.imitation_epochs, seed=config.seed)
     record = {
-        "demonstrations": str(path),
-        "steps": len(demonstrations.actions),
-        "episodes": len(demonstrations.outcomes),
-        "teacher_outcomes": dict(Counter(demonstrations.outcomes)),
+        "demonstrations": config.demonstrations,
+        "steps": len(fit.actions),
+        "episodes": len(fit.outcomes),
+        "teacher_outcomes": dict(Counter(fit.outcomes)),
         "losses": losses,
         "wall_time_s": round(time.time() - started, 1),
     }
     (out / "imitation.json").write_text(json.dumps(record, indent=2) + "\n")
     callback.init_callback(model)
     callback._evaluate()
+
+
+def demonstrations(config: TrainConfig) -> Demonstrations:
+    """The demonstrations ``config.demonstrations`` names; a clear error if it names no such file."""
+    path = Path(config.demonstrations)
+    if not path.is_file():
+        raise ValueError(
+            f"TrainConfig.demonstrations={config.demonstrations!r} is invalid; allowed: a file written by "
+            "`hybridnav demonstrate`"
+        )
+    return Demonstrations.load(path)
 
 
 def _has_tensorboard() -> bool:

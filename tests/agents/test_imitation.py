@@ -3,6 +3,7 @@ demonstrations, the fit, and a training run that starts from it."""
 
 from __future__ import annotations
 
+import csv
 import itertools
 import json
 from pathlib import Path
@@ -15,6 +16,7 @@ from hybridnav import cli, run_episode, scenarios
 from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.imitation import DEMONSTRATION_SEED_OFFSET, Demonstrations, clone, demonstrate, nearest_action
 from hybridnav.agents.observation import VARIANTS, ObservationEncoder, index_table
+from hybridnav.agents.policy import load_policy
 from hybridnav.agents.train import STAGES, TrainConfig, make_env, make_model, train
 from hybridnav.episode import Episode
 from hybridnav.interface import Command
@@ -162,6 +164,34 @@ def test_a_critic_warmup_trains_the_value_function_alone(demonstrations: Demonst
     assert not all(runs[128][name] for name in policy)  # thawed after 128 steps: the policy learns again
     with pytest.raises(ValueError, match="critic_warmup"):
         TrainConfig(critic_warmup=100)
+
+
+def test_a_rehearsal_keeps_the_policy_near_the_clone_with_a_decaying_weight(
+    demonstrations: Demonstrations, tmp_path: Path
+):
+    """With ``imitation_weight`` the policy is fitted to the demonstrations again after each PPO update, at
+    that fraction of the learning rate, falling linearly over ``imitation_decay`` steps: PPO's final policy
+    is further from the teacher than the rehearsed one."""
+    demonstrations.save(tmp_path / "d.npz")
+    x, y = torch.as_tensor(demonstrations.observations("complete")), torch.as_tensor(demonstrations.actions)
+    fit, weights = {}, {}
+    for weight in (0.0, 2.0):
+        config = TrainConfig(
+            steps=1024, n_envs=2, n_steps=64, batch_size=64, learning_rate=1e-3, eval_every=10**6, eval_episodes=2,
+            demonstrations=str(tmp_path / "d.npz"), imitation_epochs=1, imitation_weight=weight, imitation_decay=1024,
+        )  # fmt: skip
+        out = train(config, tmp_path / f"weight{weight}", progress=False)
+        policy, _ = load_policy(out / "final")
+        with torch.no_grad():
+            fit[weight] = float(-policy.get_distribution(x).log_prob(y).mean())
+        log = list(csv.DictReader((out / "logs" / "progress.csv").open()))
+        weights[weight] = [float(r["imitation/weight"]) for r in log if r.get("imitation/weight")]
+    assert fit[2.0] < fit[0.0]
+    assert weights[0.0] == []  # no rehearsal without a weight
+    steps = [128 * k for k in range(1, 8)]  # after each update but the last: 7 of the 8 rollouts start after one
+    assert weights[2.0] == pytest.approx([2.0 * (1 - s / 1024) for s in steps])
+    with pytest.raises(ValueError, match="imitation_weight"):
+        TrainConfig(imitation_weight=1.0)
 
 
 def test_the_demonstrate_command_names_an_unknown_teacher(tmp_path: Path, capsys: pytest.CaptureFixture):
