@@ -204,9 +204,9 @@ def next_stage(config: TrainConfig, n_stages: int, stage: int, rate: float | Non
 
 
 class CurriculumCallback(BaseCallback):
-    """Moves through :data:`STAGES` (:func:`next_stage`); evaluates and saves the best weights."""
+    """Moves through the curriculum's ``stages`` (:func:`next_stage`); evaluates and saves the best weights."""
 
-    def __init__(self, config: TrainConfig, out: Path, stages: tuple[Stage, ...] = STAGES) -> None:
+    def __init__(self, config: TrainConfig, out: Path, stages: tuple[Stage, ...]) -> None:
         super().__init__()
         self.config, self.out, self.stages = config, out, stages
         self.stage = 0
@@ -319,8 +319,15 @@ class CurriculumCallback(BaseCallback):
         }
 
 
-def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: bool = True) -> Path:
-    """Train one agent into ``out`` (``best.pt/.json``, ``final.pt/.json``, logs, learning curve).
+def train(
+    config: TrainConfig,
+    out: str | Path,
+    resume: bool = True,
+    progress: bool = True,
+    stages: tuple[Stage, ...] = STAGES,
+) -> Path:
+    """Train one agent into ``out`` (``best.pt/.json``, ``final.pt/.json``, logs, learning curve) through the
+    curriculum ``stages`` (:data:`STAGES` unless given).
 
     A run continues from ``out/checkpoint.zip`` if it exists and ``resume`` is set. ``progress`` shows
     stable-baselines3's progress bar (it needs ``tqdm`` and ``rich``, both in the ``rl`` extra). Logs go to
@@ -332,8 +339,8 @@ def train(config: TrainConfig, out: str | Path, resume: bool = True, progress: b
     # single-observation evaluation ~10x slower; the networks are small.
     torch.set_num_threads(1)
     (out / "config.json").write_text(json.dumps(asdict(config), indent=2, default=str) + "\n")
-    callback = CurriculumCallback(config, out)
-    env = make_env(config, STAGES[0])
+    callback = CurriculumCallback(config, out, stages)
+    env = make_env(config, stages[0])
     checkpoint = out / "checkpoint.zip"
     if resume and checkpoint.exists():
         model = PPO.load(checkpoint, env=env, device="cpu")
@@ -441,10 +448,13 @@ def plot_learning_curve(out: Path) -> Path | None:
     for key in keys:
         style = "o-" if key == "success" else ".--"
         ax[2].plot(*col(evals, key, x="steps"), style, label=f"held-out {key.replace('_', ' ')}")
+    if not keys:
+        ax[2].text(0.5, 0.5, "no held-out evaluation yet", ha="center", transform=ax[2].transAxes)
     ax[2].set_ylim(-0.02, 1.02)
     for a in ax:
         a.set_xlabel("env steps")
-        a.legend(fontsize=7, loc="best")
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7, loc="best")
     ax[2].set_title("held-out: the agents benchmark's cells (HELD_OUT), own seeds", fontsize=8)
     path = out / "learning_curve.png"
     fig.savefig(path, dpi=80)

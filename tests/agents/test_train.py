@@ -105,6 +105,35 @@ def test_the_curriculum_advances_by_success_and_at_the_latest_by_the_schedule():
     assert next_stage(no_schedule, 5, 0, None, 10**9) == 0 and next_stage(no_schedule, 5, 3, 0.2, 10**9) == 2
 
 
+def test_a_run_trains_through_the_curriculum_it_is_given(tmp_path: Path):
+    """``train(stages=...)``: the given curriculum, not the default one, however far the schedule goes."""
+    from hybridnav.agents import train as training
+
+    config = TrainConfig(steps=512, n_envs=2, n_steps=128, batch_size=128, eval_every=10**6, stage_steps=128)
+    drawn = []  # the scenarios the run's env started with, then each stage's
+    original = training.make_env
+
+    def make_env(config: TrainConfig, stage: training.Stage):
+        env = original(config, stage)
+        drawn.append(stage.scenarios)
+        set_attr = env.set_attr
+
+        def spy(name, value, indices=None):
+            if name == "scenarios":
+                drawn.append(value)
+            set_attr(name, value, indices)
+
+        env.set_attr = spy
+        return env
+
+    stages = (training.Stage(("crowd",), 3), training.Stage(("running",), 5))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(training, "make_env", make_env)
+        out = train(config, tmp_path / "run", progress=False, stages=stages)
+    assert json.loads((out / "final.json").read_text())["stage"] == 1  # the last of two, not of the default five
+    assert drawn == [("crowd",), ("running",)]
+
+
 def test_reload_gives_the_same_actions(tiny_run: Path):
     planner = SDRLPlanner(tiny_run / "final")
     live, _ = load_policy(tiny_run / "final")
