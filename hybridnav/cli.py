@@ -291,13 +291,20 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"--teacher={args.teacher!r} is invalid: {e}")
     from hybridnav.agents.imitation import demonstrate
     from hybridnav.agents.train import STAGES
+    from hybridnav.sim import catalog
 
     final = STAGES[-1]
+    maps = args.maps.split(",") if args.maps else final.maps
+    for name in maps:
+        try:
+            catalog.get(name)
+        except ValueError as e:
+            parser.error(f"--maps={args.maps!r} is invalid: {e}")
     started = time.time()
     demonstrations = demonstrate(
         args.episodes,
         final.scenarios,
-        final.maps,
+        tuple(maps),
         teacher=args.teacher,
         noise=args.noise,
         workers=args.workers,
@@ -332,6 +339,9 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
         type=option_type(float, number(ge=0, le=1)),
         default=DEMONSTRATION_NOISE,
         help="share of steps that execute a random action (labels: the teacher's)",
+    )
+    p.add_argument(
+        "--maps", default="", metavar="A,B,...", help="maps the episodes rotate over (default: the last stage's)"
     )
     p.add_argument("--workers", type=int_at_least(1), default=1, help="processes to run the episodes on")
     p.add_argument("--out", type=Path, required=True, help="the demonstrations file to write (.npz)")

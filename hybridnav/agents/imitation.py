@@ -183,7 +183,9 @@ class Rehearsal:
     :meth:`step` fits the policy to random minibatches of the demonstrations again, with an Adam of its own,
     so that PPO improves the clone without unlearning what it copied (PPO + BC, as in DAPG, Rajeswaran et
     al. 2018, there as one loss). Why: PPO from a clone of the reference planner moved the most likely action
-    off braking within 0.2-0.6 M actions at any learning rate (``benchmarks/results/agents_v6``)."""
+    off braking within 0.2-0.6 M actions at any learning rate; with the rehearsal it kept braking and passed its
+    teacher (``benchmarks/results/agents_v7``). A resumed run starts the rehearsal afresh: its Adam's moments
+    and its draws are not in the checkpoint."""
 
     def __init__(self, policy: ActorCriticPolicy, demonstrations: Demonstrations, variant: str, seed: int = 0) -> None:
         self.x = torch.as_tensor(demonstrations.observations(variant))

@@ -194,8 +194,11 @@ def test_a_rehearsal_keeps_the_policy_near_the_clone_with_a_decaying_weight(
         TrainConfig(imitation_weight=1.0)
 
 
-def test_the_demonstrate_command_names_an_unknown_teacher(tmp_path: Path, capsys: pytest.CaptureFixture):
+def test_the_demonstrate_command_names_an_unknown_teacher_or_map(tmp_path: Path, capsys: pytest.CaptureFixture):
     with pytest.raises(SystemExit):
         cli.main(["demonstrate", "--teacher", "ompl+nowhere", "--out", str(tmp_path / "d.npz")])
     assert "--teacher='ompl+nowhere' is invalid: planner 'nowhere' is unknown" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["demonstrate", "--maps", "open,atlantis", "--out", str(tmp_path / "d.npz")])
+    assert "--maps='open,atlantis' is invalid: map: unknown map 'atlantis'" in capsys.readouterr().err
     assert not (tmp_path / "d.npz").exists()
