@@ -333,6 +333,11 @@ def train(
     stable-baselines3's progress bar (it needs ``tqdm`` and ``rich``, both in the ``rl`` extra). Logs go to
     ``out/logs`` as CSV, and as TensorBoard events when ``tensorboard`` is installed (the ``rl`` extra).
     """
+    if config.demonstrations and not Path(config.demonstrations).is_file():  # before anything is built
+        raise ValueError(
+            f"TrainConfig.demonstrations={config.demonstrations!r} is invalid; allowed: a file written by "
+            "`hybridnav demonstrate`"
+        )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # One thread: on 2 cores, intra-op threads fight the env stepping and make
@@ -353,10 +358,13 @@ def train(
     if progress_log.exists():  # a resumed run: SB3's CSV logger starts its file afresh, so keep the old one
         progress_log.rename(progress_log.with_name(f"progress-{model.num_timesteps}.csv"))
     model.set_logger(configure(str(out / "logs"), formats))
-    if config.demonstrations and model.num_timesteps == 0:
-        imitate(config, model, callback, out)
-    if config.imitation_weight:
-        callback.rehearsal = Rehearsal(model.policy, demonstrations(config), config.agent, seed=config.seed)
+    fresh = model.num_timesteps == 0
+    if config.demonstrations and (fresh or config.imitation_weight):
+        fit = Demonstrations.load(config.demonstrations)  # once: 600 episodes are ~0.9 GB of observations
+        if fresh:
+            imitate(config, model, callback, out, fit)
+        if config.imitation_weight:
+            callback.rehearsal = Rehearsal(model.policy, fit, config.agent, seed=config.seed)
     if model.num_timesteps < config.critic_warmup:  # also when a run resumes within the warm-up
         callback.init_callback(model)
         callback.freeze_policy()
@@ -377,10 +385,10 @@ def train(
     return out
 
 
-def imitate(config: TrainConfig, model: PPO, callback: CurriculumCallback, out: Path) -> None:
-    """Clone ``model``'s policy from ``config.demonstrations`` (:mod:`hybridnav.agents.imitation`), record the
-    fit in ``out/imitation.json`` and evaluate the clone (the learning curve's step 0; it is ``best`` so far)."""
-    fit = demonstrations(config)
+def imitate(config: TrainConfig, model: PPO, callback: CurriculumCallback, out: Path, fit: Demonstrations) -> None:
+    """Clone ``model``'s policy from the demonstrations ``fit`` (``config.demonstrations``;
+    :mod:`hybridnav.agents.imitation`), record the fit in ``out/imitation.json`` and evaluate the clone (the
+    learning curve's step 0; it is ``best`` so far)."""
     started = time.time()
     losses = clone(model.policy, fit, config.agent, epochs=config.imitation_epochs, seed=config.seed)
     record = {
@@ -394,17 +402,6 @@ def imitate(config: TrainConfig, model: PPO, callback: CurriculumCallback, out: 
     (out / "imitation.json").write_text(json.dumps(record, indent=2) + "\n")
     callback.init_callback(model)
     callback._evaluate()
-
-
-def demonstrations(config: TrainConfig) -> Demonstrations:
-    """The demonstrations ``config.demonstrations`` names; a clear error if it names no such file."""
-    path = Path(config.demonstrations)
-    if not path.is_file():
-        raise ValueError(
-            f"TrainConfig.demonstrations={config.demonstrations!r} is invalid; allowed: a file written by "
-            "`hybridnav demonstrate`"
-        )
-    return Demonstrations.load(path)
 
 
 def _has_tensorboard() -> bool:
