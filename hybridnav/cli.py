@@ -49,7 +49,16 @@ from tqdm import tqdm
 
 from hybridnav import scenarios
 from hybridnav.episode import MAX_TIME, Episode, run_episode
-from hybridnav.options import Formatter, add_fields, add_parser, field_error, int_at_least, option_type, positive_float
+from hybridnav.options import (
+    Formatter,
+    add_fields,
+    add_parser,
+    comma_names,
+    field_error,
+    int_at_least,
+    option_type,
+    positive_float,
+)
 from hybridnav.planners import available_planners, make_planner
 from hybridnav.settings import number
 from hybridnav.sim import catalog
@@ -291,20 +300,19 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"--teacher={args.teacher!r} is invalid: {e}")
     from hybridnav.agents.imitation import demonstrate
     from hybridnav.agents.train import STAGES
-    from hybridnav.sim import catalog
 
     final = STAGES[-1]
-    maps = args.maps.split(",") if args.maps else final.maps
+    maps = args.maps or final.maps
     for name in maps:
         try:
-            catalog.get(name)
+            scenarios.scenario_map(name, 0)  # as CrowdEnv checks its maps: the map's own message
         except ValueError as e:
-            parser.error(f"--maps={args.maps!r} is invalid: {e}")
+            parser.error(f"--maps={','.join(args.maps)!r} is invalid: {e}")
     started = time.time()
     demonstrations = demonstrate(
         args.episodes,
         final.scenarios,
-        tuple(maps),
+        maps,
         teacher=args.teacher,
         noise=args.noise,
         workers=args.workers,
@@ -341,7 +349,11 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
         help="share of steps that execute a random action (labels: the teacher's)",
     )
     p.add_argument(
-        "--maps", default="", metavar="A,B,...", help="maps the episodes rotate over (default: the last stage's)"
+        "--maps",
+        type=comma_names,
+        default=(),
+        metavar="A,B,...",
+        help="maps the episodes rotate over (default: the last stage's)",
     )
     p.add_argument("--workers", type=int_at_least(1), default=1, help="processes to run the episodes on")
     p.add_argument("--out", type=Path, required=True, help="the demonstrations file to write (.npz)")

@@ -18,6 +18,7 @@ __all__ = [
     "Formatter",
     "add_fields",
     "add_parser",
+    "comma_names",
     "field_error",
     "int_at_least",
     "option_type",
@@ -80,7 +81,7 @@ positive_float = option_type(float, number(gt=0))
 """An argparse ``type``: a finite number > 0."""
 
 
-def _names(text: str) -> tuple[str, ...]:
+def comma_names(text: str) -> tuple[str, ...]:
     """A comma-separated list of names."""
     return tuple(n.strip() for n in text.split(",") if n.strip())
 
@@ -116,7 +117,7 @@ def add_fields(
         if isinstance(default, bool):  # a flag; one that is on by default also gets its --no-<name>
             kwargs["action"] = argparse.BooleanOptionalAction if default else "store_true"
         elif isinstance(default, tuple):
-            kwargs |= {"type": option_type(_names, check, where, s.unit), "metavar": "A,B,..."}
+            kwargs |= {"type": option_type(comma_names, check, where, s.unit), "metavar": "A,B,..."}
         else:
             kwargs["type"] = types.get(name) or option_type(type(default), check, where, s.unit)
             if choices:
