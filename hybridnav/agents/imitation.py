@@ -188,19 +188,20 @@ class Rehearsal:
     and its draws are not in the checkpoint."""
 
     def __init__(self, policy: ActorCriticPolicy, demonstrations: Demonstrations, variant: str, seed: int = 0) -> None:
+        self.policy = policy
         self.x = torch.as_tensor(demonstrations.observations(variant))
         self.y = torch.as_tensor(demonstrations.actions)
         self.optimiser = torch.optim.Adam(policy.parameters())
         self.generator = torch.Generator().manual_seed(seed)
 
-    def step(self, policy: ActorCriticPolicy, batches: int, batch_size: int, learning_rate: float) -> float:
+    def step(self, batches: int, batch_size: int, learning_rate: float) -> float:
         """``batches`` minibatches of ``batch_size`` demonstration steps at ``learning_rate``; the mean loss."""
         for group in self.optimiser.param_groups:
             group["lr"] = learning_rate
-        policy.set_training_mode(True)
+        self.policy.set_training_mode(True)
         picks = torch.randint(len(self.y), (batches, batch_size), generator=self.generator)
-        loss = sum(_fit(policy, self.optimiser, self.x, self.y, batch) for batch in picks) / batches
-        policy.set_training_mode(False)
+        loss = sum(_fit(self.policy, self.optimiser, self.x, self.y, batch) for batch in picks) / batches
+        self.policy.set_training_mode(False)
         return loss
 
 

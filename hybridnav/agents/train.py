@@ -245,7 +245,7 @@ class CurriculumCallback(BaseCallback):
         weight = c.imitation_weight * (max(0.0, 1 - self.num_timesteps / c.imitation_decay) if c.imitation_decay else 1)
         if weight > 0:
             batches = c.n_epochs * -(-c.n_envs * c.n_steps // c.batch_size)
-            loss = self.rehearsal.step(self.model.policy, batches, c.batch_size, weight * c.learning_rate)
+            loss = self.rehearsal.step(batches, c.batch_size, weight * c.learning_rate)
             self.logger.record("imitation/loss", loss)
         self.logger.record("imitation/weight", weight)
 
