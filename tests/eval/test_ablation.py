@@ -95,3 +95,21 @@ def test_the_committed_ablation_protocol_runs_every_seed_of_every_agent():
         return {k: v for k, v in cell.to_dict().items() if k != "planners"}
 
     assert [conditions(c) for c in ablation.cells] == [conditions(c) for c in agents.cells]
+
+
+def test_the_targets_protocol_shares_the_random_cell_and_adds_the_oblivious_crowd():
+    """eval/protocols/targets.toml: agents.toml's random episodes (same label, base seed, conditions), the
+    oblivious crowd beside them, and the two planners the targets are measured against."""
+    root = Path(__file__).resolve().parents[2]
+    targets = protocols.load(root / "eval" / "protocols" / "targets.toml")
+    agents = protocols.load("agents")
+    assert targets.base_seed == agents.base_seed
+    random = {c.label: c for c in agents.cells}["random"].to_dict()
+    cells = {c.label: c.to_dict() for c in targets.cells}
+    assert cells["random"] == random
+    oblivious = cells["random-oblivious"]
+    assert oblivious["params"] == {**random["params"], "crowd_behaviour": "oblivious"}
+    assert {k: v for k, v in oblivious.items() if k not in ("label", "description", "params")} == {
+        k: v for k, v in random.items() if k not in ("label", "params")
+    }
+    assert set(agents.planners) | {"reference", "mpc"} == set(targets.all_planners)
