@@ -61,7 +61,9 @@ class TrainConfig:
     """
 
     agent: str = setting("complete", check=one_of(VARIANTS), doc="observation variant")
-    steps: int = setting(3_000_000, check=integer(ge=1), doc="environment steps in total (the shipped agents' budget)")
+    steps: int = setting(
+        2_000_000, check=integer(ge=1), doc="environment steps (actions) in total (the shipped agents' budget)"
+    )
     seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
     n_envs: int = setting(16, check=integer(ge=1), doc="sub-environments of the batched env")
     workers: int = setting(1, check=integer(ge=1), doc="processes the batched env is split over (1: in this process)")
@@ -80,11 +82,11 @@ class TrainConfig:
         doc="observation frames the policy sees, the newest last (the paper's: 1; the network encodes each alike)",
     )
     action_repeat: int = setting(
-        1,
+        3,
         unit="world steps",
         check=integer(ge=1),
         doc="beyond the paper: world steps (0.1 s) each action is held for (hybridnav.agents.env.CrowdEnv; the "
-        "shipped agent holds its commands as long); 1: the paper's, an action every 0.1 s",
+        "shipped agent holds its commands as long; the shipped agents': 3); 1: the paper's, an action every 0.1 s",
     )
     n_steps: int = setting(128, unit="steps", check=integer(ge=1), doc="rollout length per sub-environment")
     batch_size: int = setting(512, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")

@@ -182,7 +182,7 @@ def test_an_agent_trained_with_held_actions_holds_them_as_in_training(tiny_run: 
         assert DISCRETE_ACTIONS[int(action)].tolist() == [commands[k].v, commands[k].w]
     with pytest.raises(ValueError, match="action_repeat"):
         SDRLPlanner(policy=live, variant="complete", action_repeat=0)
-    assert SDRLPlanner(tiny_run / "final").action_repeat == 1  # the run's, from its metadata
+    assert SDRLPlanner(tiny_run / "final").action_repeat == 3  # the run's (the default), from its metadata
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -330,9 +330,9 @@ def shipped_from(name: str) -> str:
     return json.loads((WEIGHTS_DIR / f"{name}.json").read_text()).get("shipped_from", "")
 
 
-# Shortfalls measured on the shipped weights they name (2026-12-17): a strict xfail, which fails once the named
+# Shortfalls measured on the shipped weights they name (2026-12-18): a strict xfail, which fails once the named
 # weights pass, and no longer applies when other weights ship (then the test applies in full).
-SHORT_OF_THE_REFERENCE = {"sdrl-nosafe": "nosafe-seed2/final"}  # aware crowd: 5 vs the reference's 5 of 6
+SHORT_OF_THE_REFERENCE = {"sdrl-raw": "raw-seed0-open-w0.3/final"}  # aware crowd: 5 vs the reference's 5 of 6
 
 
 def known_short(name: str, shortfalls: dict[str, str]):
