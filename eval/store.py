@@ -18,7 +18,8 @@ Every episode is committed in its own transaction (WAL journal,
 episodes in flight; reopening the store with the same protocol hash and code
 version resumes it (:meth:`Store.done_keys`). The protocol hash covers the
 contents of its ROS map files, and the code version the contents of the
-installed code (:func:`code_version`): a store made by another protocol,
+installed code (:func:`code_version`; its git commit is provenance, not
+compared: a commit of documentation alone does not end a resume): a store made by another protocol,
 another map file or other code (committed or not), a foreign SQLite file
 and a corrupt file are refused with a message saying what to do. One process writes a store at a
 time (an advisory lock, released when the process ends, however it ends).
@@ -542,12 +543,21 @@ def _mismatch(
             f"not of this protocol {protocol.get('name')!r} with hash {protocol_hash!r} (its name, cells, seeds, "
             f"timeout, metrics or the contents of a map file differ)"
         )
-    if meta.get("code_version") != version:
+    if _without_commit(meta.get("code_version", "")) != _without_commit(version):
         return (
             f"{path} holds results of code version {meta.get('code_version')!r}, not of the running "
             f"{version!r}; results of different code are not comparable"
         )
     return None
+
+
+def _without_commit(version: str) -> str:
+    """``version`` without its ``git <commit>[+dirty], `` part: the code that decides the numbers.
+
+    Two runs whose sources digest agrees ran the same code, whatever the commit: a commit of
+    documentation or protocols alone changes the commit, not the numbers, and must not end a resume.
+    """
+    return re.sub(r"git [0-9a-f]+(\+dirty)?, ", "", version)
 
 
 def _read_meta(conn: sqlite3.Connection) -> dict[str, Any]:

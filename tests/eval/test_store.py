@@ -172,6 +172,22 @@ def test_a_store_of_another_protocol_or_code_is_refused(tmp_path: Path, kw, what
         assert len(store) == 0 and store.meta()["protocol_hash"] == kw.get("protocol_hash", "h1")
 
 
+def test_a_new_commit_of_the_same_sources_resumes_and_other_sources_are_refused(tmp_path: Path):
+    """The git commit is provenance: a commit of documentation alone keeps the store; a sources change does not."""
+    first = "hybridnav 0.1.0 (git cc85362ffe18, sources 158da92b440e)"
+    with make(tmp_path, version=first) as store:
+        store.add(row(0), None)
+    for same in ("hybridnav 0.1.0 (git e689eeef8590, sources 158da92b440e)", "hybridnav 0.1.0 (sources 158da92b440e)"):
+        with make(tmp_path, version=same) as store:
+            assert store.done_keys() == {"reference|a|0"} and store.meta()["code_version"] == first
+    for other in (
+        "hybridnav 0.1.0 (git cc85362ffe18+dirty, sources 000000000000)",
+        "hybridnav 0.2.0 (git cc85362ffe18, sources 158da92b440e)",
+    ):
+        with pytest.raises(StoreError, match=re.escape(repr(first))):
+            make(tmp_path, version=other)
+
+
 def test_a_foreign_sqlite_file_is_refused(tmp_path: Path):
     conn = sqlite3.connect(tmp_path / FILENAME)
     conn.execute("CREATE TABLE songs (title TEXT)")
