@@ -8,6 +8,9 @@ answers the agents issue's questions:
 * success per cell, agent and seed, and pooled over the seeds (Wilson 95 %);
 * the planned comparisons :data:`COMPARISONS` on the pooled counts, Fisher's
   exact test, Holm-adjusted over the comparisons of a cell;
+* each agent against the floor, the trivial :data:`FLOOR` planner, when the run
+  has it: the difference in points and Fisher's test, Holm over a cell's agents
+  (an evaluation that cannot tell an agent from the floor says so here);
 * the safety-zone intrusion ratio per pedestrian type, pooled over the
   navigation cells (do the semantic agents keep more distance from children
   and elders?), bootstrap 95 %;
@@ -30,12 +33,14 @@ from eval.stats import bootstrap_mean, fisher_success, holm, wilson
 from eval.store import Store, StoreError
 from hybridnav.sim.pedestrians import PedType
 
-__all__ = ["COMPARISONS", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main"]
+__all__ = ["COMPARISONS", "FLOOR", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main"]
 
 SEED_SEPARATOR = "."
 """Between an agent and its training seed in a planner label: ``sdrl-complete.seed1``."""
 COMPARISONS = (("sdrl-complete", "sdrl-raw"), ("sdrl-complete", "sdrl-nosafe"), ("sdrl-safe", "sdrl-nosafe"))
 """The planned comparisons of the ablation (agents issue): semantics vs none, the safety zone's share, the state's."""
+FLOOR = "reference"
+"""The trivial planner (drive at the goal, brake near people) every agent must clear."""
 PERSON_TYPES = tuple(k.name.lower() for k in (PedType.ADULT, PedType.CHILD, PedType.ELDER))
 """The pedestrian types of the intrusion table (``intrusion_<type>`` metrics, :mod:`eval.metrics`)."""
 
@@ -95,6 +100,18 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
         for (a, b, sa, na, sb, nb, odds, p), p_holm in zip(tests, holm([t[-1] for t in tests]), strict=True):
             body.append((cell, a, b, f"{sa}/{na}", f"{sb}/{nb}", f"{odds:.3g}", f"{p:.3g}", f"{p_holm:.3g}"))
     out += table(("cell", "a", "b", "success a", "success b", "odds ratio", "p", "p (Holm)"), body)
+
+    if FLOOR in agents:
+        out += ["", f"## Against the floor, `{FLOOR}` (pooled seeds; Fisher exact, Holm over a cell's agents)", ""]
+        body = []
+        for cell in cells:
+            sf, nf = _success(pooled(cell, FLOOR))
+            tests = [(a, *_success(pooled(cell, a))) for a in agents if a != FLOOR]
+            tests = [(a, k, n, *fisher_success(k, n, sf, nf)) for a, k, n in tests if n and nf]
+            for (a, k, n, odds, p), p_holm in zip(tests, holm([t[-1] for t in tests]), strict=True):
+                points = f"{100 * (k / n - sf / nf):+.0f}"
+                body.append((cell, a, f"{k}/{n}", f"{sf}/{nf}", points, f"{odds:.3g}", f"{p:.3g}", f"{p_holm:.3g}"))
+        out += table(("cell", "agent", "success", FLOOR, "points", "odds ratio", "p", "p (Holm)"), body)
 
     task = {r["cell"]: r.get("task") for r in rows}
     nav = [c for c in cells if task[c] == "navigation"]

@@ -49,6 +49,18 @@ def test_seeds_are_pooled_and_the_planned_comparisons_tested(rows):
     assert not re.search(r"\| sdrl-safe \| sdrl-nosafe \|", md)
 
 
+def test_each_agent_is_tested_against_the_floor_when_the_run_has_it(rows):
+    assert "Against the floor" not in ablation_markdown(rows)
+    md = ablation_markdown(rows + rows_of("reference", "random", "navigation", 25, 40))
+    line = next(x for x in md.splitlines() if x.startswith("| random | sdrl-complete | 34/40 | 25/40 |"))
+    p = {k: sps.fisher_exact([[k, 40 - k], [25, 15]]).pvalue for k in (34, 16, 24)}  # complete, raw, nosafe
+    assert p[34] < p[16] < p[24]  # so Holm multiplies complete's p, the smallest of the cell's three, by 3
+    holm = 3 * p[34]
+    assert "| +22 |" in line and f"| {p[34]:.3g} | {holm:.3g} |" in line
+    assert "| random | sdrl-raw | 16/40 | 25/40 | -22 |" in md
+    assert not any(x.startswith("| guiding | sdrl-complete | 17/40 | ") for x in md.splitlines())  # no floor there
+
+
 def test_intrusion_per_type_and_vip_numbers_pool_the_seeds(rows):
     md = ablation_markdown(rows)
     row = next(x for x in md.splitlines() if x.startswith("| sdrl-complete | ") and "[" in x)
