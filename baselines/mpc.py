@@ -50,9 +50,10 @@ median 4.55, p99 46.6, build 3.5 s; rti median 3.18, p99 9.1, build 0.64 s
 (ratios 0.70, 0.20, 0.18 in the same run); on a quieter machine (load 3–4)
 the rti solve took 0.5–1.9 ms median per episode against ipopt's 2.9–3.9.
 Success and collisions on the same held-out ``paper.toml`` episodes:
-``benchmarks/mpc_success.py`` (numbers with counts and Fisher tests in
-``benchmarks/README.md``); too few episodes ran to show that rti is no worse,
-so ipopt stays the default. Tried and left out: fatrop (4 ms median, no
+``benchmarks/mpc_success.py``, 200 episodes per cell (counts and Fisher
+tests in ``benchmarks/README.md``): random 93 % (rti) against 95 % (ipopt),
+crowd 86 against 82 %, running 46 against 58 % (p 0.021, Holm 0.064) — level
+with ipopt among walkers, worse against runners, so ipopt stays the default. Tried and left out: fatrop (4 ms median, no
 faster than ipopt, its warm start did not take and it hit the head-on walker),
 sqpmethod with osqp (hit the walker: ADMM's inexact QP solutions) and with
 qrqp (20–200 ms per QP). A solve that fails, ends over
