@@ -89,28 +89,29 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
             body.append((cell, agent, per_seed, _pct(*_success(pooled(cell, agent)))))
     out += table(("cell", "agent", "seeds", "pooled"), body)
 
+    def tested(cell: str, pairs: Sequence[tuple[str, str]]) -> list[tuple]:
+        """``(a, b, successes a, n a, successes b, n b, odds ratio, p, Holm p)`` of each pair with episodes of
+        both in ``cell``: Fisher's exact test on the pooled counts, Holm over the cell's tested pairs."""
+        counts = [(a, b, *_success(pooled(cell, a)), *_success(pooled(cell, b))) for a, b in pairs]
+        tests = [(*c, *fisher_success(*c[2:])) for c in counts if c[3] and c[5]]
+        return [(*t, p_holm) for t, p_holm in zip(tests, holm([t[-1] for t in tests]), strict=True)]
+
     out += ["", "## Planned comparisons (pooled seeds; Fisher exact, Holm over a cell's comparisons)", ""]
-    body = []
-    for cell in cells:
-        tests = []
-        for a, b in COMPARISONS:
-            (sa, na), (sb, nb) = _success(pooled(cell, a)), _success(pooled(cell, b))
-            if na and nb:
-                tests.append((a, b, sa, na, sb, nb, *fisher_success(sa, na, sb, nb)))
-        for (a, b, sa, na, sb, nb, odds, p), p_holm in zip(tests, holm([t[-1] for t in tests]), strict=True):
-            body.append((cell, a, b, f"{sa}/{na}", f"{sb}/{nb}", f"{odds:.3g}", f"{p:.3g}", f"{p_holm:.3g}"))
+    body = [
+        (cell, a, b, f"{sa}/{na}", f"{sb}/{nb}", f"{odds:.3g}", f"{p:.3g}", f"{p_holm:.3g}")
+        for cell in cells
+        for a, b, sa, na, sb, nb, odds, p, p_holm in tested(cell, COMPARISONS)
+    ]
     out += table(("cell", "a", "b", "success a", "success b", "odds ratio", "p", "p (Holm)"), body)
 
     if FLOOR in agents:
         out += ["", f"## Against the floor, `{FLOOR}` (pooled seeds; Fisher exact, Holm over a cell's agents)", ""]
-        body = []
-        for cell in cells:
-            sf, nf = _success(pooled(cell, FLOOR))
-            tests = [(a, *_success(pooled(cell, a))) for a in agents if a != FLOOR]
-            tests = [(a, k, n, *fisher_success(k, n, sf, nf)) for a, k, n in tests if n and nf]
-            for (a, k, n, odds, p), p_holm in zip(tests, holm([t[-1] for t in tests]), strict=True):
-                points = f"{100 * (k / n - sf / nf):+.0f}"
-                body.append((cell, a, f"{k}/{n}", f"{sf}/{nf}", points, f"{odds:.3g}", f"{p:.3g}", f"{p_holm:.3g}"))
+        versus_floor = [(a, FLOOR) for a in agents if a != FLOOR]
+        body = [
+            (cell, a, f"{k}/{n}", f"{f}/{nf}", f"{100 * (k / n - f / nf):+.0f}", f"{odds:.3g}", f"{p:.3g}", f"{ph:.3g}")
+            for cell in cells
+            for a, _, k, n, f, nf, odds, p, ph in tested(cell, versus_floor)
+        ]
         out += table(("cell", "agent", "success", FLOOR, "points", "odds ratio", "p", "p (Holm)"), body)
 
     task = {r["cell"]: r.get("task") for r in rows}
