@@ -53,15 +53,16 @@ Success and collisions on the same held-out ``paper.toml`` episodes:
 ``benchmarks/mpc_success.py``, 200 episodes per cell (counts and Fisher
 tests in ``benchmarks/README.md``): random 93 % (rti) against 95 % (ipopt),
 crowd 86 against 82 %, running 46 against 58 % (p 0.021, Holm 0.064) — level
-with ipopt among walkers, worse against runners, so ipopt stays the default. Tried and left out: fatrop (4 ms median, no
-faster than ipopt, its warm start did not take and it hit the head-on walker),
-sqpmethod with osqp (hit the walker: ADMM's inexact QP solutions) and with
-qrqp (20–200 ms per QP). A solve that fails, ends over
-``max_solve_time`` (if set), or whose first step would drive the robot's
-body into a predicted pedestrian's (moving out of an overlap is allowed)
-gives a fallback command instead: the previous plan shifted on (when it is
-still clear), else a brake (``v = 0``). It never raises. Every step's solve
-time, iterations, status and fallback land in :attr:`MPCPlanner.stats`.
+with ipopt among walkers, worse against runners, so ipopt stays the default.
+Tried and left out: fatrop (4 ms median, no faster than ipopt, its warm
+start did not take and it hit the head-on walker), sqpmethod with osqp
+(hit the walker: ADMM's inexact QP solutions) and with qrqp (20–200 ms per
+QP). A solve that fails, ends over ``max_solve_time`` (if set), or whose
+first step would drive the robot's body into a predicted pedestrian's
+(moving out of an overlap is allowed) gives a fallback command instead:
+the previous plan shifted on (when it is still clear), else a brake
+(``v = 0``). It never raises. Every step's solve time, iterations, status
+and fallback land in :attr:`MPCPlanner.stats`.
 
 The default horizon is 20 steps of 0.2 s (4 s, while the world steps at
 0.1 s): at 0.22 m/s the robot needs about 4 s to step out of the way of a

@@ -19,10 +19,11 @@ episodes in flight; reopening the store with the same protocol hash and code
 version resumes it (:meth:`Store.done_keys`). The protocol hash covers the
 contents of its ROS map files, and the code version the contents of the
 installed code (:func:`code_version`; its git commit is provenance, not
-compared: a commit of documentation alone does not end a resume): a store made by another protocol,
-another map file or other code (committed or not), a foreign SQLite file
-and a corrupt file are refused with a message saying what to do. One process writes a store at a
-time (an advisory lock, released when the process ends, however it ends).
+compared: a commit of documentation alone does not end a resume): a store
+made by another protocol, another map file or other code (committed or
+not), a foreign SQLite file and a corrupt file are refused with a message
+saying what to do. One process writes a store at a time (an advisory lock,
+released when the process ends, however it ends).
 
 The store only holds data; metrics, plots and the report are computed from
 :meth:`Store.rows` and :meth:`Store.trajectory`.
