@@ -11,6 +11,7 @@ runs such an agent behind the :class:`~hybridnav.interface.Planner` interface.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +24,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybridnav.agents.config import NETWORKS
 from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.network import SARLExtractor
 from hybridnav.agents.observation import ObservationEncoder
 from hybridnav.interface import Command, EpisodeInfo, Observation
@@ -118,6 +120,10 @@ class SDRLPlanner:
             the steps ``0, k, 2k, ...`` of the episode (``obs.step``) and holds its command in between, as in training
             (:class:`~hybridnav.agents.env.CrowdEnv`; an agent file says, absent meaning 1). Every call's
             observation is encoded, held or not, as the env encodes every world step.
+        lookahead: the horizon [s] of the :class:`~hybridnav.agents.lookahead.Lookahead` that replaces a
+            decision predicted to run into a person or an obstacle (beyond the paper); 0: the policy's
+            decision alone, as in the paper. It predicts the people the variant's observation sees: none
+            for ``raw`` (its lidar returns, people's included, count as static).
     """
 
     agent: str | Path = "sdrl-complete"
@@ -127,6 +133,7 @@ class SDRLPlanner:
     history: int = 1
     waypoints: bool = False
     action_repeat: int = 1
+    lookahead: float = 6.0
 
     def __post_init__(self) -> None:
         if self.policy is None:
@@ -141,7 +148,12 @@ class SDRLPlanner:
             raise ValueError("SDRLPlanner: a live policy needs its observation variant")
         if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
             raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
+        if isinstance(self.lookahead, bool) or not isinstance(self.lookahead, int | float) or not self.lookahead >= 0:
+            raise ValueError(f"SDRLPlanner lookahead={self.lookahead!r} is invalid; allowed: a horizon >= 0 [s], 0 off")
         self.encoder = ObservationEncoder(self.variant, self.history, waypoints=self.waypoints)
+        self._lookahead = (
+            Lookahead(horizon=float(self.lookahead), people=self.variant != "raw") if self.lookahead > 0 else None
+        )
         self._held = Command(0.0, 0.0)
 
     def reset(self, info: EpisodeInfo) -> None:
@@ -157,10 +169,12 @@ class SDRLPlanner:
         with torch.inference_mode():
             latent = p.mlp_extractor.forward_actor(p.extract_features(x, p.pi_features_extractor))
             logits = p.action_net(latent)[0]
-        if self.deterministic:
+            if not self.deterministic:  # the sampled action first, then the others in the policy's order
+                logits[int(torch.distributions.Categorical(logits=logits).sample())] = math.inf
+        if self._lookahead is None:
             action = int(torch.argmax(logits))
         else:
-            action = int(torch.distributions.Categorical(logits=logits).sample())
+            action = self._lookahead.choose(logits.numpy(), obs, DISCRETE_ACTIONS)
         v, w = DISCRETE_ACTIONS[action]
         self._held = Command(float(v), float(w))
         return self._held

@@ -325,22 +325,6 @@ HELD_OUT = range(3_000_000, 3_000_006)  # navigation seeds of neither training, 
 CONDITIONS = {"aware crowd": (("n_pedestrians", 20),), "indoor floors": (("n_pedestrians", 5), ("map", "indoor"))}
 
 
-def shipped_from(name: str) -> str:
-    """Which training's weights the shipped ``name`` is (its metadata's ``shipped_from``: run folder/candidate)."""
-    return json.loads((WEIGHTS_DIR / f"{name}.json").read_text()).get("shipped_from", "")
-
-
-# Shortfalls measured on the shipped weights they name (2026-12-18): a strict xfail, which fails once the named
-# weights pass, and no longer applies when other weights ship (then the test applies in full).
-SHORT_OF_THE_REFERENCE = {"sdrl-raw": "raw-seed0-open-w0.3/final"}  # aware crowd: 5 vs the reference's 5 of 6
-
-
-def known_short(name: str, shortfalls: dict[str, str]):
-    """``name`` as a parameter, a strict xfail where ``shortfalls`` names its shipped weights."""
-    short = shortfalls.get(name) == shipped_from(name)
-    return pytest.param(name, marks=pytest.mark.xfail(short, strict=True, reason=f"measured on {shipped_from(name)}"))
-
-
 @functools.cache
 def navigation_results(planner_name: str, condition: str) -> tuple:
     params = dict(CONDITIONS[condition])
@@ -354,7 +338,7 @@ def success_count(planner_name: str, condition: str) -> int:
     return sum(r.outcome == "success" for r in navigation_results(planner_name, condition))
 
 
-@pytest.mark.parametrize("name", [known_short(n, SHORT_OF_THE_REFERENCE) for n in SHIPPED])
+@pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_agent_beats_the_reference_on_the_aware_crowd_and_on_indoor_floors(name: str):
     counts = {c: (success_count(name, c), success_count("reference", c)) for c in CONDITIONS}
     assert all(agent > reference for agent, reference in counts.values()), counts

@@ -1,0 +1,150 @@
+"""The lookahead: which of an agent's actions keep the robot out of contact over the next seconds.
+
+Beyond the paper. The trained policies react to the present observation; the held-out evaluation found
+them level with the drive-at-the-goal reference planner wherever people do not make way, and 91–100 % of
+their collisions were people walking into a robot that (nearly) stood (``benchmarks/results/agents_v7``).
+The lookahead checks each of the agent's actions against where people will be:
+
+* **Candidates.** Each action is held for :attr:`Lookahead.hold` seconds, then any action (the same set)
+  for the rest of the :attr:`Lookahead.horizon`: ``A × A`` command sequences, rolled out with the robot's
+  own kinematics (:func:`~hybridnav.sim.robot.unicycle_step`) every :attr:`Lookahead.dt`.
+* **People** move on at their present (perceived) velocity; a contact is a gap below
+  :attr:`Lookahead.margin` between the bodies.
+* **The static world** is the lidar's returns that do not lie on a perceived person (those are predicted
+  as people); a contact is a return within ``robot radius + margin`` of the robot's centre.
+* An action's **time to contact** is the latest first contact over its continuations (the horizon when
+  one of them stays clear throughout).
+
+:meth:`Lookahead.choose` keeps the policy's most likely action when it stays clear for the whole horizon;
+otherwise it takes the most likely action that does, and when none does, the action whose contact comes
+latest (the policy's preference among equals). The policy still decides wherever its choice is safe on
+these predictions, which is most steps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from hybridnav.interface import Observation
+from hybridnav.settings import checked_init, number, setting
+from hybridnav.sim.robot import unicycle_step
+
+__all__ = ["Lookahead", "first_contacts"]
+
+_PERSON_LIDAR_SLACK = 0.15  # [m] a lidar return this close to a perceived person's body is that person
+
+
+@njit(cache=True)
+def first_contacts(
+    paths: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    points: np.ndarray,
+    robot_radius: float,
+    margin: float,
+    dt: float,
+) -> np.ndarray:
+    """The index of the first step of each robot path in contact, or the path's length when none is.
+
+    ``paths`` ``(S, T, 2)`` [m]: robot centres at the times ``dt, 2 dt, ..., T dt`` [s]; ``pos``, ``vel``,
+    ``radius`` ``(N, 2)``, ``(N, 2)``, ``(N,)``: the people now [m, m/s, m], moving on at constant
+    velocity; ``points`` ``(P, 2)`` [m]: static obstacles. Contact: a body gap below ``margin`` [m] to a
+    person, or a point closer than ``robot_radius + margin`` to the robot's centre.
+    """
+    n_paths, n_steps = paths.shape[0], paths.shape[1]
+    out = np.full(n_paths, n_steps, dtype=np.int64)
+    reach = robot_radius + margin
+    for s in range(n_paths):
+        for t in range(n_steps):
+            x, y = paths[s, t, 0], paths[s, t, 1]
+            time = (t + 1) * dt
+            hit = False
+            for i in range(pos.shape[0]):
+                dx = pos[i, 0] + vel[i, 0] * time - x
+                dy = pos[i, 1] + vel[i, 1] * time - y
+                if math.hypot(dx, dy) - radius[i] < reach:
+                    hit = True
+                    break
+            if not hit:
+                for j in range(points.shape[0]):
+                    if math.hypot(points[j, 0] - x, points[j, 1] - y) < reach:
+                        hit = True
+                        break
+            if hit:
+                out[s] = t
+                break
+    return out
+
+
+@checked_init
+@dataclass(frozen=True)
+class Lookahead:
+    """The constant-velocity contact check over an agent's actions (see the module docstring)."""
+
+    horizon: float = setting(6.0, unit="s", check=number(gt=0), doc="how far ahead contacts are checked")
+    hold: float = setting(
+        0.6, unit="s", check=number(gt=0), doc="how long the first action is held before any other may follow"
+    )
+    margin: float = setting(0.05, unit="m", check=number(ge=0), doc="body gap below which a prediction is a contact")
+    dt: float = setting(0.1, unit="s", check=number(gt=0), doc="time step of the prediction")
+    people: bool = setting(
+        True, doc="predict perceived people (off: every lidar return is static, for an agent that sees no people)"
+    )
+
+    def paths(self, pose: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Robot centres ``(A, A, T, 2)`` [m] of every first action ``a`` held :attr:`hold`, then ``b``."""
+        n_steps = max(1, round(self.horizon / self.dt))
+        n_hold = min(n_steps, max(1, round(self.hold / self.dt)))
+        n = len(actions)
+        v = np.repeat(actions[:, 0], n).reshape(n, n)  # [a, b] = v of a, until the hold is over
+        w = np.repeat(actions[:, 1], n).reshape(n, n)
+        x, y, theta = np.full((n, n), pose[0]), np.full((n, n), pose[1]), np.full((n, n), pose[2])
+        out = np.empty((n, n, n_steps, 2))
+        for t in range(n_steps):
+            if t == n_hold:
+                v, w = np.broadcast_to(actions[:, 0], (n, n)), np.broadcast_to(actions[:, 1], (n, n))
+            x, y, theta = unicycle_step(x, y, theta, v, w, self.dt, sin=np.sin, cos=np.cos)
+            out[:, :, t, 0], out[:, :, t, 1] = x, y
+        return out
+
+    def contact_times(self, obs: Observation, actions: np.ndarray) -> np.ndarray:
+        """Each action's time to contact [s] (the horizon when a continuation stays clear throughout)."""
+        paths = self.paths(np.asarray(obs.robot_pose, float), actions)
+        n, _, n_steps, _ = paths.shape
+        humans = obs.humans
+        people = self.people and len(humans) > 0
+        hit = obs.lidar_ranges < obs.lidar_range_max
+        angle = obs.robot_pose[2] + obs.lidar_angles[hit]
+        points = obs.robot_pose[:2] + obs.lidar_ranges[hit][:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
+        if people and len(points):
+            gap = np.linalg.norm(points[:, None, :] - humans.pos[None, :, :], axis=2) - humans.radius[None, :]
+            points = points[(gap > _PERSON_LIDAR_SLACK).all(axis=1)]
+        reach = float(np.abs(actions[:, 0]).max()) * n_steps * self.dt + obs.robot_radius + self.margin
+        points = points[np.linalg.norm(points - obs.robot_pose[:2], axis=1) < reach]
+        empty = np.zeros((0, 2))
+        first = first_contacts(
+            paths.reshape(n * n, n_steps, 2),
+            np.ascontiguousarray(humans.pos, dtype=float) if people else empty,
+            np.ascontiguousarray(humans.vel, dtype=float) if people else empty,
+            np.ascontiguousarray(humans.radius, dtype=float) if people else np.zeros(0),
+            np.ascontiguousarray(points, dtype=float),
+            float(obs.robot_radius),
+            self.margin,
+            self.dt,
+        )
+        return first.reshape(n, n).max(axis=1) * self.dt
+
+    def choose(self, logits: np.ndarray, obs: Observation, actions: np.ndarray) -> int:
+        """The action to take: the policy's (``logits``, one per row of ``actions``) where it stays clear, else
+        the most likely one that does, else the one whose contact comes latest."""
+        preferred = int(np.argmax(logits))
+        ttc = self.contact_times(obs, actions)
+        clear = ttc >= ttc.max() - 1e-9  # the actions with the latest contact (all that stay clear, if any do)
+        if clear[preferred]:
+            return preferred
+        return int(np.argmax(np.where(clear, logits, -np.inf)))

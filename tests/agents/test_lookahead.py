@@ -1,0 +1,87 @@
+"""The lookahead: contact times with analytic answers, the robot's own kinematics, and the choice it makes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hybridnav.agents.env import ACTION_NAMES, DISCRETE_ACTIONS
+from hybridnav.agents.lookahead import Lookahead, first_contacts
+from hybridnav.agents.observation import N_BEAMS
+from hybridnav.agents.policy import SDRLPlanner
+from hybridnav.sim.robot import Robot, RobotConfig
+from tests.agents.test_observation import humans, observation
+
+STOP, FORWARD = ACTION_NAMES.index("stop"), ACTION_NAMES.index("forward")
+ROBOT_R = 0.3
+FAR = np.full(N_BEAMS, 8.0)  # a lidar that sees nothing (every beam at its range)
+
+
+def test_first_contact_of_a_head_on_walker_is_where_the_gap_closes():
+    dt, speed, walker = 0.1, 0.2, 0.3  # [s, m/s, m/s]
+    t = dt * np.arange(1, 101)
+    path = np.stack([speed * t, np.zeros_like(t)], 1)[None]  # the robot drives along +x from the origin
+    pos, vel, radius = np.array([[3.0, 0.0]]), np.array([[-walker, 0.0]]), np.array([0.25])
+    step = first_contacts(path, pos, vel, radius, np.zeros((0, 2)), ROBOT_R, 0.05, dt)[0]
+    # Gap 3 - 0.25 - 0.3 = 2.45 m closes at 0.5 m/s; contact below a 0.05 m gap: after 4.8 s, the step at 4.8 s.
+    assert (step + 1) * dt == pytest.approx(4.8)
+    assert first_contacts(path, pos, -vel, radius, np.zeros((0, 2)), ROBOT_R, 0.05, dt)[0] == 100  # walking away
+    # A wall point on the way: reached when the centre comes within 0.35 m of it, 1.0 - 0.35 = 0.65 m driven.
+    none = np.zeros((0, 2))
+    step = first_contacts(path, none, none, np.zeros(0), np.array([[1.0, 0.0]]), ROBOT_R, 0.05, dt)
+    assert step[0] * dt == pytest.approx(0.65 / speed - dt, abs=dt)
+
+
+def test_paths_are_the_robots_own_kinematics():
+    look = Lookahead(horizon=2.0, hold=0.6)
+    pose = np.array([1.0, 2.0, 0.4])
+    paths = look.paths(pose, DISCRETE_ACTIONS)
+    assert paths.shape == (6, 6, 20, 2)
+    for a, b in [(0, 0), (2, 3), (4, 0), (1, 5)]:
+        robot = Robot(RobotConfig(), tuple(pose))
+        for t in range(20):
+            robot.step(*DISCRETE_ACTIONS[a if t < 6 else b], 0.1)
+            assert paths[a, b, t] == pytest.approx(robot.position, abs=1e-12)
+
+
+def test_a_free_choice_is_the_policys_and_a_walker_coming_at_a_standing_robot_moves_it():
+    look = Lookahead()
+    logits = np.zeros(6)
+    logits[STOP] = 5.0  # the policy would stand
+    alone = observation(pose=(0.0, 0.0, 0.0), ranges=FAR)
+    assert look.choose(logits, alone, DISCRETE_ACTIONS) == STOP
+    assert np.all(look.contact_times(alone, DISCRETE_ACTIONS) == pytest.approx(look.horizon))
+    # Someone walks along the robot's heading line straight at it, 2 m away, and does not make way: standing
+    # or driving at it ends in contact, turning away on the spot first and then driving clears it.
+    walker = observation(pose=(0.0, 0.0, 0.0), ranges=FAR, people=humans((2.0, 0.0, -0.3, 0.0, 0, 0)))
+    ttc = look.contact_times(walker, DISCRETE_ACTIONS)
+    assert ttc[FORWARD] < ttc[STOP] < look.horizon
+    chosen = look.choose(logits, walker, DISCRETE_ACTIONS)
+    assert ACTION_NAMES[chosen] in ("strong_left", "strong_right") and ttc[chosen] == pytest.approx(look.horizon)
+    # Too close to escape (1.5 m): every action ends in contact, and standing is among the latest.
+    close = observation(pose=(0.0, 0.0, 0.0), ranges=FAR, people=humans((1.5, 0.0, -0.3, 0.0, 0, 0)))
+    ttc = look.contact_times(close, DISCRETE_ACTIONS)
+    assert ttc.max() < look.horizon and look.choose(logits, close, DISCRETE_ACTIONS) == STOP == np.argmax(ttc)
+    # Without the people (the raw variant's lookahead), only the lidar counts: the walker is a static return.
+    blind = Lookahead(people=False)
+    assert np.all(blind.contact_times(walker, DISCRETE_ACTIONS) == pytest.approx(blind.horizon))
+
+
+def test_a_wall_ahead_makes_way_for_a_turn():
+    ranges = FAR.copy()
+    ranges[np.abs(((np.arange(N_BEAMS) + 180) % 360) - 180) <= 30] = 0.4  # a wall 0.4 m ahead (a 0.1 m gap), ±30°
+    obs = observation(pose=(0.0, 0.0, 0.0), ranges=ranges)
+    logits = np.zeros(6)
+    logits[FORWARD] = 5.0
+    look = Lookahead()
+    assert look.contact_times(obs, DISCRETE_ACTIONS)[FORWARD] < 1.0
+    assert look.choose(logits, obs, DISCRETE_ACTIONS) != FORWARD
+
+
+def test_the_planner_takes_its_lookahead_horizon_and_refuses_a_bad_one():
+    assert SDRLPlanner("sdrl-complete")._lookahead == Lookahead(horizon=6.0)
+    assert SDRLPlanner("sdrl-complete", lookahead=0)._lookahead is None  # the paper's policy alone
+    assert SDRLPlanner("sdrl-raw")._lookahead == Lookahead(people=False)
+    for bad in (-1.0, math.nan, "6", True):
+        with pytest.raises(ValueError, match=r"lookahead=.*allowed: a horizon >= 0"):
+            SDRLPlanner("sdrl-complete", lookahead=bad)
