@@ -37,8 +37,15 @@ __all__ = ["COMPARISONS", "FLOOR", "SEED_SEPARATOR", "ablation_markdown", "agent
 
 SEED_SEPARATOR = "."
 """Between an agent and its training seed in a planner label: ``sdrl-complete.seed1``."""
-COMPARISONS = (("sdrl-complete", "sdrl-raw"), ("sdrl-complete", "sdrl-nosafe"), ("sdrl-safe", "sdrl-nosafe"))
-"""The planned comparisons of the ablation (agents issue): semantics vs none, the safety zone's share, the state's."""
+COMPARISONS = (
+    ("sdrl-complete", "sdrl-raw"),
+    ("sdrl-complete", "sdrl-nosafe"),
+    ("sdrl-safe", "sdrl-nosafe"),
+    ("sdrl-complete", "sdrl-complete-nolookahead"),
+)
+"""The planned comparisons of the ablation (agents issue): semantics vs none, the safety zone's share, the state's;
+and the lookahead's (``eval/protocols/lookahead.toml``: the same agent with ``lookahead = 0``). A run tests those
+whose two agents it holds."""
 FLOOR = "reference"
 """The trivial planner (drive at the goal, brake near people) every agent must clear."""
 PERSON_TYPES = tuple(k.name.lower() for k in (PedType.ADULT, PedType.CHILD, PedType.ELDER))
