@@ -80,7 +80,8 @@ def main() -> None:
     subproc = ppo_steps_per_second(
         SubprocVecEnv([partial(CrowdEnv, **ENV_KWARGS) for _ in range(args.envs)]), args.steps, config
     )
-    direct, sb3 = inference_ms(SDRLPlanner("sdrl-complete"))
+    direct, sb3 = inference_ms(SDRLPlanner("sdrl-complete", lookahead=0.0))
+    checked, _ = inference_ms(SDRLPlanner("sdrl-complete"))  # with the lookahead (its default horizon)
     result = {
         "envs": args.envs,
         "ppo_steps_per_s_crowdvecenv": round(batched),
@@ -90,12 +91,14 @@ def main() -> None:
         "ratio_batched_loop": round(batched / loop, 2),
         "inference_ms_planner": round(direct, 3),
         "inference_ms_sb3_predict": round(sb3, 3),
+        "inference_ms_planner_lookahead": round(checked, 3),
     }
     print(f"| env ({args.envs} sub-envs) | PPO env steps/s |\n|---|---|")
     print(f"| CrowdVecEnv | {batched:,.0f} |\n| CrowdVecEnv(batched=False) | {loop:,.0f} |")
     print(f"| SubprocVecEnv | {subproc:,.0f} |")
     print(f"ratio CrowdVecEnv / loop: {batched / loop:.2f}, / SubprocVecEnv: {batched / subproc:.2f}")
     print(f"one action, one observation: {direct:.3f} ms (SDRLPlanner), {sb3:.3f} ms (SB3 predict)")
+    print(f"the same with the lookahead: {checked:.3f} ms")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(result, f, indent=2)

@@ -276,6 +276,7 @@ class CurriculumCallback(BaseCallback):
             history=self.config.history,
             waypoints=self.config.waypoints,
             action_repeat=self.config.action_repeat,
+            lookahead=0.0,  # the policy alone: what training changes (the lookahead is applied after, unchanged)
         )
         self.model.policy.set_training_mode(False)
         # Always the same held-out conditions, whatever the stage: one learning curve over the whole run.
@@ -478,7 +479,9 @@ def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, 
         return stored["scores"]
     torch.set_num_threads(1)
     scores = {
-        candidate: evaluate(SDRLPlanner(run / candidate), episodes, seed0=VALIDATION_SEED_OFFSET, conditions=conditions)
+        candidate: evaluate(
+            SDRLPlanner(run / candidate, lookahead=0.0), episodes, seed0=VALIDATION_SEED_OFFSET, conditions=conditions
+        )  # the policies alone, as training's evaluations judge them
         for candidate in CANDIDATES
     }
     record = {"episodes": episodes, "steps": steps, "conditions": labels, "scores": scores}
