@@ -90,6 +90,8 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
     for cell in cells:
         for agent in agents:
             seeds = [p for p in labels if agent_of(p) == agent and (cell, p) in by]
+            if not seeds:  # an agent a protocol runs in some cells only
+                continue
             per_seed = ", ".join(
                 f"{p.partition(SEED_SEPARATOR)[2] or p}: {_pct(*_success(by[(cell, p)]))}" for p in seeds
             )
@@ -141,6 +143,8 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
         for cell in vip:
             for agent in agents:
                 rs = pooled(cell, agent)
+                if not rs:
+                    continue
                 ok = sum(bool(r.get("task_success")) for r in rs)
                 body.append(
                     (

@@ -9,7 +9,7 @@ import pytest
 from scipy import stats as sps
 
 from eval import protocol as protocols
-from eval.ablation import ablation_markdown, agent_of, main
+from eval.ablation import COMPARISONS, ablation_markdown, agent_of, main
 from hybridnav.agents.policy import load_policy
 
 
@@ -125,3 +125,29 @@ def test_the_targets_protocol_shares_the_random_cell_and_adds_the_oblivious_crow
         k: v for k, v in random.items() if k not in ("label", "params")
     }
     assert set(agents.planners) | {"reference", "mpc"} == set(targets.all_planners)
+
+
+def test_an_agent_of_some_cells_only_has_rows_there_only(rows):
+    md = ablation_markdown(rows + rows_of("ompl+sdrl-complete", "random", "navigation", 5, 10))
+    assert "| random | ompl+sdrl-complete | ompl+sdrl-complete: 5/10 = 50 %" in md
+    assert not any(x.startswith("| guiding | ompl+sdrl-complete |") for x in md.splitlines())
+
+
+def test_the_lookahead_protocol_runs_the_agents_cells_with_and_without_the_lookahead():
+    """eval/protocols/lookahead.toml: agents.toml's six cells (same labels, base seed, conditions) and targets.toml's
+    oblivious cell; the shipped agents, the floor, and sdrl-complete with ``lookahead = 0`` under the label the
+    planned comparison names."""
+    root = Path(__file__).resolve().parents[2]
+    look = protocols.load(root / "eval" / "protocols" / "lookahead.toml")
+    agents = protocols.load("agents")
+    targets = protocols.load(root / "eval" / "protocols" / "targets.toml")
+    assert look.base_seed == agents.base_seed == targets.base_seed
+    cells = {c.label: {k: v for k, v in c.to_dict().items() if k != "planners"} for c in look.cells}
+    for c in agents.cells:
+        assert cells[c.label] == {k: v for k, v in c.to_dict().items() if k != "planners"}
+    assert cells["random-oblivious"] == {c.label: c.to_dict() for c in targets.cells}["random-oblivious"]
+    assert len(cells) == len(agents.cells) + 1
+    alone = look.definition("sdrl-complete-nolookahead")
+    assert (alone.name, dict(alone.settings)) == ("sdrl-complete", {"lookahead": 0})
+    assert ("sdrl-complete", "sdrl-complete-nolookahead") in COMPARISONS
+    assert set(agents.all_planners) | {"reference", "sdrl-complete-nolookahead"} == set(look.all_planners)
