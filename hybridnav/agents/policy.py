@@ -148,8 +148,9 @@ class SDRLPlanner:
             raise ValueError("SDRLPlanner: a live policy needs its observation variant")
         if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
             raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
-        if isinstance(self.lookahead, bool) or not isinstance(self.lookahead, int | float) or not self.lookahead >= 0:
-            raise ValueError(f"SDRLPlanner lookahead={self.lookahead!r} is invalid; allowed: a horizon >= 0 [s], 0 off")
+        look = self.lookahead
+        if isinstance(look, bool) or not isinstance(look, int | float) or not (math.isfinite(look) and look >= 0):
+            raise ValueError(f"SDRLPlanner lookahead={look!r} is invalid; allowed: a finite horizon >= 0 [s], 0 off")
         self.encoder = ObservationEncoder(self.variant, self.history, waypoints=self.waypoints)
         self._lookahead = (
             Lookahead(horizon=float(self.lookahead), people=self.variant != "raw") if self.lookahead > 0 else None

@@ -4,7 +4,9 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
+from hybridnav import run_episode, scenarios
 from hybridnav.agents.env import ACTION_NAMES, DISCRETE_ACTIONS
 from hybridnav.agents.lookahead import Lookahead, first_contacts
 from hybridnav.agents.observation import N_BEAMS
@@ -82,6 +84,14 @@ def test_the_planner_takes_its_lookahead_horizon_and_refuses_a_bad_one():
     assert SDRLPlanner("sdrl-complete")._lookahead == Lookahead(horizon=6.0)
     assert SDRLPlanner("sdrl-complete", lookahead=0)._lookahead is None  # the paper's policy alone
     assert SDRLPlanner("sdrl-raw")._lookahead == Lookahead(people=False)
-    for bad in (-1.0, math.nan, "6", True):
-        with pytest.raises(ValueError, match=r"lookahead=.*allowed: a horizon >= 0"):
+    for bad in (-1.0, math.nan, math.inf, "6", True):
+        with pytest.raises(ValueError, match=r"lookahead=.*allowed: a finite horizon >= 0"):
             SDRLPlanner("sdrl-complete", lookahead=bad)
+
+
+def test_a_sampling_planner_checks_its_samples_too():
+    torch.manual_seed(0)  # the samples
+    planner = SDRLPlanner("sdrl-complete", deterministic=False)
+    result = run_episode(scenarios.make("random", seed=0, n_pedestrians=10), planner, max_time=3.0)
+    commands = np.asarray(result.trajectory["command"])
+    assert result.outcome == "timeout" and all((DISCRETE_ACTIONS == c).all(axis=1).any() for c in commands)
