@@ -6,7 +6,7 @@ first sweep, the quick trials' 240 episodes of the random and crowd cells (``../
         > benchmarks/results/agents_v8/lookahead_sweep.jsonl
 
 ``--cells all --settings 6/0.6,6/1.2,3/0.6 --crowds aware --episodes 360``: the second, every ``HELD_OUT`` cell.
-A setting is ``horizon/hold`` [s]; ``0`` is the policy alone.
+A setting is ``horizon/hold`` [s] or ``horizon/hold/margin`` [s, s, m]; ``0`` is the policy alone.
 """
 
 import argparse
@@ -31,15 +31,17 @@ torch.set_num_threads(1)
 for crowd in args.crowds.split(","):
     conditions = tuple(dataclasses.replace(c, params={**c.params, "crowd_behaviour": crowd}) for c in cells)
     for setting in args.settings.split(","):
-        horizon, _, hold = setting.partition("/")
+        horizon, hold, margin = [*setting.split("/"), "", ""][:3]
         planner = SDRLPlanner("sdrl-complete", lookahead=0.0)
         if float(horizon):
-            planner._lookahead = Lookahead(horizon=float(horizon), hold=float(hold))
+            look = Lookahead(horizon=float(horizon), hold=float(hold))
+            planner._lookahead = dataclasses.replace(look, margin=float(margin)) if margin else look
         t0 = time.time()
         scores = evaluate(planner, args.episodes, seed0=VALIDATION_SEED_OFFSET, conditions=conditions)
         record = {
             "horizon": float(horizon),
             "hold": float(hold) if hold else None,
+            "margin": planner._lookahead.margin if planner._lookahead else None,
             "crowd": crowd,
             "wall_s": round(time.time() - t0, 1),
             **scores,
