@@ -7,6 +7,8 @@ first sweep, the quick trials' 240 episodes of the random and crowd cells (``../
 
 ``--cells all --settings 6/0.6,6/1.2,3/0.6 --crowds aware --episodes 360``: the second, every ``HELD_OUT`` cell.
 A setting is ``horizon/hold`` [s] or ``horizon/hold/margin`` [s, s, m]; ``0`` is the policy alone.
+``--every-step``: the held action is checked on the steps between decisions too, and replaced (from the
+decision's logits) when it no longer stays clear.
 """
 
 import argparse
@@ -14,17 +16,44 @@ import dataclasses
 import json
 import time
 
+import numpy as np
 import torch
 
+from hybridnav.agents.env import DISCRETE_ACTIONS
 from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.policy import SDRLPlanner
 from hybridnav.agents.train import HELD_OUT, VALIDATION_SEED_OFFSET, evaluate
+from hybridnav.interface import Command
+
+
+class EveryStep(SDRLPlanner):
+    """The lookahead on every step: between decisions, a held action that no longer stays clear is replaced."""
+
+    def act(self, obs):
+        if self._lookahead is None or obs.step % self.action_repeat == 0:
+            command = super().act(obs)
+            p = self.policy  # the decision's logits, for the steps it holds (history 1: encoding twice is harmless)
+            x = torch.as_tensor(self.encoder.encode(obs)).unsqueeze(0)
+            with torch.inference_mode():
+                latent = p.mlp_extractor.forward_actor(p.extract_features(x, p.pi_features_extractor))
+                self._logits = p.action_net(latent)[0].numpy()
+            return command
+        self.encoder.encode(obs)
+        held = int(np.flatnonzero((DISCRETE_ACTIONS == (self._held.v, self._held.w)).all(axis=1))[0])
+        ttc = self._lookahead.contact_times(obs, DISCRETE_ACTIONS)
+        if ttc[held] >= ttc.max() - 1e-9:
+            return self._held
+        v, w = DISCRETE_ACTIONS[self._lookahead.choose(self._logits, obs, DISCRETE_ACTIONS)]
+        self._held = Command(float(v), float(w))
+        return self._held
+
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--cells", default="random,crowd", help="HELD_OUT labels, comma-separated, or 'all'")
 parser.add_argument("--settings", default="0,2/0.6,4/0.6,6/0.6,8/0.6,6/0.3,6/1.2", help="horizon/hold [s], ...")
 parser.add_argument("--crowds", default="aware,oblivious", help="crowd_behaviour presets, comma-separated")
 parser.add_argument("--episodes", type=int, default=240, help="episodes per crowd and setting, cells in turn")
+parser.add_argument("--every-step", action="store_true", help="check the held action between decisions too")
 args = parser.parse_args()
 cells = [c for c in HELD_OUT if args.cells == "all" or c.label in args.cells.split(",")]
 torch.set_num_threads(1)
@@ -32,7 +61,7 @@ for crowd in args.crowds.split(","):
     conditions = tuple(dataclasses.replace(c, params={**c.params, "crowd_behaviour": crowd}) for c in cells)
     for setting in args.settings.split(","):
         horizon, hold, margin = [*setting.split("/"), "", ""][:3]
-        planner = SDRLPlanner("sdrl-complete", lookahead=0.0)
+        planner = (EveryStep if args.every_step else SDRLPlanner)("sdrl-complete", lookahead=0.0)
         if float(horizon):
             look = Lookahead(horizon=float(horizon), hold=float(hold))
             planner._lookahead = dataclasses.replace(look, margin=float(margin)) if margin else look
@@ -42,6 +71,7 @@ for crowd in args.crowds.split(","):
             "horizon": float(horizon),
             "hold": float(hold) if hold else None,
             "margin": planner._lookahead.margin if planner._lookahead else None,
+            "every_step": args.every_step,
             "crowd": crowd,
             "wall_s": round(time.time() - t0, 1),
             **scores,
