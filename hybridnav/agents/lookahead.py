@@ -23,6 +23,7 @@ these predictions, which is most steps.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -81,6 +82,24 @@ def first_contacts(
     return out
 
 
+@functools.lru_cache(maxsize=16)
+def _local_paths(actions: tuple[tuple[float, float], ...], n_steps: int, n_hold: int, dt: float) -> np.ndarray:
+    """:meth:`Lookahead.paths` from the pose ``(0, 0, 0)``, rolled out with :func:`unicycle_step` (read-only)."""
+    a = np.array(actions)
+    n = len(a)
+    v = np.repeat(a[:, 0], n).reshape(n, n)  # [a, b] = v of a, until the hold is over
+    w = np.repeat(a[:, 1], n).reshape(n, n)
+    x, y, theta = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    out = np.empty((n, n, n_steps, 2))
+    for t in range(n_steps):
+        if t == n_hold:
+            v, w = np.broadcast_to(a[:, 0], (n, n)), np.broadcast_to(a[:, 1], (n, n))
+        x, y, theta = unicycle_step(x, y, theta, v, w, dt, sin=np.sin, cos=np.cos)
+        out[:, :, t, 0], out[:, :, t, 1] = x, y
+    out.flags.writeable = False
+    return out
+
+
 @checked_init
 @dataclass(frozen=True)
 class Lookahead:
@@ -97,19 +116,18 @@ class Lookahead:
     )
 
     def paths(self, pose: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Robot centres ``(A, A, T, 2)`` [m] of every first action ``a`` held :attr:`hold`, then ``b``."""
+        """Robot centres ``(A, A, T, 2)`` [m] of every first action ``a`` held :attr:`hold`, then ``b``.
+
+        The kinematics do not depend on where the robot is or which way it faces, so the paths are rolled
+        out once from the origin (:func:`_local_paths`, cached) and moved onto ``pose`` here.
+        """
         n_steps = max(1, round(self.horizon / self.dt))
         n_hold = min(n_steps, max(1, round(self.hold / self.dt)))
-        n = len(actions)
-        v = np.repeat(actions[:, 0], n).reshape(n, n)  # [a, b] = v of a, until the hold is over
-        w = np.repeat(actions[:, 1], n).reshape(n, n)
-        x, y, theta = np.full((n, n), pose[0]), np.full((n, n), pose[1]), np.full((n, n), pose[2])
-        out = np.empty((n, n, n_steps, 2))
-        for t in range(n_steps):
-            if t == n_hold:
-                v, w = np.broadcast_to(actions[:, 0], (n, n)), np.broadcast_to(actions[:, 1], (n, n))
-            x, y, theta = unicycle_step(x, y, theta, v, w, self.dt, sin=np.sin, cos=np.cos)
-            out[:, :, t, 0], out[:, :, t, 1] = x, y
+        local = _local_paths(tuple(map(tuple, np.asarray(actions, float).tolist())), n_steps, n_hold, self.dt)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        out = np.empty_like(local)
+        out[..., 0] = pose[0] + c * local[..., 0] - s * local[..., 1]
+        out[..., 1] = pose[1] + s * local[..., 0] + c * local[..., 1]
         return out
 
     def contact_times(self, obs: Observation, actions: np.ndarray) -> np.ndarray:
