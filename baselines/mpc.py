@@ -19,7 +19,9 @@ iteration (``MPCConfig.solver``, see *Solvers* below):
   distance, + ``sigma_inflation`` standard deviations of the predicted
   position) — soft, with one slack per disc and step, penalised linearly
   and quadratically and less so later in the horizon, so that the problem
-  stays solvable when someone walks into the robot;
+  stays solvable when someone walks into the robot (``MPCConfig.slacks``: with ipopt one slack per
+  constraint and step; with rti one per kind of constraint — pedestrians, walls, pillars — and step, so
+  that the largest violation of each kind is priced and the real-time QP stays small);
 * walls: the ``n_walls`` nearest wall segments of the map, each linearised
   at its point nearest to the robot into a half-plane the robot keeps
   ``static_margin`` from; pillars: the ``n_circles`` nearest solid circles
@@ -36,24 +38,27 @@ Solvers (``MPCConfig.solver``):
 
 * ``"ipopt"`` (default): interior point to convergence, as above.
 * ``"rti"``: casadi's ``sqpmethod`` with the exact Hessian and hpipm (a
-  Riccati-based QP solver that exploits the stage structure), one full QP
-  step per control step (``max_iter=1``, no line search) from the shifted
-  previous primal and dual solution; a cold start (the first step, or after a
-  brake) iterates up to ``max_iter`` SQP steps. Real-time iterations do not
-  converge within a step but track the solution over steps; the collision
-  check and the fallback guard each command as they do ipopt's.
+  Riccati-based QP solver that exploits the stage structure; its ``"speed"``
+  mode), ``rti_iterations`` full QP steps per control step (default 1, no line
+  search) from the shifted previous primal and dual solution; a cold start
+  (the first step, or after a brake) iterates up to ``max_iter`` SQP steps.
+  Real-time iterations do not converge within a step but track the solution
+  over steps; the collision check and the fallback guard each command as
+  they do ipopt's.
 
-Measured 2026-12-15 on the 2-core machine under load (load average 4–7,
-other jobs running), ``benchmarks/planner_speed.py --planners mpc,mpc-rti
---episodes 3`` (random scenario, 20 pedestrians, CPU ms per ``act``): ipopt
-median 4.55, p99 46.6, build 3.5 s; rti median 3.18, p99 9.1, build 0.64 s
-(ratios 0.70, 0.20, 0.18 in the same run); on a quieter machine (load 3–4)
-the rti solve took 0.5–1.9 ms median per episode against ipopt's 2.9–3.9.
-Success and collisions on the same held-out ``paper.toml`` episodes:
+Measured 2026-12-18 on the 2-core machine beside one other job,
+``benchmarks/planner_speed.py --planners mpc,mpc-rti --episodes 3``
+(random scenario, 20 pedestrians, CPU ms per ``act``): ipopt median 5.0,
+p99 49.5, build 0.96 s; rti median 1.83 (its QP step 0.95, the tracker
+about 0.45), p99 3.9, build 0.14 s (ratios 0.37, 0.08, 0.15 in the same
+run). Success and collisions on the same held-out ``paper.toml`` episodes:
 ``benchmarks/mpc_success.py``, 200 episodes per cell (counts and Fisher
-tests in ``benchmarks/README.md``): random 93 % (rti) against 95 % (ipopt),
-crowd 86 against 82 %, running 46 against 58 % (p 0.021, Holm 0.064) — level
-with ipopt among walkers, worse against runners, so ipopt stays the default.
+tests in ``benchmarks/README.md``): random 94 % (rti) against 95 % (ipopt),
+crowd 79 against 82 %, running 54 against 58 % (p ≥ 0.42 in each) — no
+difference shown, but 1–4 points below in every cell, so ipopt stays the
+default. The first rti (one slack per constraint, hpipm's balanced mode:
+1.9 ms per QP, 2.9 ms per step idle) succeeded in 46 % against runners
+(p 0.021 against ipopt).
 Tried and left out: fatrop (4 ms median, no faster than ipopt, its warm
 start did not take and it hit the head-on walker), sqpmethod with osqp
 (hit the walker: ADMM's inexact QP solutions) and with qrqp (20–200 ms per
@@ -93,7 +98,7 @@ __all__ = ["MPCPlanner", "casadi_step"]
 
 # hpipm's interior-point iterations per QP: a real-time QP that needs more (a hard, barely convex one) costs
 # 15-30 ms at 100; its iterate after 20 is still checked for collisions before it drives the robot.
-_HPIPM = {"iter_max": 20, "warm_start": 1}
+_HPIPM = {"iter_max": 20, "warm_start": 1, "mode": "speed"}
 _MAX_ITER = "Maximum_Iterations_Exceeded"  # the return status of ipopt and sqpmethod at their iteration limit
 _FAR = 30.0  # [m] offset of the unused pedestrian slots from the robot (their constraints are then inactive)
 _EPS2 = 1e-4  # [m²] keeps sqrt smooth at zero distance
@@ -134,8 +139,15 @@ class _NLP:
     def __init__(self, c: MPCConfig):
         n, k, m, nc = c.horizon, c.n_pedestrians, c.n_walls, c.n_circles
         self.n, self.k, self.m, self.nc = n, k, m, nc
-        self.n_soft = k + m + nc  # soft constraints (and slacks) per step
-        self.nu = 2 + self.n_soft
+        self.n_soft = k + m + nc  # soft constraints per step
+        # Each soft constraint's slack: its own, or its kind's (pedestrians, walls, pillars; see SLACKS).
+        if c.slack_layout == "each":
+            slot = list(range(self.n_soft))
+        else:
+            kinds = [kind for kind, count in enumerate((k, m, nc)) if count]
+            slot = [kinds.index(kind) for kind, count in enumerate((k, m, nc)) for _ in range(count)]
+        self.n_slack = max(slot, default=-1) + 1  # slacks per step
+        self.nu = 2 + self.n_slack
         self.rti = c.solver == "rti"
         step = casadi_step()
         z = [ca.SX.sym(f"z{i}", self.NX) for i in range(n + 1)]
@@ -151,18 +163,20 @@ class _NLP:
         g = []
         for i in range(n):
             zi, ui, si = z[i], u[i], u[i][2:]
+            soft = []
             nxt = step(zi[:3], ui[:2], h)
             g.append(z[i + 1] - ca.vertcat(nxt, ui[:2]))
             for j in range(k):
                 col = ped[:, i * k + j]
                 d2 = (nxt[0] - col[0]) ** 2 + (nxt[1] - col[1]) ** 2
                 # Distance (not squared distance) keeps the slack in metres and the constraint well scaled.
-                g.append(ca.sqrt(d2 + _EPS2) - col[2] + si[j])
+                soft.append(ca.sqrt(d2 + _EPS2) - col[2])
             for j in range(m):
-                g.append(wall[0, j] * nxt[0] + wall[1, j] * nxt[1] - wall[2, j] + si[k + j])
+                soft.append(wall[0, j] * nxt[0] + wall[1, j] * nxt[1] - wall[2, j])
             for j in range(nc):
                 d2 = (nxt[0] - circle[0, j]) ** 2 + (nxt[1] - circle[1, j]) ** 2
-                g.append(ca.sqrt(d2 + _EPS2) - circle[2, j] + si[k + m + j])
+                soft.append(ca.sqrt(d2 + _EPS2) - circle[2, j])
+            g.extend(expr + si[slot[j]] for j, expr in enumerate(soft))
             # Violations soon weigh more than violations late in the horizon.
             weight = c.slack_decay**i
             cost += weight * (c.w_slack * ca.sum1(si) + c.w_slack_sq * ca.sumsqr(si))
@@ -186,14 +200,14 @@ class _NLP:
         self.cold, self.warm = _solvers(c, problem)
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(U (N, 2), X (N, 3) states 1..N, slacks (N, soft constraints per step))`` from a primal vector."""
+        """``(U (N, 2), X (N, 3) states 1..N, slacks (N, slacks per step))`` from a primal vector."""
         n = self.n
         stages = w[: n * self.n_stage].reshape(n, self.n_stage)
         states = np.vstack([stages[1:, : self.NX], w[n * self.n_stage :][None]])
         return stages[:, self.NX : self.NX + 2], states[:, :3], stages[:, self.NX + 2 :]
 
     def pack(self, z: np.ndarray, u: np.ndarray, slacks: np.ndarray) -> np.ndarray:
-        """A primal vector from states ``z (N + 1, 5)``, controls ``u (N, 2)`` and slacks ``(N, soft)``."""
+        """A primal vector from states ``z (N + 1, 5)``, controls ``u (N, 2)`` and slacks ``(N, slacks per step)``."""
         return np.concatenate([np.hstack([z[:-1], u, slacks]).ravel(), z[-1]])
 
     def shift(self, v: np.ndarray, g_like: bool, s: int) -> np.ndarray:
@@ -242,7 +256,7 @@ def _solvers(c: MPCConfig, problem: dict[str, Any]) -> tuple[ca.Function, ca.Fun
         "tol_pr": c.tol,
         "tol_du": c.tol,
     }
-    warm = base | {"max_iter": 1, "max_iter_ls": 0}  # one full QP step: a real-time iteration
+    warm = base | {"max_iter": c.rti_iterations, "max_iter_ls": 0}  # full QP steps: real-time iterations
     return ca.nlpsol("mpc_cold", "sqpmethod", problem, base), ca.nlpsol("mpc_warm", "sqpmethod", problem, warm)
 
 
@@ -290,6 +304,8 @@ class MPCPlanner:
         self.tracker = Tracker(self.config.tracker)
         self._info: EpisodeInfo | None = None
         self._limits = RobotConfig()
+        self._bound_key: tuple[float, float, float] | None = None
+        self._lbx = self._ubx = np.zeros(0)
         self._dt = 0.1
         self._control_dt = 0.1
         self._plan: _Plan | None = None
@@ -344,7 +360,7 @@ class MPCPlanner:
                 args["lam_x0"] = nlp.shift(plan.lam_x, False, age)
                 args["lam_g0"] = nlp.shift(plan.lam_g, True, age)
         else:
-            args["x0"] = self._initial(x0, u_prev, self._heuristic(x0, target), np.zeros((nlp.n, nlp.n_soft)))
+            args["x0"] = self._initial(x0, u_prev, self._heuristic(x0, target), np.zeros((nlp.n, nlp.n_slack)))
         t_solve, cpu_solve = time.perf_counter(), time.process_time()
         restarted = False
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(args["x0"]))):
@@ -498,13 +514,15 @@ class MPCPlanner:
     def _bounds(self, x0: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds: ``z_0`` fixed to the pose ``x0`` and the last command ``u_prev``; ``v``, ``w`` limits."""
         nlp, lim = self._nlp, self._limits
-        free = np.full((nlp.n + 1, nlp.NX), np.inf)
-        free[0] = np.r_[x0, u_prev]
-        ones = np.ones((nlp.n, 1))
-        lbx = nlp.pack(
-            np.where(np.isinf(free), -np.inf, free), ones * [lim.v_min, -lim.w_max], np.zeros((nlp.n, nlp.n_soft))
-        )
-        ubx = nlp.pack(free, ones * [lim.v_max, lim.w_max], np.full((nlp.n, nlp.n_soft), np.inf))
+        key = (lim.v_min, lim.v_max, lim.w_max)
+        if self._bound_key != key:  # the limits' part, once per robot
+            free = np.full((nlp.n + 1, nlp.NX), np.inf)
+            ones = np.ones((nlp.n, 1))
+            self._bound_key = key
+            self._lbx = nlp.pack(-free, ones * [lim.v_min, -lim.w_max], np.zeros((nlp.n, nlp.n_slack)))
+            self._ubx = nlp.pack(free, ones * [lim.v_max, lim.w_max], np.full((nlp.n, nlp.n_slack), np.inf))
+        lbx, ubx = self._lbx.copy(), self._ubx.copy()
+        lbx[: nlp.NX] = ubx[: nlp.NX] = np.r_[x0, u_prev]  # z_0 leads the primal vector
         return lbx, ubx
 
     def _rollout(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from baselines.tracking import TrackerConfig
 from hybridnav.settings import Rule, boolean, checked_init, config, integer, number, one_of, optional, setting
 
-__all__ = ["FALLBACKS", "MU_STRATEGIES", "PERCEPTIONS", "SOLVERS", "MPCConfig"]
+__all__ = ["FALLBACKS", "MU_STRATEGIES", "PERCEPTIONS", "SLACKS", "SOLVERS", "MPCConfig"]
 
 PERCEPTIONS = ("tracker", "truth")
 """Where the MPC's pedestrians come from: the Kalman tracker on noisy detections, or the true state (ablation)."""
@@ -15,6 +15,12 @@ PERCEPTIONS = ("tracker", "truth")
 SOLVERS = ("ipopt", "rti")
 """How the MPC's NLP is solved: ipopt (interior point, sparse) or ``"rti"`` (SQP real-time iterations: one QP per
 step with hpipm, warm-started from the shifted previous solution)."""
+
+SLACKS = ("each", "kind")
+"""How the keep-out constraints are softened: one slack per constraint and step (``"each"``: every violation is
+priced), or one per kind of constraint (pedestrians, walls, pillars) and step (``"kind"``: the largest violation of
+each kind is priced; a real-time QP with 3 instead of ``n_pedestrians + n_walls + n_circles`` slack controls per
+stage, about half the time per QP)."""
 
 FALLBACKS = ("shift", "brake")
 """What the MPC does when a solve fails: the previous plan shifted on (if still clear, else brake), or brake."""
@@ -119,8 +125,8 @@ class MPCConfig:
     warm_max_iter: int = setting(
         8,
         check=integer(ge=1),
-        doc="iterations of a warm-started ipopt solve (rti: one QP); if it has not converged, the solve restarts "
-        "cold from the same primal guess (within ``max_iter`` more iterations). Warm starts converge in 1–3 "
+        doc="iterations of a warm-started ipopt solve (rti: ``rti_iterations``); if it has not converged, the solve "
+        "restarts cold from the same primal guess (within ``max_iter`` more iterations). Warm starts converge in 1–3 "
         "iterations, but in hard cases (a close pass between people) they need 40–70 where a cold start needs 15–25",
     )
     warm_start_duals: bool = setting(
@@ -134,6 +140,18 @@ class MPCConfig:
     solver: str = setting(
         "ipopt", check=one_of(SOLVERS), doc="how the NLP is solved (costs and outcomes: :mod:`baselines.mpc`)"
     )
+    rti_iterations: int = setting(
+        1,
+        check=integer(ge=1),
+        doc='SQP steps (one QP each) of a warm-started control step with ``solver="rti"`` (1: the real-time '
+        "iteration); a cold start takes up to ``max_iter``",
+    )
+    slacks: str | None = setting(
+        None,
+        check=optional(one_of(SLACKS)),
+        doc='how the keep-out constraints are softened (see :data:`SLACKS`); ``None``: ``"each"`` with ipopt, '
+        '``"kind"`` with rti',
+    )
     perception: str = setting(
         "tracker",
         check=one_of(PERCEPTIONS),
@@ -145,3 +163,10 @@ class MPCConfig:
         check=config(TrackerConfig),
         doc="the tracker's and detection model's settings",
     )
+
+    @property
+    def slack_layout(self) -> str:
+        """The slack layout in use: :attr:`slacks`, or the solver's default (``"each"`` ipopt, ``"kind"`` rti)."""
+        if self.slacks is not None:
+            return self.slacks
+        return "kind" if self.solver == "rti" else "each"

@@ -132,6 +132,11 @@ class Lookahead:
 
     def contact_times(self, obs: Observation, actions: np.ndarray) -> np.ndarray:
         """Each action's time to contact [s] (the horizon when a continuation stays clear throughout)."""
+        return self.contact_steps(obs, actions).max(axis=1) * self.dt
+
+    def contact_steps(self, obs: Observation, actions: np.ndarray) -> np.ndarray:
+        """``(A, A)``: the first step in contact of each first action held :attr:`hold`, then each continuation
+        (the number of steps of the horizon when the sequence stays clear throughout)."""
         paths = self.paths(np.asarray(obs.robot_pose, float), actions)
         n, _, n_steps, _ = paths.shape
         humans = obs.humans
@@ -155,7 +160,7 @@ class Lookahead:
             self.margin,
             self.dt,
         )
-        return first.reshape(n, n).max(axis=1) * self.dt
+        return first.reshape(n, n)
 
     def choose(self, logits: np.ndarray, obs: Observation, actions: np.ndarray) -> int:
         """The action to take: the policy's (``logits``, one per row of ``actions``) where it stays clear, else

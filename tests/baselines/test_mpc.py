@@ -21,10 +21,15 @@ from hybridnav.sim.world import WorldConfig
 from hybridnav.tasks import OUTCOMES
 
 
-@pytest.fixture(scope="module", params=SOLVERS)
+@pytest.fixture(
+    scope="module",
+    params=[{"solver": s} for s in SOLVERS] + [{"solver": "rti", "slacks": "each"}],
+    ids=[*SOLVERS, "rti-each"],
+)
 def planner(request: pytest.FixtureRequest) -> MPCPlanner:
-    """One planner per solver for the closed-loop tests (the NLP is built once; reset() starts each episode afresh)."""
-    return MPCPlanner(solver=request.param)
+    """One planner per solver (and rti with ipopt's slack layout) for the closed-loop tests (the NLP is built once;
+    reset() starts each episode afresh)."""
+    return MPCPlanner(**request.param)
 
 
 def gaps(traj: dict[str, np.ndarray], robot_radius: float = 0.3) -> np.ndarray:
@@ -73,6 +78,8 @@ def test_casadi_model_is_the_robots_kinematics():
         ("warm_start_duals", "yes"),
         ("tracker", 3),
         ("solver", "snopt"),
+        ("slacks", "some"),
+        ("rti_iterations", 0),
     ],
 )
 def test_config_errors_name_the_field(field, value):
@@ -86,6 +93,32 @@ def test_settings_as_keywords_and_registry():
     assert p.config.horizon == 8 and p.config.tracker == TrackerConfig(dropout=0.2)
     with pytest.raises(ValueError, match=r"MPCConfig.n_walls="):
         MPCPlanner(n_walls=-1)
+
+
+@pytest.mark.parametrize(
+    ("settings", "layout", "slacks"),
+    [
+        ({}, "each", 8 + 4 + 3),  # one per pedestrian disc, wall and pillar
+        ({"solver": "rti"}, "kind", 3),  # one per kind: the real-time QP's stages stay small
+        ({"solver": "rti", "slacks": "each"}, "each", 8 + 4 + 3),
+        ({"slacks": "kind", "n_walls": 0}, "kind", 2),  # no walls: no wall slack
+    ],
+)
+def test_slack_layouts(settings, layout, slacks):
+    c = MPCConfig(**settings)
+    assert c.slack_layout == layout
+    nlp = MPCPlanner(c)._nlp
+    assert nlp.n_slack == slacks and nlp.nu == 2 + slacks
+    assert nlp.n_g_step == nlp.NX + c.n_pedestrians + c.n_walls + c.n_circles  # every constraint stays
+
+
+@pytest.mark.parametrize("iterations", [1, 2])
+def test_rti_takes_its_iterations_per_warm_step(iterations):
+    """A warm-started rti step takes at most ``rti_iterations`` QPs (unless it restarts cold)."""
+    p = MPCPlanner(solver="rti", rti_iterations=iterations)
+    run_episode(scenarios.make("random", seed=1, n_pedestrians=6), p, max_time=6)
+    warm = [s["iterations"] for s in p.stats[1:] if not s["restarted"] and not s["fallback"]]
+    assert len(warm) > 30 and max(warm) == iterations
 
 
 # ------------------------------------------------------------------ closed loop
@@ -289,5 +322,5 @@ def test_runs_the_vip_tasks(planner, task):
 def test_same_seed_same_episode(planner):
     sc = scenarios.make("random", seed=8, n_pedestrians=6, start=(3.0, 3.0, 0.5), goal=(9.0, 8.0))
     a = run_episode(sc, planner, max_time=8)
-    b = run_episode(sc, MPCPlanner(solver=planner.config.solver), max_time=8)
+    b = run_episode(sc, MPCPlanner(planner.config), max_time=8)
     np.testing.assert_array_equal(a.trajectory["robot"], b.trajectory["robot"])

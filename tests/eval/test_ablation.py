@@ -151,3 +151,22 @@ def test_the_lookahead_protocol_runs_the_agents_cells_with_and_without_the_looka
     assert (alone.name, dict(alone.settings)) == ("sdrl-complete", {"lookahead": 0})
     assert ("sdrl-complete", "sdrl-complete-nolookahead") in COMPARISONS
     assert set(agents.all_planners) | {"reference", "sdrl-complete-nolookahead"} == set(look.all_planners)
+
+
+def test_the_mpc_cells_protocol_runs_the_mpc_on_the_agents_cells_first_episodes():
+    """eval/protocols/mpc-cells.toml: the MPC on agents.toml's cells but random (targets.toml runs it there), with
+    agents.toml's labels, base seed and conditions but fewer episodes (so its episodes are agents.toml's first)."""
+    root = Path(__file__).resolve().parents[2]
+    mpc = protocols.load(root / "eval" / "protocols" / "mpc-cells.toml")
+    agents = protocols.load("agents")
+    assert mpc.base_seed == agents.base_seed
+
+    def conditions(cell) -> dict:
+        return {k: v for k, v in cell.to_dict().items() if k not in ("planners", "episodes")}
+
+    theirs = {c.label: c for c in agents.cells}
+    assert {c.label for c in mpc.cells} == set(theirs) - {"random"}
+    for c in mpc.cells:
+        assert conditions(c) == conditions(theirs[c.label])
+        assert 0 < c.episodes <= theirs[c.label].episodes
+    assert set(mpc.all_planners) == {"mpc", "ompl+mpc"}
