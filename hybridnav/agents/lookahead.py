@@ -14,6 +14,11 @@ The lookahead checks each of the agent's actions against where people will be:
   as people); a contact is a return within ``robot radius + margin`` of the robot's centre.
 * An action's **time to contact** is the latest first contact over its continuations (the horizon when
   one of them stays clear throughout).
+* **Turned people** (:attr:`Lookahead.turn`, off by default): each person is also predicted turned by
+  ``±turn`` at the same speed over the first :attr:`Lookahead.turn_horizon` seconds. Nearly every collision
+  left with the plain check follows a change of course 1–3 s before the contact that constant velocity
+  could not foresee (``benchmarks/results/agents_v8``, § 5); actions that stay clear of the turned people
+  as well are preferred.
 
 :meth:`Lookahead.choose` keeps the policy's most likely action when it stays clear for the whole horizon;
 otherwise it takes the most likely action that does, and when none does, the action whose contact comes
@@ -23,6 +28,7 @@ these predictions, which is most steps.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -114,6 +120,14 @@ class Lookahead:
     people: bool = setting(
         True, doc="predict perceived people (off: every lidar return is static, for an agent that sees no people)"
     )
+    turn: float = setting(
+        0.0,
+        unit="deg",
+        check=number(ge=0, le=180),
+        doc="each person is also predicted turned by ±this at the same speed over :attr:`turn_horizon`; an action "
+        "that stays clear of those too is preferred (0: off)",
+    )
+    turn_horizon: float = setting(2.0, unit="s", check=number(gt=0), doc="how far ahead the turned people are checked")
 
     def paths(self, pose: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Robot centres ``(A, A, T, 2)`` [m] of every first action ``a`` held :attr:`hold`, then ``b``.
@@ -134,13 +148,23 @@ class Lookahead:
         """Each action's time to contact [s] (the horizon when a continuation stays clear throughout)."""
         return self.contact_steps(obs, actions).max(axis=1) * self.dt
 
-    def contact_steps(self, obs: Observation, actions: np.ndarray) -> np.ndarray:
+    def contact_steps(self, obs: Observation, actions: np.ndarray, turn: float = 0.0) -> np.ndarray:
         """``(A, A)``: the first step in contact of each first action held :attr:`hold`, then each continuation
-        (the number of steps of the horizon when the sequence stays clear throughout)."""
+        (the number of steps of the horizon when the sequence stays clear throughout).
+
+        ``turn`` [deg]: each person is predicted three times, at its velocity and at it turned by ``±turn``; a
+        contact with any of them counts.
+        """
         paths = self.paths(np.asarray(obs.robot_pose, float), actions)
         n, _, n_steps, _ = paths.shape
         humans = obs.humans
         people = self.people and len(humans) > 0
+        pos, vel, radius = humans.pos, humans.vel, humans.radius
+        if people and turn:
+            c, s = math.cos(math.radians(turn)), math.sin(math.radians(turn))
+            vx, vy = vel[:, 0], vel[:, 1]
+            turned = [np.stack([c * vx - k * s * vy, k * s * vx + c * vy], axis=1) for k in (1, -1)]
+            pos, vel, radius = np.tile(pos, (3, 1)), np.concatenate([vel, *turned]), np.tile(radius, 3)
         hit = obs.lidar_ranges < obs.lidar_range_max
         angle = obs.robot_pose[2] + obs.lidar_angles[hit]
         points = obs.robot_pose[:2] + obs.lidar_ranges[hit][:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
@@ -152,9 +176,9 @@ class Lookahead:
         empty = np.zeros((0, 2))
         first = first_contacts(
             paths.reshape(n * n, n_steps, 2),
-            np.ascontiguousarray(humans.pos, dtype=float) if people else empty,
-            np.ascontiguousarray(humans.vel, dtype=float) if people else empty,
-            np.ascontiguousarray(humans.radius, dtype=float) if people else np.zeros(0),
+            np.ascontiguousarray(pos, dtype=float) if people else empty,
+            np.ascontiguousarray(vel, dtype=float) if people else empty,
+            np.ascontiguousarray(radius, dtype=float) if people else np.zeros(0),
             np.ascontiguousarray(points, dtype=float),
             float(obs.robot_radius),
             self.margin,
@@ -164,10 +188,17 @@ class Lookahead:
 
     def choose(self, logits: np.ndarray, obs: Observation, actions: np.ndarray) -> int:
         """The action to take: the policy's (``logits``, one per row of ``actions``) where it stays clear, else
-        the most likely one that does, else the one whose contact comes latest."""
+        the most likely one that does, else the one whose contact comes latest. With :attr:`turn`, the actions
+        that also stay clear of the turned people (over :attr:`turn_horizon`) come first, in the same way."""
         preferred = int(np.argmax(logits))
-        ttc = self.contact_times(obs, actions)
-        clear = ttc >= ttc.max() - 1e-9  # the actions with the latest contact (all that stay clear, if any do)
-        if clear[preferred]:
-            return preferred
-        return int(np.argmax(np.where(clear, logits, -np.inf)))
+        steps = self.contact_steps(obs, actions)
+        ttc = steps.max(axis=1)
+        levels = [ttc >= ttc.max()]  # the actions with the latest contact (all that stay clear, if any do)
+        if self.turn and self.people and len(obs.humans):
+            short = dataclasses.replace(self, horizon=self.turn_horizon)
+            turned = short.contact_steps(obs, actions, self.turn) >= round(self.turn_horizon / self.dt)
+            levels.insert(0, ((steps >= round(self.horizon / self.dt)) & turned).any(axis=1))
+        for level in levels:
+            if level.any():
+                return preferred if level[preferred] else int(np.argmax(np.where(level, logits, -np.inf)))
+        raise AssertionError("unreachable: the latest contact is some action's")

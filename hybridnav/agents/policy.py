@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -121,9 +121,10 @@ class SDRLPlanner:
             (:class:`~hybridnav.agents.env.CrowdEnv`; an agent file says, absent meaning 1). Every call's
             observation is encoded, held or not, as the env encodes every world step.
         lookahead: the horizon [s] of the :class:`~hybridnav.agents.lookahead.Lookahead` that replaces a
-            decision predicted to run into a person or an obstacle (beyond the paper); 0: the policy's
-            decision alone, as in the paper. It predicts the people the variant's observation sees: none
-            for ``raw`` (its lidar returns, people's included, count as static).
+            decision predicted to run into a person or an obstacle (beyond the paper), or a mapping of its
+            settings (``{"horizon": 6.0, "turn": 0.0}``; a protocol table: ``lookahead = { turn = 0 }``);
+            0: the policy's decision alone, as in the paper. It predicts the people the variant's
+            observation sees: none for ``raw`` (its lidar returns, people's included, count as static).
     """
 
     agent: str | Path = "sdrl-complete"
@@ -133,7 +134,7 @@ class SDRLPlanner:
     history: int = 1
     waypoints: bool = False
     action_repeat: int = 1
-    lookahead: float = 6.0
+    lookahead: float | Mapping[str, Any] = 6.0
 
     def __post_init__(self) -> None:
         if self.policy is None:
@@ -149,12 +150,19 @@ class SDRLPlanner:
         if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
             raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
         look = self.lookahead
-        if isinstance(look, bool) or not isinstance(look, int | float) or not (math.isfinite(look) and look >= 0):
-            raise ValueError(f"SDRLPlanner lookahead={look!r} is invalid; allowed: a finite horizon >= 0 [s], 0 off")
+        people = self.variant != "raw"
+        if isinstance(look, Mapping):
+            if "people" in look:
+                raise ValueError("SDRLPlanner lookahead 'people' is the variant's to say (raw: off), not a setting")
+            self._lookahead = Lookahead(**look, people=people)
+        elif isinstance(look, bool) or not isinstance(look, int | float) or not (math.isfinite(look) and look >= 0):
+            raise ValueError(
+                f"SDRLPlanner lookahead={look!r} is invalid; allowed: a finite horizon >= 0 [s], 0 off, or a mapping "
+                "of Lookahead settings"
+            )
+        else:
+            self._lookahead = Lookahead(horizon=float(look), people=people) if look > 0 else None
         self.encoder = ObservationEncoder(self.variant, self.history, waypoints=self.waypoints)
-        self._lookahead = (
-            Lookahead(horizon=float(self.lookahead), people=self.variant != "raw") if self.lookahead > 0 else None
-        )
         self._held = Command(0.0, 0.0)
 
     def reset(self, info: EpisodeInfo) -> None:

@@ -84,8 +84,15 @@ def test_the_planner_takes_its_lookahead_horizon_and_refuses_a_bad_one():
     assert SDRLPlanner("sdrl-complete")._lookahead == Lookahead(horizon=6.0)
     assert SDRLPlanner("sdrl-complete", lookahead=0)._lookahead is None  # the paper's policy alone
     assert SDRLPlanner("sdrl-raw")._lookahead == Lookahead(people=False)
+    # Or its settings (a protocol table); whether people are predicted stays the variant's.
+    assert SDRLPlanner("sdrl-complete", lookahead={"turn": 45})._lookahead == Lookahead(turn=45.0)
+    assert SDRLPlanner("sdrl-raw", lookahead={"horizon": 3})._lookahead == Lookahead(horizon=3.0, people=False)
+    with pytest.raises(ValueError, match=r"lookahead 'people' is the variant's"):
+        SDRLPlanner("sdrl-complete", lookahead={"people": True})
+    with pytest.raises(ValueError, match=r"Lookahead.turn_horizon="):
+        SDRLPlanner("sdrl-complete", lookahead={"turn_horizon": 0})
     for bad in (-1.0, math.nan, math.inf, "6", True):
-        with pytest.raises(ValueError, match=r"lookahead=.*allowed: a finite horizon >= 0"):
+        with pytest.raises(ValueError, match=r"lookahead=.*allowed: a finite horizon >= 0 \[s\], 0 off, or a mapping"):
             SDRLPlanner("sdrl-complete", lookahead=bad)
 
 
@@ -95,3 +102,25 @@ def test_a_sampling_planner_checks_its_samples_too():
     result = run_episode(scenarios.make("random", seed=0, n_pedestrians=10), planner, max_time=3.0)
     commands = np.asarray(result.trajectory["command"])
     assert result.outcome == "timeout" and all((DISCRETE_ACTIONS == c).all(axis=1).any() for c in commands)
+
+
+def test_turned_people_make_it_keep_out_of_a_walkers_way():
+    """A walker 1.1 m ahead and 0.7 m to the side of the robot's line, coming the other way, passes clear at its
+    velocity (a 0.15 m gap); turned 45° towards the line, it meets a robot that drives on within 2 s. With ``turn`` the
+    check prefers an action clear of both; without it the policy's choice stands."""
+    logits = np.zeros(6)
+    logits[FORWARD] = 5.0
+    obs = observation(pose=(0.0, 0.0, 0.0), ranges=FAR, people=humans((1.1, 0.7, -0.3, 0.0, 0, 0)))
+    plain, turning = Lookahead(), Lookahead(turn=45.0, turn_horizon=2.0)
+    assert plain.contact_times(obs, DISCRETE_ACTIONS)[FORWARD] == pytest.approx(plain.horizon)
+    assert plain.choose(logits, obs, DISCRETE_ACTIONS) == FORWARD
+    short = Lookahead(horizon=2.0)
+    turned = short.contact_steps(obs, DISCRETE_ACTIONS, turn=45.0)
+    assert turned[FORWARD].max() < 20  # every continuation of driving on meets the turned walker
+    chosen = turning.choose(logits, obs, DISCRETE_ACTIONS)
+    assert chosen != FORWARD
+    assert turned[chosen].max() == 20 and plain.contact_times(obs, DISCRETE_ACTIONS)[chosen] == pytest.approx(6.0)
+    # Nobody turns without people, and the raw variant's check predicts none.
+    assert Lookahead(turn=45.0, people=False).choose(logits, obs, DISCRETE_ACTIONS) == FORWARD
+    with pytest.raises(ValueError, match=r"Lookahead.turn="):
+        Lookahead(turn=-10.0)

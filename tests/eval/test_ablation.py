@@ -170,3 +170,20 @@ def test_the_mpc_cells_protocol_runs_the_mpc_on_the_agents_cells_first_episodes(
         assert conditions(c) == conditions(theirs[c.label])
         assert 0 < c.episodes <= theirs[c.label].episodes
     assert set(mpc.all_planners) == {"mpc", "ompl+mpc"}
+
+
+def test_the_lookahead_turn_protocol_runs_the_lookahead_protocols_episodes_with_turned_people():
+    """eval/protocols/lookahead-turn.toml: lookahead.toml's cells (labels, base seed, conditions, episodes), for the
+    three agents whose lookahead predicts people, each with the turned people under its own label."""
+    root = Path(__file__).resolve().parents[2]
+    turn = protocols.load(root / "eval" / "protocols" / "lookahead-turn.toml")
+    look = protocols.load(root / "eval" / "protocols" / "lookahead.toml")
+    assert turn.base_seed == look.base_seed
+
+    def conditions(cell) -> dict:
+        return {k: v for k, v in cell.to_dict().items() if k != "planners"}
+
+    assert [conditions(c) for c in turn.cells] == [conditions(c) for c in look.cells]
+    for agent in ("sdrl-complete", "sdrl-safe", "sdrl-nosafe"):
+        d = turn.definition(f"{agent}-turn45")
+        assert (d.name, d.settings) == (agent, {"lookahead": {"turn": 45, "turn_horizon": 2}})

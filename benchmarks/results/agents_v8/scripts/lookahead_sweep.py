@@ -7,6 +7,7 @@ first sweep, the quick trials' 240 episodes of the random and crowd cells (``../
 
 ``--cells all --settings 6/0.6,6/1.2,3/0.6 --crowds aware --episodes 360``: the second, every ``HELD_OUT`` cell.
 A setting is ``horizon/hold`` [s] or ``horizon/hold/margin`` [s, s, m]; ``0`` is the policy alone.
+``--turn 45/2``: every setting with the turned people (``Lookahead.turn`` [deg] / ``turn_horizon`` [s]).
 ``--every-step``: the held action is checked on the steps between decisions too, and replaced (from the
 decision's logits) when it no longer stays clear. ``--policy reference``: the lookahead over the reference
 planner instead of a trained policy (its command snapped to the nearest of the six actions, the others
@@ -84,6 +85,7 @@ parser.add_argument("--crowds", default="aware,oblivious", help="crowd_behaviour
 parser.add_argument("--episodes", type=int, default=240, help="episodes per crowd and setting, cells in turn")
 parser.add_argument("--every-step", action="store_true", help="check the held action between decisions too")
 parser.add_argument("--policy", default="sdrl-complete", choices=["sdrl-complete", "reference"], help="what proposes")
+parser.add_argument("--turn", default="0/2", help="Lookahead.turn [deg] / turn_horizon [s]; 0: off")
 args = parser.parse_args()
 cells = [c for c in HELD_OUT if args.cells == "all" or c.label in args.cells.split(",")]
 torch.set_num_threads(1)
@@ -95,6 +97,8 @@ for crowd in args.crowds.split(","):
         if float(horizon):
             look = Lookahead(horizon=float(horizon), hold=float(hold))
             look = dataclasses.replace(look, margin=float(margin)) if margin else look
+            turn, turn_horizon = map(float, args.turn.split("/"))
+            look = dataclasses.replace(look, turn=turn, turn_horizon=turn_horizon)
         if args.policy == "reference":
             planner = CheckedReference(look)
         else:
@@ -108,6 +112,7 @@ for crowd in args.crowds.split(","):
             "hold": float(hold) if hold else None,
             "margin": planner._lookahead.margin if planner._lookahead else None,
             "every_step": args.every_step,
+            **({"turn": args.turn} if look is not None and look.turn else {}),
             "crowd": crowd,
             "wall_s": round(time.time() - t0, 1),
             **scores,
