@@ -14,11 +14,12 @@ The lookahead checks each of the agent's actions against where people will be:
   as people); a contact is a return within ``robot radius + margin`` of the robot's centre.
 * An action's **time to contact** is the latest first contact over its continuations (the horizon when
   one of them stays clear throughout).
-* **Turned people** (:attr:`Lookahead.turn`, off by default): each person is also predicted turned by
-  ``±turn`` at the same speed over the first :attr:`Lookahead.turn_horizon` seconds. Nearly every collision
-  left with the plain check follows a change of course 1–3 s before the contact that constant velocity
-  could not foresee (``benchmarks/results/agents_v8``, § 5); actions that stay clear of the turned people
-  as well are preferred.
+* **Turned people** (:attr:`Lookahead.turn`, 45° over 2 s by default; 0 turns it off): each person is
+  also predicted turned by ``±turn`` at the same speed over the first :attr:`Lookahead.turn_horizon`
+  seconds, and actions that stay clear of the turned people as well are preferred. Nearly every
+  collision left with the plain check follows a change of course 1–3 s before the contact that constant
+  velocity could not foresee (``benchmarks/results/agents_v8``, § 5); held-out, the turned people lift
+  the three agents that predict people from 69.1 to 70.6 % over 4,200 paired episodes (§ 6 there).
 
 :meth:`Lookahead.choose` keeps the policy's most likely action when it stays clear for the whole horizon;
 otherwise it takes the most likely action that does, and when none does, the action whose contact comes
@@ -121,7 +122,7 @@ class Lookahead:
         True, doc="predict perceived people (off: every lidar return is static, for an agent that sees no people)"
     )
     turn: float = setting(
-        0.0,
+        45.0,
         unit="deg",
         check=number(ge=0, le=180),
         doc="each person is also predicted turned by ±this at the same speed over :attr:`turn_horizon`; an action "

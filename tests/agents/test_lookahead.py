@@ -111,10 +111,10 @@ def test_turned_people_make_it_keep_out_of_a_walkers_way():
     logits = np.zeros(6)
     logits[FORWARD] = 5.0
     obs = observation(pose=(0.0, 0.0, 0.0), ranges=FAR, people=humans((1.1, 0.7, -0.3, 0.0, 0, 0)))
-    plain, turning = Lookahead(), Lookahead(turn=45.0, turn_horizon=2.0)
+    plain, turning = Lookahead(turn=0.0), Lookahead(turn=45.0, turn_horizon=2.0)
     assert plain.contact_times(obs, DISCRETE_ACTIONS)[FORWARD] == pytest.approx(plain.horizon)
     assert plain.choose(logits, obs, DISCRETE_ACTIONS) == FORWARD
-    short = Lookahead(horizon=2.0)
+    short = Lookahead(horizon=2.0, turn=0.0)
     turned = short.contact_steps(obs, DISCRETE_ACTIONS, turn=45.0)
     assert turned[FORWARD].max() < 20  # every continuation of driving on meets the turned walker
     chosen = turning.choose(logits, obs, DISCRETE_ACTIONS)
