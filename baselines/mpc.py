@@ -304,8 +304,7 @@ class MPCPlanner:
         self.tracker = Tracker(self.config.tracker)
         self._info: EpisodeInfo | None = None
         self._limits = RobotConfig()
-        self._bound_key: tuple[float, float, float] | None = None
-        self._lbx = self._ubx = np.zeros(0)
+        self._lbx = self._ubx = np.zeros(0)  # the variable bounds but z_0's (the episode's limits): reset()
         self._dt = 0.1
         self._control_dt = 0.1
         self._plan: _Plan | None = None
@@ -318,6 +317,7 @@ class MPCPlanner:
         c = self.config
         self._info = info
         self._limits = info.robot
+        self._lbx, self._ubx = self._limit_bounds()
         self._dt = c.dt if c.dt is not None else info.dt
         self._control_dt = info.dt
         self.tracker = Tracker(c.tracker, info.dt, np.random.default_rng([int(info.seed), _SEED_TAG]))
@@ -511,18 +511,19 @@ class MPCPlanner:
         out[: len(keep), 2] = circ[keep, 2] + robot_radius + c.static_margin
         return out.T
 
+    def _limit_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds from the robot's ``v``, ``w`` limits, every state free (``z_0`` is :meth:`_bounds`')."""
+        nlp, lim = self._nlp, self._limits
+        free = np.full((nlp.n + 1, nlp.NX), np.inf)
+        ones = np.ones((nlp.n, 1))
+        lbx = nlp.pack(-free, ones * [lim.v_min, -lim.w_max], np.zeros((nlp.n, nlp.n_slack)))
+        ubx = nlp.pack(free, ones * [lim.v_max, lim.w_max], np.full((nlp.n, nlp.n_slack), np.inf))
+        return lbx, ubx
+
     def _bounds(self, x0: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds: ``z_0`` fixed to the pose ``x0`` and the last command ``u_prev``; ``v``, ``w`` limits."""
-        nlp, lim = self._nlp, self._limits
-        key = (lim.v_min, lim.v_max, lim.w_max)
-        if self._bound_key != key:  # the limits' part, once per robot
-            free = np.full((nlp.n + 1, nlp.NX), np.inf)
-            ones = np.ones((nlp.n, 1))
-            self._bound_key = key
-            self._lbx = nlp.pack(-free, ones * [lim.v_min, -lim.w_max], np.zeros((nlp.n, nlp.n_slack)))
-            self._ubx = nlp.pack(free, ones * [lim.v_max, lim.w_max], np.full((nlp.n, nlp.n_slack), np.inf))
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
-        lbx[: nlp.NX] = ubx[: nlp.NX] = np.r_[x0, u_prev]  # z_0 leads the primal vector
+        lbx[: self._nlp.NX] = ubx[: self._nlp.NX] = np.r_[x0, u_prev]  # z_0 leads the primal vector
         return lbx, ubx
 
     def _rollout(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:

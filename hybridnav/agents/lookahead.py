@@ -187,6 +187,11 @@ class Lookahead:
         )
         return first.reshape(n, n)
 
+    @functools.cached_property
+    def _turn_check(self) -> Lookahead:
+        """This check over :attr:`turn_horizon` instead of :attr:`horizon`: the turned people's (built once)."""
+        return dataclasses.replace(self, horizon=self.turn_horizon)
+
     def choose(self, logits: np.ndarray, obs: Observation, actions: np.ndarray) -> int:
         """The action to take: the policy's (``logits``, one per row of ``actions``) where it stays clear, else
         the most likely one that does, else the one whose contact comes latest. With :attr:`turn`, the actions
@@ -196,8 +201,7 @@ class Lookahead:
         ttc = steps.max(axis=1)
         levels = [ttc >= ttc.max()]  # the actions with the latest contact (all that stay clear, if any do)
         if self.turn and self.people and len(obs.humans):
-            short = dataclasses.replace(self, horizon=self.turn_horizon)
-            turned = short.contact_steps(obs, actions, self.turn) >= round(self.turn_horizon / self.dt)
+            turned = self._turn_check.contact_steps(obs, actions, self.turn) >= round(self.turn_horizon / self.dt)
             levels.insert(0, ((steps >= round(self.horizon / self.dt)) & turned).any(axis=1))
         for level in levels:
             if level.any():

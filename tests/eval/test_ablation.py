@@ -13,6 +13,11 @@ from eval.ablation import COMPARISONS, ablation_markdown, agent_of, main
 from hybridnav.agents.policy import load_policy
 
 
+def conditions(cell, leave_out: tuple[str, ...] = ("planners",)) -> dict:
+    """A protocol cell's definition without the keys ``leave_out`` (default: its planners): what its episodes are."""
+    return {k: v for k, v in cell.to_dict().items() if k not in leave_out}
+
+
 def rows_of(planner: str, cell: str, task: str, successes: int, n: int, **metrics) -> list[dict]:
     return [
         {"planner": planner, "cell": cell, "task": task, "outcome": "success" if k < successes else "collision"}
@@ -101,11 +106,7 @@ def test_the_committed_ablation_protocol_runs_every_seed_of_every_agent():
     # The same base seed and cell labels: a cell's first episodes are agents.toml's.
     assert ablation.base_seed == agents.base_seed
     assert [c.label for c in ablation.cells] == [c.label for c in agents.cells]
-
     # ... and the same conditions: everything of a cell but the planners that run it.
-    def conditions(cell) -> dict:
-        return {k: v for k, v in cell.to_dict().items() if k != "planners"}
-
     assert [conditions(c) for c in ablation.cells] == [conditions(c) for c in agents.cells]
 
 
@@ -142,9 +143,9 @@ def test_the_lookahead_protocol_runs_the_agents_cells_with_and_without_the_looka
     agents = protocols.load("agents")
     targets = protocols.load(root / "eval" / "protocols" / "targets.toml")
     assert look.base_seed == agents.base_seed == targets.base_seed
-    cells = {c.label: {k: v for k, v in c.to_dict().items() if k != "planners"} for c in look.cells}
+    cells = {c.label: conditions(c) for c in look.cells}
     for c in agents.cells:
-        assert cells[c.label] == {k: v for k, v in c.to_dict().items() if k != "planners"}
+        assert cells[c.label] == conditions(c)
     assert cells["random-oblivious"] == {c.label: c.to_dict() for c in targets.cells}["random-oblivious"]
     assert len(cells) == len(agents.cells) + 1
     alone = look.definition("sdrl-complete-nolookahead")
@@ -160,14 +161,10 @@ def test_the_mpc_cells_protocol_runs_the_mpc_on_the_agents_cells_first_episodes(
     mpc = protocols.load(root / "eval" / "protocols" / "mpc-cells.toml")
     agents = protocols.load("agents")
     assert mpc.base_seed == agents.base_seed
-
-    def conditions(cell) -> dict:
-        return {k: v for k, v in cell.to_dict().items() if k not in ("planners", "episodes")}
-
     theirs = {c.label: c for c in agents.cells}
     assert {c.label for c in mpc.cells} == set(theirs) - {"random"}
     for c in mpc.cells:
-        assert conditions(c) == conditions(theirs[c.label])
+        assert conditions(c, ("planners", "episodes")) == conditions(theirs[c.label], ("planners", "episodes"))
         assert 0 < c.episodes <= theirs[c.label].episodes
     assert set(mpc.all_planners) == {"mpc", "ompl+mpc"}
 
@@ -179,10 +176,6 @@ def test_the_lookahead_turn_protocol_runs_the_lookahead_protocols_episodes_with_
     turn = protocols.load(root / "eval" / "protocols" / "lookahead-turn.toml")
     look = protocols.load(root / "eval" / "protocols" / "lookahead.toml")
     assert turn.base_seed == look.base_seed
-
-    def conditions(cell) -> dict:
-        return {k: v for k, v in cell.to_dict().items() if k != "planners"}
-
     assert [conditions(c) for c in turn.cells] == [conditions(c) for c in look.cells]
     for agent in ("sdrl-complete", "sdrl-safe", "sdrl-nosafe"):
         d = turn.definition(f"{agent}-turn45")
