@@ -24,7 +24,9 @@ The lookahead checks each of the agent's actions against where people will be:
 :meth:`Lookahead.choose` keeps the policy's most likely action when it stays clear for the whole horizon;
 otherwise it takes the most likely action that does, and when none does, the action whose contact comes
 latest (the policy's preference among equals). The policy still decides wherever its choice is safe on
-these predictions, which is most steps.
+these predictions, which is most steps. It checks that action's continuations first and builds the full
+tables only where they are not clear (the same decisions, at about 0.15 instead of 0.4 ms:
+``benchmarks/lookahead_speed.py``).
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from hybridnav.interface import Observation
 from hybridnav.settings import checked_init, number, setting
 from hybridnav.sim.robot import unicycle_step
 
-__all__ = ["Lookahead", "first_contacts"]
+__all__ = ["Lookahead", "first_contacts", "static_points"]
 
 _PERSON_LIDAR_SLACK = 0.15  # [m] a lidar return this close to a perceived person's body is that person
 
@@ -89,6 +91,70 @@ def first_contacts(
     return out
 
 
+@njit(cache=True)
+def static_points(
+    pose: np.ndarray,
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    range_max: float,
+    pos: np.ndarray,
+    radius: np.ndarray,
+    slack: float,
+    reach: float,
+) -> np.ndarray:
+    """The lidar returns ``(P, 2)`` [m, world frame] that are static: not on a person, within ``reach``.
+
+    A beam returns where its range is below ``range_max``; the return lies on a person (``pos``, ``radius``
+    ``(N, 2)``, ``(N,)``) when its gap to that person's body is at most ``slack`` [m], and is in reach when it
+    lies closer than ``reach`` [m] to the robot's centre (``pose`` ``(x, y, theta)``).
+    """
+    out = np.empty((ranges.shape[0], 2))
+    k = 0
+    for b in range(ranges.shape[0]):
+        r = ranges[b]
+        if not r < range_max:
+            continue
+        angle = pose[2] + angles[b]
+        x, y = pose[0] + r * math.cos(angle), pose[1] + r * math.sin(angle)
+        if not math.hypot(x - pose[0], y - pose[1]) < reach:
+            continue
+        on_person = False
+        for i in range(pos.shape[0]):
+            if math.hypot(x - pos[i, 0], y - pos[i, 1]) - radius[i] <= slack:
+                on_person = True
+                break
+        if not on_person:
+            out[k, 0], out[k, 1] = x, y
+            k += 1
+    return out[:k]
+
+
+@njit(cache=True)
+def _placed(local: np.ndarray, rows: np.ndarray, x: float, y: float, c: float, s: float) -> np.ndarray:
+    """The rows ``rows`` of paths ``local`` ``(A, A, T, 2)`` rotated by the heading (``c``, ``s``: its cosine and
+    sine) and moved to ``(x, y)``."""
+    out = np.empty((rows.shape[0], *local.shape[1:]))
+    for k in range(rows.shape[0]):
+        a = rows[k]
+        for b in range(local.shape[1]):
+            for t in range(local.shape[2]):
+                lx, ly = local[a, b, t, 0], local[a, b, t, 1]
+                out[k, b, t, 0] = x + c * lx - s * ly
+                out[k, b, t, 1] = y + s * lx + c * ly
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Scene:
+    """One decision's inputs to the check: the robot's pose, the people it predicts, the static points."""
+
+    pose: np.ndarray  # (3,)
+    pos: np.ndarray  # (N, 2) [m]
+    vel: np.ndarray  # (N, 2) [m/s]
+    radius: np.ndarray  # (N,) [m]
+    points: np.ndarray  # (P, 2) [m]
+
+
 @functools.lru_cache(maxsize=16)
 def _local_paths(actions: tuple[tuple[float, float], ...], n_steps: int, n_hold: int, dt: float) -> np.ndarray:
     """:meth:`Lookahead.paths` from the pose ``(0, 0, 0)``, rolled out with :func:`unicycle_step` (read-only)."""
@@ -130,20 +196,18 @@ class Lookahead:
     )
     turn_horizon: float = setting(2.0, unit="s", check=number(gt=0), doc="how far ahead the turned people are checked")
 
-    def paths(self, pose: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    def paths(self, pose: np.ndarray, actions: np.ndarray, first: np.ndarray | None = None) -> np.ndarray:
         """Robot centres ``(A, A, T, 2)`` [m] of every first action ``a`` held :attr:`hold`, then ``b``.
 
         The kinematics do not depend on where the robot is or which way it faces, so the paths are rolled
-        out once from the origin (:func:`_local_paths`, cached) and moved onto ``pose`` here.
+        out once from the origin (:func:`_local_paths`, cached) and moved onto ``pose`` here. ``first``
+        (indices into ``actions``): only those first actions' rows, ``(len(first), A, T, 2)``.
         """
         n_steps = max(1, round(self.horizon / self.dt))
         n_hold = min(n_steps, max(1, round(self.hold / self.dt)))
         local = _local_paths(tuple(map(tuple, np.asarray(actions, float).tolist())), n_steps, n_hold, self.dt)
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        out = np.empty_like(local)
-        out[..., 0] = pose[0] + c * local[..., 0] - s * local[..., 1]
-        out[..., 1] = pose[1] + s * local[..., 0] + c * local[..., 1]
-        return out
+        rows = np.arange(len(local)) if first is None else np.asarray(first, dtype=np.int64)
+        return _placed(local, rows, float(pose[0]), float(pose[1]), math.cos(pose[2]), math.sin(pose[2]))
 
     def contact_times(self, obs: Observation, actions: np.ndarray) -> np.ndarray:
         """Each action's time to contact [s] (the horizon when a continuation stays clear throughout)."""
@@ -156,36 +220,74 @@ class Lookahead:
         ``turn`` [deg]: each person is predicted three times, at its velocity and at it turned by ``±turn``; a
         contact with any of them counts.
         """
-        paths = self.paths(np.asarray(obs.robot_pose, float), actions)
-        n, _, n_steps, _ = paths.shape
+        return self._steps(self._scene(obs, actions), obs, actions, turn, None)
+
+    def _scene(self, obs: Observation, actions: np.ndarray) -> _Scene:
+        """What the check predicts from ``obs``: the people it sees and the static points in its reach."""
         humans = obs.humans
         people = self.people and len(humans) > 0
-        pos, vel, radius = humans.pos, humans.vel, humans.radius
-        if people and turn:
+        if people:
+            pos, vel = np.ascontiguousarray(humans.pos, float), np.ascontiguousarray(humans.vel, float)
+            radius = np.ascontiguousarray(humans.radius, float)
+        else:
+            pos, vel, radius = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
+        n_steps = max(1, round(self.horizon / self.dt))
+        reach = float(np.abs(actions[:, 0]).max()) * n_steps * self.dt + obs.robot_radius + self.margin
+        pose = np.asarray(obs.robot_pose, float)
+        points = static_points(
+            pose,
+            np.asarray(obs.lidar_ranges, float),
+            np.asarray(obs.lidar_angles, float),
+            float(obs.lidar_range_max),
+            pos,
+            radius,
+            _PERSON_LIDAR_SLACK,
+            reach,
+        )
+        return _Scene(pose, pos, vel, radius, points)
+
+    def _steps(
+        self, scene: _Scene, obs: Observation, actions: np.ndarray, turn: float, first: np.ndarray | None
+    ) -> np.ndarray:
+        """:meth:`contact_steps` in ``scene`` (built by this check or one with a longer reach), of the first actions
+        ``first`` only (indices into ``actions``; ``None``: all), ``(len(first), A)``."""
+        paths = self.paths(scene.pose, actions, first)
+        n, n_next, n_steps, _ = paths.shape
+        pos, vel, radius = scene.pos, scene.vel, scene.radius
+        if turn and len(pos):
             c, s = math.cos(math.radians(turn)), math.sin(math.radians(turn))
             vx, vy = vel[:, 0], vel[:, 1]
             turned = [np.stack([c * vx - k * s * vy, k * s * vx + c * vy], axis=1) for k in (1, -1)]
             pos, vel, radius = np.tile(pos, (3, 1)), np.concatenate([vel, *turned]), np.tile(radius, 3)
-        hit = obs.lidar_ranges < obs.lidar_range_max
-        angle = obs.robot_pose[2] + obs.lidar_angles[hit]
-        points = obs.robot_pose[:2] + obs.lidar_ranges[hit][:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
-        if people and len(points):
-            gap = np.linalg.norm(points[:, None, :] - humans.pos[None, :, :], axis=2) - humans.radius[None, :]
-            points = points[(gap > _PERSON_LIDAR_SLACK).all(axis=1)]
-        reach = float(np.abs(actions[:, 0]).max()) * n_steps * self.dt + obs.robot_radius + self.margin
-        points = points[np.linalg.norm(points - obs.robot_pose[:2], axis=1) < reach]
-        empty = np.zeros((0, 2))
-        first = first_contacts(
-            paths.reshape(n * n, n_steps, 2),
-            np.ascontiguousarray(pos, dtype=float) if people else empty,
-            np.ascontiguousarray(vel, dtype=float) if people else empty,
-            np.ascontiguousarray(radius, dtype=float) if people else np.zeros(0),
-            np.ascontiguousarray(points, dtype=float),
+        steps = first_contacts(
+            paths.reshape(n * n_next, n_steps, 2),
+            pos,
+            vel,
+            radius,
+            scene.points,
             float(obs.robot_radius),
             self.margin,
             self.dt,
         )
-        return first.reshape(n, n)
+        return steps.reshape(n, n_next)
+
+    def _clear(
+        self,
+        scene: _Scene,
+        obs: Observation,
+        actions: np.ndarray,
+        first: np.ndarray | None,
+        steps: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Whether each first action (``first``, default all) has a continuation clear for the whole horizon and,
+        with :attr:`turn` and people in view, of the turned people too; ``steps``: those rows' contact steps, if
+        known."""
+        steps = self._steps(scene, obs, actions, 0.0, first) if steps is None else steps
+        clear = steps >= round(self.horizon / self.dt)
+        if self.turn and len(scene.pos) and clear.any():
+            turned = self._turn_check._steps(scene, obs, actions, self.turn, first)
+            clear &= turned >= round(self.turn_horizon / self.dt)
+        return clear.any(axis=1)
 
     @functools.cached_property
     def _turn_check(self) -> Lookahead:
@@ -197,12 +299,15 @@ class Lookahead:
         the most likely one that does, else the one whose contact comes latest. With :attr:`turn`, the actions
         that also stay clear of the turned people (over :attr:`turn_horizon`) come first, in the same way."""
         preferred = int(np.argmax(logits))
-        steps = self.contact_steps(obs, actions)
+        scene = self._scene(obs, actions)
+        # The policy's action alone first: where it stays clear (most decisions), it is the answer on every level.
+        if self._clear(scene, obs, actions, np.array([preferred]))[0]:
+            return preferred
+        steps = self._steps(scene, obs, actions, 0.0, None)
         ttc = steps.max(axis=1)
         levels = [ttc >= ttc.max()]  # the actions with the latest contact (all that stay clear, if any do)
-        if self.turn and self.people and len(obs.humans):
-            turned = self._turn_check.contact_steps(obs, actions, self.turn) >= round(self.turn_horizon / self.dt)
-            levels.insert(0, ((steps >= round(self.horizon / self.dt)) & turned).any(axis=1))
+        if self.turn and len(scene.pos):
+            levels.insert(0, self._clear(scene, obs, actions, None, steps))
         for level in levels:
             if level.any():
                 return preferred if level[preferred] else int(np.argmax(np.where(level, logits, -np.inf)))

@@ -8,9 +8,10 @@ import torch
 
 from hybridnav import run_episode, scenarios
 from hybridnav.agents.env import ACTION_NAMES, DISCRETE_ACTIONS
-from hybridnav.agents.lookahead import Lookahead, first_contacts
+from hybridnav.agents.lookahead import Lookahead, first_contacts, static_points
 from hybridnav.agents.observation import N_BEAMS
 from hybridnav.agents.policy import SDRLPlanner
+from hybridnav.episode import Episode
 from hybridnav.sim.robot import Robot, RobotConfig
 from tests.agents.test_observation import humans, observation
 
@@ -32,6 +33,44 @@ def test_first_contact_of_a_head_on_walker_is_where_the_gap_closes():
     none = np.zeros((0, 2))
     step = first_contacts(path, none, none, np.zeros(0), np.array([[1.0, 0.0]]), ROBOT_R, 0.05, dt)
     assert step[0] * dt == pytest.approx(0.65 / speed - dt, abs=dt)
+
+
+def test_static_points_are_the_returns_off_people_and_in_reach():
+    pose = np.array([1.0, 2.0, math.pi / 2])  # facing +y
+    angles = np.radians([0.0, 90.0, 180.0, 270.0])  # relative to the heading: ahead, left, behind, right
+    ranges = np.array([1.0, 8.0, 3.0, 0.5])  # the left beam returns nothing (at its range)
+    person = (np.array([[1.0, 3.4]]), np.array([0.25]))  # ahead: the return at (1, 3) lies 0.15 m off its body
+    points = static_points(pose, ranges, angles, 8.0, *person, 0.15, 5.0)
+    assert points == pytest.approx(np.array([[1.0, -1.0], [1.5, 2.0]]))  # behind, right; ahead is the person
+    assert static_points(pose, ranges, angles, 8.0, *person, 0.1, 5.0)[0] == pytest.approx([1.0, 3.0])  # off it
+    assert static_points(pose, ranges, angles, 8.0, *person, 0.15, 2.0) == pytest.approx(np.array([[1.5, 2.0]]))
+
+
+def test_the_choice_follows_its_rule_on_every_decision_of_an_episode():
+    """``choose`` checks the policy's action alone first; on every observation of an episode among runners, with random
+    preferences, it equals its documented rule applied to the full ``(A, A)`` contact steps."""
+    rng = np.random.default_rng(0)
+    episode = Episode(scenarios.make("running", seed=0, n_pedestrians=20))
+    look = Lookahead()
+    full, turn_full = round(look.horizon / look.dt), round(look.turn_horizon / look.dt)
+    overridden = 0
+    for _ in range(150):
+        obs = episode.observe()
+        logits = rng.normal(size=len(DISCRETE_ACTIONS))
+        steps = look.contact_steps(obs, DISCRETE_ACTIONS)
+        turned = Lookahead(horizon=look.turn_horizon).contact_steps(obs, DISCRETE_ACTIONS, turn=look.turn)
+        ttc = steps.max(axis=1)
+        levels = [((steps >= full) & (turned >= turn_full)).any(axis=1), ttc >= ttc.max()]
+        level = next(lv for lv in levels if lv.any())
+        expected = int(np.argmax(np.where(level, logits, -np.inf)))
+        if level[int(np.argmax(logits))]:
+            expected = int(np.argmax(logits))
+        assert look.choose(logits, obs, DISCRETE_ACTIONS) == expected
+        overridden += expected != int(np.argmax(logits))
+        episode.step(*DISCRETE_ACTIONS[int(rng.integers(len(DISCRETE_ACTIONS)))])
+        if episode.done:
+            break
+    assert overridden > 0  # some decisions went past the policy's action (runners came close)
 
 
 def test_paths_are_the_robots_own_kinematics():
