@@ -157,6 +157,13 @@ class TrainConfig:
         doc="beyond the paper: the agent sees (and is rewarded for progress towards) the next waypoint of a route on "
         "the static map where walls hide the task's subgoal (hybridnav.agents.observation.ObservationEncoder)",
     )
+    lookahead: bool = setting(
+        False,
+        check=boolean(),
+        doc="beyond the paper: train with the agents' lookahead in the loop, replacing an action it would not take "
+        "by the nearest one it takes (hybridnav.agents.env.CrowdEnv); the run's evaluations and validation then "
+        "judge the policy with its check, the system it learned in",
+    )
     demonstrations: str = setting(
         "",
         check=_PATH,

@@ -28,6 +28,7 @@ import numpy as np
 from gymnasium import spaces
 
 from hybridnav import scenarios
+from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.observation import N_BEAMS, VARIANTS, ObservationEncoder, encode_batch
 from hybridnav.agents.reward import TERMS, Reward, RewardConfig, outcome_code, reward_batch
 from hybridnav.episode import MAX_TIME, Episode
@@ -36,7 +37,16 @@ from hybridnav.sim.lidar import cast_rays_batch
 from hybridnav.sim.world import crowd_step_batch
 from hybridnav.tasks import TASKS
 
-__all__ = ["ACTIONS", "ACTION_NAMES", "DISCRETE_ACTIONS", "ENV_ID", "CrowdEnv", "EnvBatch", "serve_batch"]
+__all__ = [
+    "ACTIONS",
+    "ACTION_NAMES",
+    "DISCRETE_ACTIONS",
+    "ENV_ID",
+    "NEAREST_ACTIONS",
+    "CrowdEnv",
+    "EnvBatch",
+    "serve_batch",
+]
 
 ACTION_NAMES = ("forward", "stop", "left", "right", "strong_left", "strong_right")
 """Names of the discrete actions, in action-index order (paper: six discrete actions)."""
@@ -54,6 +64,13 @@ DISCRETE_ACTIONS = np.array(
 """``(v [m/s], w [rad/s])`` of each discrete action; row ``i`` is action ``i`` (see :data:`ACTION_NAMES`)."""
 DISCRETE_ACTIONS.flags.writeable = False
 _COMMANDS = tuple((float(v), float(w)) for v, w in DISCRETE_ACTIONS)  # the same, for a fast lookup per step
+
+_CHANGE = np.abs(DISCRETE_ACTIONS[:, None, :] - DISCRETE_ACTIONS[None, :, :]) / np.ptp(DISCRETE_ACTIONS, axis=0)
+NEAREST_ACTIONS = -_CHANGE.sum(axis=2)
+"""Row ``a``: the preference over the actions of an env whose lookahead replaces action ``a`` (``CrowdEnv(lookahead=
+True)``): minus the change of command from ``a`` (``|Δv|`` and ``|Δw|`` over the table's ranges), so ``a`` itself
+first, then the nearest commands (ties in table order)."""
+NEAREST_ACTIONS.flags.writeable = False
 
 ACTIONS = ("discrete", "continuous")
 """Action space kinds of :class:`CrowdEnv`."""
@@ -169,6 +186,11 @@ class CrowdEnv(gym.Env):
     * ``waypoints``: beyond the paper: the observation's goal is the next
       waypoint of a route to the task's subgoal where walls hide it, and the
       progress reward is towards it (:class:`~hybridnav.agents.observation.ObservationEncoder`).
+    * ``lookahead``: beyond the paper: the agents' check in the loop (discrete actions only). Before an
+      action is executed, :class:`~hybridnav.agents.lookahead.Lookahead` (its defaults, predicting the people
+      the observation variant sees: none for ``raw``, as :class:`~hybridnav.agents.policy.SDRLPlanner` does)
+      replaces one it would not take by the nearest one it takes (:data:`NEAREST_ACTIONS`); the learner is
+      trained in the world its planner acts in. ``info["overridden"]`` says when. Off by default.
 
     ``reset(options=...)`` takes ``"scenario"``, ``"task"`` and
     ``"scenario_seed"`` to run one particular episode (evaluation).
@@ -194,6 +216,7 @@ class CrowdEnv(gym.Env):
         render_mode: str | None = None,
         maps: Sequence[str] | None = None,
         waypoints: bool = False,
+        lookahead: bool = False,
     ) -> None:
         self.scenarios = _names(scenario, scenarios.SCENARIOS, "scenario")
         self.tasks = _names(task, TASKS, "task")
@@ -207,6 +230,10 @@ class CrowdEnv(gym.Env):
             raise ValueError(f"CrowdEnv max_time={max_time!r} is invalid; allowed: a time > 0 s")
         if isinstance(action_repeat, bool) or not isinstance(action_repeat, numbers.Integral) or action_repeat < 1:
             raise ValueError(f"CrowdEnv action_repeat={action_repeat!r} is invalid; allowed: an integer >= 1")
+        if not isinstance(lookahead, bool) or (lookahead and actions != "discrete"):
+            raise ValueError(
+                f"CrowdEnv lookahead={lookahead!r} is invalid; allowed: True (with discrete actions) or False"
+            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"CrowdEnv render_mode={render_mode!r} is invalid; allowed: None or {self.metadata['render_modes']}"
@@ -241,6 +268,8 @@ class CrowdEnv(gym.Env):
             variant=observation, history=history, lidar_range=world.lidar.range_max, waypoints=waypoints
         )
         self.reward_function = Reward(reward_config if reward_config is not None else RewardConfig())
+        #: The check that replaces actions before they are executed (``lookahead=True``), else ``None``.
+        self.lookahead = Lookahead(people=observation != "raw") if lookahead else None
         self.observation_space = spaces.Box(
             low=np.asarray(self.encoder.low, dtype=np.float32),
             high=np.asarray(self.encoder.high, dtype=np.float32),
@@ -314,14 +343,14 @@ class CrowdEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         episode = self.running()
-        command = self.command(action)
+        command, overridden = self.executed(action)
         total = Held()
         for _ in range(self.action_repeat):
             obs, reward, terms = self.world_step(command)
             total.add(reward, terms)
             if episode.done:
                 break
-        info = step_info(episode, total.terms())
+        info = step_info(episode, total.terms(), overridden)
         truncated = episode.outcome == "timeout"
         terminated = episode.done and not truncated
         return obs, total.reward, terminated, truncated, info
@@ -376,6 +405,15 @@ class CrowdEnv(gym.Env):
             raise ValueError(f"CrowdEnv action {action!r} is invalid; allowed: (v, w), shape (2,), finite numbers")
         return float(a[0]), float(a[1])
 
+    def executed(self, action: Any) -> tuple[tuple[float, float], bool]:
+        """The command the running episode executes for ``action``, and whether the lookahead replaced it."""
+        command = self.command(action)
+        if self.lookahead is None:
+            return command, False
+        proposed = int(np.asarray(action).reshape(-1)[0])
+        chosen = self.lookahead.choose(NEAREST_ACTIONS[proposed], self.running().observe(), DISCRETE_ACTIONS)
+        return _COMMANDS[chosen], chosen != proposed
+
     def render(self) -> np.ndarray | None:
         """An RGB image ``(H, W, 3)`` uint8 of the world now (``render_mode="rgb_array"``), else ``None``."""
         if self.render_mode != "rgb_array":
@@ -414,8 +452,9 @@ class Held:
         return dict(zip(TERMS, self._terms, strict=True))
 
 
-def step_info(episode: Episode, terms: dict[str, float]) -> dict[str, Any]:
-    """The ``info`` of :meth:`CrowdEnv.step` after ``episode`` stepped, with the reward ``terms``."""
+def step_info(episode: Episode, terms: dict[str, float], overridden: bool) -> dict[str, Any]:
+    """The ``info`` of :meth:`CrowdEnv.step` after ``episode`` stepped, with the reward ``terms``, and whether the
+    lookahead replaced the action (``overridden``)."""
     outcome = episode.outcome
     return {
         "reward_terms": terms,
@@ -423,6 +462,7 @@ def step_info(episode: Episode, terms: dict[str, float]) -> dict[str, Any]:
         "reason": episode.reason,
         "flag": int(episode.flag),
         "is_success": outcome == "success",
+        "overridden": overridden,
     }
 
 
@@ -522,7 +562,8 @@ class EnvBatch:
             results = [env.step(actions[i]) for i, env in enumerate(self.envs)]
             return self._finish([r[0] for r in results], [r[1] for r in results], [r[4] for r in results])
         episodes = [env.running() for env in self.envs]
-        commands = [env.command(actions[i]) for i, env in enumerate(self.envs)]
+        executed = [env.executed(actions[i]) for i, env in enumerate(self.envs)]
+        commands = [command for command, _ in executed]
         # The held steps' sums, as Held sums them (in step order, from 0.0).
         reward, terms = np.zeros(len(self.envs)), np.zeros((len(self.envs), len(TERMS)))
         running = list(range(len(self.envs)))
@@ -539,7 +580,10 @@ class EnvBatch:
             running = [i for i in running if not episodes[i].done]
             if not running:
                 break
-        infos = [step_info(e, dict(zip(TERMS, t, strict=True))) for e, t in zip(episodes, terms.tolist(), strict=True)]
+        infos = [
+            step_info(e, dict(zip(TERMS, t, strict=True)), overridden)
+            for e, t, (_, overridden) in zip(episodes, terms.tolist(), executed, strict=True)
+        ]
         return self._finish(None, reward, infos)
 
     def _world_step(self, episodes: list[Episode], commands: list[tuple[float, float]]) -> None:

@@ -119,6 +119,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         scenario_params={"n_pedestrians": stage.n_pedestrians},
         maps=stage.maps,
         waypoints=config.waypoints,
+        lookahead=config.lookahead,
     )
     return VecMonitor(env)
 
@@ -276,7 +277,7 @@ class CurriculumCallback(BaseCallback):
             history=self.config.history,
             waypoints=self.config.waypoints,
             action_repeat=self.config.action_repeat,
-            lookahead=0.0,  # the policy alone: what training changes (the lookahead is applied after, unchanged)
+            lookahead=checked(self.config.lookahead),
         )
         self.model.policy.set_training_mode(False)
         # Always the same held-out conditions, whatever the stage: one learning curve over the whole run.
@@ -463,6 +464,13 @@ CANDIDATES = ("final", "best")
 """A run's weights that may ship: its last, and its best on the held-out evaluations during training."""
 
 
+def checked(lookahead: bool) -> float:
+    """The planner's lookahead horizon a run's evaluations judge its policy with: its default check where the
+    run trained with it in the loop (``TrainConfig.lookahead``), else none (0: the policy alone, what training
+    changes; the check is applied after, unchanged)."""
+    return SDRLPlanner.lookahead if lookahead else 0.0
+
+
 def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, dict[str, float]]:
     """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the :data:`HELD_OUT`
     conditions of the run's tasks, seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json``
@@ -472,7 +480,8 @@ def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, 
     cache = run / "validation.json"
     metadata = {c: json.loads((run / f"{c}.json").read_text()) for c in CANDIDATES}
     steps = {c: meta["steps"] for c, meta in metadata.items()}
-    conditions = held_out(tuple(metadata["final"].get("config", {}).get("tasks", TASKS)))
+    config = metadata["final"].get("config", {})
+    conditions = held_out(tuple(config.get("tasks", TASKS)))
     labels = [c.label for c in conditions]
     stored = json.loads(cache.read_text()) if cache.exists() else {}
     if stored.get("episodes") == episodes and stored.get("steps") == steps and stored.get("conditions") == labels:
@@ -480,8 +489,11 @@ def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, 
     torch.set_num_threads(1)
     scores = {
         candidate: evaluate(
-            SDRLPlanner(run / candidate, lookahead=0.0), episodes, seed0=VALIDATION_SEED_OFFSET, conditions=conditions
-        )  # the policies alone, as training's evaluations judge them
+            SDRLPlanner(run / candidate, lookahead=checked(config.get("lookahead", False))),
+            episodes,
+            seed0=VALIDATION_SEED_OFFSET,
+            conditions=conditions,
+        )  # as training's evaluations judge them
         for candidate in CANDIDATES
     }
     record = {"episodes": episodes, "steps": steps, "conditions": labels, "scores": scores}

@@ -13,7 +13,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-from hybridnav.agents.env import ACTION_NAMES, ACTIONS, DISCRETE_ACTIONS, CrowdEnv
+from hybridnav.agents.env import ACTION_NAMES, ACTIONS, DISCRETE_ACTIONS, NEAREST_ACTIONS, CrowdEnv
+from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.observation import OBS_SIZE, VARIANTS
 from hybridnav.scenarios import SCENARIOS
 from hybridnav.sim.robot import RobotConfig
@@ -209,6 +210,30 @@ def test_an_action_repeated_is_the_world_steps_it_holds(task):
         pytest.fail("no episode ended in 60 world steps of a 40-step time limit")
 
 
+@pytest.mark.parametrize("observation", ["complete", "raw"])
+def test_the_lookahead_replaces_an_action_by_the_nearest_it_takes(observation):
+    """lookahead=True: before each action is executed, the check (the planner's, predicting the people the variant
+    sees) replaces it by the nearest action it takes; the robot drives the replacement and the info says so. Runners
+    on an indoor floor: people and walls close by."""
+    crowd = {"n_pedestrians": 24}
+    env = CrowdEnv(scenario="running", observation=observation, lookahead=True, scenario_params=crowd, maps=("indoor",))
+    check = Lookahead(people=observation != "raw")
+    env.reset(seed=2)
+    assert NEAREST_ACTIONS[0].argmax() == 0 and np.argsort(-NEAREST_ACTIONS[0], kind="stable")[1] == 2  # then left
+    rng = np.random.default_rng(0)
+    replaced = 0
+    for _ in range(150):
+        action = int(rng.integers(6))
+        expected = check.choose(NEAREST_ACTIONS[action], env.episode.observe(), DISCRETE_ACTIONS)
+        *_, terminated, truncated, info = env.step(action)
+        assert info["overridden"] == (expected != action)
+        assert (env.episode.world.robot.v, env.episode.world.robot.w) == tuple(DISCRETE_ACTIONS[expected])
+        replaced += info["overridden"]
+        if terminated or truncated:
+            env.reset()
+    assert replaced > 0
+
+
 def test_invalid_arguments_name_the_argument():
     for kwargs, field in [
         ({"scenario": "park"}, "scenario"),
@@ -222,6 +247,8 @@ def test_invalid_arguments_name_the_argument():
         ({"scenario_params": {"task": "guiding"}}, "task"),
         ({"scenario_params": {"n_peds": 3}}, "n_peds"),
         ({"scenario_params": {"n_pedestrians": -1}}, "n_pedestrians"),
+        ({"lookahead": 1}, "lookahead"),
+        ({"lookahead": True, "actions": "continuous"}, "lookahead"),
     ]:
         with pytest.raises(ValueError, match=field):
             CrowdEnv(**kwargs)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import json
 import shutil
@@ -13,7 +14,9 @@ import pytest
 import torch
 
 from hybridnav import cli, run_episode, scenarios
+from hybridnav.agents import train as training
 from hybridnav.agents.env import DISCRETE_ACTIONS, CrowdEnv
+from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.observation import VARIANTS
 from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner, load_policy
 from hybridnav.agents.train import TrainConfig, held_out, median_run, ship, train, validate
@@ -273,6 +276,29 @@ def test_median_run_is_the_middle_score_not_the_best():
     assert median_run({"seed0": 0.5, "seed1": 0.5, "seed2": 0.9}) == "seed1"  # equal scores: the first of them
     assert median_run({"a": 0.2, "b": 0.8}) == "a"  # an even count: the lower middle
     assert median_run({"only": 0.3}) == "only"
+
+
+def test_a_run_with_the_lookahead_in_the_loop_acts_and_is_judged_with_it(tmp_path: Path, monkeypatch):
+    judged = []  # the check of every planner the run's evaluations and its validation judge
+
+    def spy(planner, *args, **kwargs):
+        judged.append(planner._lookahead)
+        return evaluate(planner, *args, **kwargs)
+
+    evaluate = training.evaluate
+    monkeypatch.setattr(training, "evaluate", spy)
+    config = TrainConfig(
+        steps=256, n_envs=2, n_steps=64, batch_size=64, eval_every=256, eval_episodes=2, lookahead=True
+    )  # fmt: skip
+    assert [e.lookahead for e in training.make_env(config, training.STAGES[0]).venv.envs] == [Lookahead()] * 2
+    run = train(config, tmp_path / "look", resume=False, progress=False)
+    assert json.loads((run / "final.json").read_text())["config"]["lookahead"] is True
+    validate(run, episodes=2)
+    assert len(judged) >= 3 and all(look == Lookahead() for look in judged)  # evaluations, then validation
+    judged.clear()
+    plain = train(dataclasses.replace(config, lookahead=False), tmp_path / "plain", resume=False, progress=False)
+    validate(plain, episodes=2)
+    assert len(judged) >= 3 and all(look is None for look in judged)  # without it: the policy alone
 
 
 def test_validate_keeps_its_scores_in_the_run(tiny_run: Path):

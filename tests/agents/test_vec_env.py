@@ -40,6 +40,7 @@ def compare_with_singles(
             assert rewards[i] == np.float32(r)
             assert infos[i]["reward_terms"] == info["reward_terms"]
             assert infos[i]["outcome"] == info["outcome"]
+            assert infos[i]["overridden"] == info["overridden"]
             assert infos[i]["TimeLimit.truncated"] == (truncated and not terminated)
             if dones[i]:
                 ended += 1
@@ -177,6 +178,7 @@ def random_case(seed: int) -> tuple[int, int, dict]:
         waypoints=bool(pick([False, True])),
         reward_config=pick([None, {"progress_per_metre": 1.5, "progress_away_per_metre": 3.0}]),
     )
+    kwargs["lookahead"] = kwargs["actions"] == "discrete" and seed % 2 == 0  # no draw: the other cases stay
     return int(rng.integers(2, 7)), int(rng.integers(1000)), kwargs
 
 
@@ -211,4 +213,5 @@ def test_the_random_cases_cover_every_variant_task_and_map():
     assert {c["waypoints"] for c in cases} == {False, True}
     assert {c["reward_config"] is None for c in cases} == {False, True}
     assert {c["action_repeat"] for c in cases} == {1, 3}
+    assert {c["lookahead"] for c in cases} == {False, True}
     assert any(c["waypoints"] and c["maps"] for c in cases)  # waypoints where there are walls
