@@ -265,6 +265,9 @@ class CurriculumCallback(BaseCallback):
         self.logger.record("curriculum/stage", self.stage)
         if self.outcomes:
             self.logger.record("curriculum/success", float(np.mean(self.outcomes)))
+        if self.config.lookahead:  # the share of the actions the check replaced, averaged over each log's steps
+            replaced = float(np.mean([info["overridden"] for info in self.locals["infos"]]))
+            self.logger.record_mean("curriculum/overridden", replaced)
         if self.num_timesteps >= self.next_eval:
             self.next_eval += self.config.eval_every
             self._evaluate()

@@ -293,6 +293,9 @@ def test_a_run_with_the_lookahead_in_the_loop_acts_and_is_judged_with_it(tmp_pat
     assert [e.lookahead for e in training.make_env(config, training.STAGES[0]).venv.envs] == [Lookahead()] * 2
     run = train(config, tmp_path / "look", resume=False, progress=False)
     assert json.loads((run / "final.json").read_text())["config"]["lookahead"] is True
+    with open(run / "logs" / "progress.csv") as f:
+        replaced = [float(r["curriculum/overridden"]) for r in csv.DictReader(f) if r["curriculum/overridden"]]
+    assert replaced and all(0 <= share <= 1 for share in replaced)  # the share of actions the check replaced
     validate(run, episodes=2)
     assert len(judged) >= 3 and all(look == Lookahead() for look in judged)  # evaluations, then validation
     judged.clear()
