@@ -128,7 +128,15 @@ class TaskConfig:
     vip_waits: bool = setting(
         True,
         check=boolean(),
-        doc="following: the VIP stands while ρ > ``start_distance`` (the authors' VIP never waits)",
+        doc="following: the VIP stands while ρ > ``start_distance`` + ``vip_wait_margin`` (the authors' VIP never "
+        "waits)",
+    )
+    vip_wait_margin: float = setting(
+        0.0,
+        unit="m",
+        check=number(ge=0),
+        doc="following: how far beyond ``start_distance`` the robot may fall before the VIP waits (0: where the "
+        "task tells the robot to wait, so that the two can stand facing each other just beyond it)",
     )
     deliver_margin: float = setting(
         0.5,
@@ -285,7 +293,7 @@ class FollowingTask(Task):
             if self.route:
                 # The VIP waits for its follower when the robot falls out of reach
                 # (a 0.22 m/s robot cannot keep up with a VIP at 2 × 0.3 m/s otherwise).
-                if c.vip_waits and rho > c.start_distance:
+                if c.vip_waits and rho > c.start_distance + c.vip_wait_margin:
                     self._hold_spot(world)
                 else:
                     self._spot = None  # walking on; a later wait holds the spot where it begins

@@ -349,6 +349,25 @@ def test_following_vip_waits_for_a_robot_out_of_reach():
     assert np.linalg.norm(vip_pos(world, t) - p) < 0.05
 
 
+@pytest.mark.parametrize("margin", [0.0, 0.5])
+def test_following_vip_waits_only_beyond_its_margin(margin):
+    """A robot kept 4.3 m from the VIP (just beyond the 4 m at which the task tells it to wait): the VIP stands
+    by default, and walks on when it waits only beyond ``start_distance + vip_wait_margin`` = 4.5 m."""
+    _, world, t = setup("following", seed=0, task_config=TaskConfig(vip_wait_margin=margin))
+    robot_near_vip(world, t, 3.5)
+    tick(world, t)
+    assert world.peds.state[t.vip] == S.GUIDE_TO_GOAL
+    for _ in range(30):
+        robot_near_vip(world, t, REACH + 0.3)
+        tick(world, t)
+    p = vip_pos(world, t)
+    for _ in range(50):
+        robot_near_vip(world, t, REACH + 0.3)
+        tick(world, t)
+    moved = np.linalg.norm(vip_pos(world, t) - p)
+    assert (moved > 1.0) if margin else (moved < 0.05)
+
+
 def test_following_success_only_after_delivery():
     _, world, t = setup("following", seed=0)
     put_robot(world, t.goal)
