@@ -146,9 +146,10 @@ def _placed(local: np.ndarray, rows: np.ndarray, x: float, y: float, c: float, s
 
 @dataclass(frozen=True, eq=False)
 class _Scene:
-    """One decision's inputs to the check: the robot's pose, the people it predicts, the static points."""
+    """One decision's inputs to the check: the robot's pose and radius, the people it predicts, the static points."""
 
     pose: np.ndarray  # (3,)
+    robot_radius: float  # [m]
     pos: np.ndarray  # (N, 2) [m]
     vel: np.ndarray  # (N, 2) [m/s]
     radius: np.ndarray  # (N,) [m]
@@ -203,9 +204,8 @@ class Lookahead:
         out once from the origin (:func:`_local_paths`, cached) and moved onto ``pose`` here. ``first``
         (indices into ``actions``): only those first actions' rows, ``(len(first), A, T, 2)``.
         """
-        n_steps = max(1, round(self.horizon / self.dt))
-        n_hold = min(n_steps, max(1, round(self.hold / self.dt)))
-        local = _local_paths(tuple(map(tuple, np.asarray(actions, float).tolist())), n_steps, n_hold, self.dt)
+        n_hold = min(self._n_steps, max(1, round(self.hold / self.dt)))
+        local = _local_paths(tuple(map(tuple, np.asarray(actions, float).tolist())), self._n_steps, n_hold, self.dt)
         rows = np.arange(len(local)) if first is None else np.asarray(first, dtype=np.int64)
         return _placed(local, rows, float(pose[0]), float(pose[1]), math.cos(pose[2]), math.sin(pose[2]))
 
@@ -220,7 +220,7 @@ class Lookahead:
         ``turn`` [deg]: each person is predicted three times, at its velocity and at it turned by ``±turn``; a
         contact with any of them counts.
         """
-        return self._steps(self._scene(obs, actions), obs, actions, turn, None)
+        return self._steps(self._scene(obs, actions), actions, turn, None)
 
     def _scene(self, obs: Observation, actions: np.ndarray) -> _Scene:
         """What the check predicts from ``obs``: the people it sees and the static points in its reach."""
@@ -231,8 +231,7 @@ class Lookahead:
             radius = np.ascontiguousarray(humans.radius, float)
         else:
             pos, vel, radius = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-        n_steps = max(1, round(self.horizon / self.dt))
-        reach = float(np.abs(actions[:, 0]).max()) * n_steps * self.dt + obs.robot_radius + self.margin
+        reach = float(np.abs(actions[:, 0]).max()) * self._n_steps * self.dt + obs.robot_radius + self.margin
         pose = np.asarray(obs.robot_pose, float)
         points = static_points(
             pose,
@@ -244,11 +243,9 @@ class Lookahead:
             _PERSON_LIDAR_SLACK,
             reach,
         )
-        return _Scene(pose, pos, vel, radius, points)
+        return _Scene(pose, float(obs.robot_radius), pos, vel, radius, points)
 
-    def _steps(
-        self, scene: _Scene, obs: Observation, actions: np.ndarray, turn: float, first: np.ndarray | None
-    ) -> np.ndarray:
+    def _steps(self, scene: _Scene, actions: np.ndarray, turn: float, first: np.ndarray | None) -> np.ndarray:
         """:meth:`contact_steps` in ``scene`` (built by this check or one with a longer reach), of the first actions
         ``first`` only (indices into ``actions``; ``None``: all), ``(len(first), A)``."""
         paths = self.paths(scene.pose, actions, first)
@@ -265,29 +262,29 @@ class Lookahead:
             vel,
             radius,
             scene.points,
-            float(obs.robot_radius),
+            scene.robot_radius,
             self.margin,
             self.dt,
         )
         return steps.reshape(n, n_next)
 
     def _clear(
-        self,
-        scene: _Scene,
-        obs: Observation,
-        actions: np.ndarray,
-        first: np.ndarray | None,
-        steps: np.ndarray | None = None,
+        self, scene: _Scene, actions: np.ndarray, first: np.ndarray | None, steps: np.ndarray | None = None
     ) -> np.ndarray:
         """Whether each first action (``first``, default all) has a continuation clear for the whole horizon and,
         with :attr:`turn` and people in view, of the turned people too; ``steps``: those rows' contact steps, if
         known."""
-        steps = self._steps(scene, obs, actions, 0.0, first) if steps is None else steps
+        steps = self._steps(scene, actions, 0.0, first) if steps is None else steps
         clear = steps >= round(self.horizon / self.dt)
         if self.turn and len(scene.pos) and clear.any():
-            turned = self._turn_check._steps(scene, obs, actions, self.turn, first)
+            turned = self._turn_check._steps(scene, actions, self.turn, first)
             clear &= turned >= round(self.turn_horizon / self.dt)
         return clear.any(axis=1)
+
+    @property
+    def _n_steps(self) -> int:
+        """Prediction steps of the horizon (at least one)."""
+        return max(1, round(self.horizon / self.dt))
 
     @functools.cached_property
     def _turn_check(self) -> Lookahead:
@@ -301,13 +298,13 @@ class Lookahead:
         preferred = int(np.argmax(logits))
         scene = self._scene(obs, actions)
         # The policy's action alone first: where it stays clear (most decisions), it is the answer on every level.
-        if self._clear(scene, obs, actions, np.array([preferred]))[0]:
+        if self._clear(scene, actions, np.array([preferred]))[0]:
             return preferred
-        steps = self._steps(scene, obs, actions, 0.0, None)
+        steps = self._steps(scene, actions, 0.0, None)
         ttc = steps.max(axis=1)
         levels = [ttc >= ttc.max()]  # the actions with the latest contact (all that stay clear, if any do)
         if self.turn and len(scene.pos):
-            levels.insert(0, self._clear(scene, obs, actions, None, steps))
+            levels.insert(0, self._clear(scene, actions, None, steps))
         for level in levels:
             if level.any():
                 return preferred if level[preferred] else int(np.argmax(np.where(level, logits, -np.inf)))
