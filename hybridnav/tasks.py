@@ -17,6 +17,10 @@ VIP state machine:
   ``d < start_distance``). Unlike the authors' VIP, ours waits while the robot
   is out of reach (``TaskConfig.vip_waits``): at 0.22 m/s the robot cannot
   keep up with a VIP at 2 × 0.3 m/s, and the task would be impossible. It
+  waits only once the robot is ``vip_wait_margin`` (0.2 m) beyond
+  ``start_distance``, where the robot is told to wait: with the two rules on
+  one line, a robot standing just beyond it and a VIP waiting for it to come
+  closer stalled each other (``benchmarks/results/agents_v8``, § 9). It
   counts as delivered if the robot is within ``start_distance +
   deliver_margin`` when it arrives (a stopping VIP drifts about v·tau = 0.3 m).
 
@@ -132,11 +136,12 @@ class TaskConfig:
         "waits)",
     )
     vip_wait_margin: float = setting(
-        0.0,
+        0.2,
         unit="m",
         check=number(ge=0),
-        doc="following: how far beyond ``start_distance`` the robot may fall before the VIP waits (0: where the "
-        "task tells the robot to wait, so that the two can stand facing each other just beyond it)",
+        doc="following: how far beyond ``start_distance`` the robot may fall before the VIP waits: a band in which "
+        "both move on, so that the VIP's rule and the robot's (wait within ``start_distance``) do not meet (0: "
+        "they do, and a robot standing just beyond it holds the VIP)",
     )
     deliver_margin: float = setting(
         0.5,

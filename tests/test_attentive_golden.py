@@ -44,11 +44,16 @@ def _key(scenario: str, task: str, seed: int, what: str) -> str:
 
 
 def _params() -> dict:
-    # The preset is named where the parameter exists; before it did, the model was this one.
+    # The preset is named where the parameter exists; before it did, the model was this one. So is the
+    # following task's VIP of then: it waited wherever the robot was farther than start_distance.
     from hybridnav.scenarios import ScenarioParams
+    from hybridnav.tasks import TaskConfig
 
     fields = ScenarioParams.__dataclass_fields__
-    return {"crowd_behaviour": "attentive"} if "crowd_behaviour" in fields else {}
+    out = {"crowd_behaviour": "attentive"} if "crowd_behaviour" in fields else {}
+    if "vip_wait_margin" in TaskConfig.__dataclass_fields__:
+        out["task_config"] = TaskConfig(vip_wait_margin=0.0)
+    return out
 
 
 if os.environ.get("HYBRIDNAV_REGEN_GOLDEN") == "1":  # pragma: no cover - explicit regeneration only

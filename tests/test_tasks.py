@@ -351,8 +351,8 @@ def test_following_vip_waits_for_a_robot_out_of_reach():
 
 @pytest.mark.parametrize("margin", [0.0, 0.5])
 def test_following_vip_waits_only_beyond_its_margin(margin):
-    """A robot kept 4.3 m from the VIP (just beyond the 4 m at which the task tells it to wait): the VIP stands
-    by default, and walks on when it waits only beyond ``start_distance + vip_wait_margin`` = 4.5 m."""
+    """A robot kept 4.3 m from the VIP (just beyond the 4 m at which the task tells it to wait): with no margin the
+    VIP stands, and it walks on when it waits only beyond ``start_distance + vip_wait_margin`` = 4.5 m."""
     _, world, t = setup("following", seed=0, task_config=TaskConfig(vip_wait_margin=margin))
     robot_near_vip(world, t, 3.5)
     tick(world, t)
