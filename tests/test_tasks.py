@@ -349,23 +349,28 @@ def test_following_vip_waits_for_a_robot_out_of_reach():
     assert np.linalg.norm(vip_pos(world, t) - p) < 0.05
 
 
-@pytest.mark.parametrize("margin", [0.0, 0.5])
-def test_following_vip_waits_only_beyond_its_margin(margin):
-    """A robot kept 4.3 m from the VIP (just beyond the 4 m at which the task tells it to wait): with no margin the
-    VIP stands, and it walks on when it waits only beyond ``start_distance + vip_wait_margin`` = 4.5 m."""
-    _, world, t = setup("following", seed=0, task_config=TaskConfig(vip_wait_margin=margin))
+@pytest.mark.parametrize(
+    ("margin", "behind", "walks"), [(0.0, 0.3, False), (0.5, 0.3, True), (None, 0.1, True), (None, 0.3, False)]
+)
+def test_following_vip_waits_only_beyond_its_margin(margin, behind, walks):
+    """A robot kept ``behind`` [m] beyond the 4 m at which the task tells it to wait: the VIP stands once the robot
+    is farther than ``start_distance + vip_wait_margin`` and walks on while it is not. With no margin 4.3 m holds
+    it, with 0.5 m it does not; by default (``None``: 0.2 m) 4.1 m does not and 4.3 m does."""
+    config = TaskConfig() if margin is None else TaskConfig(vip_wait_margin=margin)
+    assert TaskConfig().vip_wait_margin == pytest.approx(0.2)
+    _, world, t = setup("following", seed=0, task_config=config)
     robot_near_vip(world, t, 3.5)
     tick(world, t)
     assert world.peds.state[t.vip] == S.GUIDE_TO_GOAL
     for _ in range(30):
-        robot_near_vip(world, t, REACH + 0.3)
+        robot_near_vip(world, t, REACH + behind)
         tick(world, t)
     p = vip_pos(world, t)
     for _ in range(50):
-        robot_near_vip(world, t, REACH + 0.3)
+        robot_near_vip(world, t, REACH + behind)
         tick(world, t)
     moved = np.linalg.norm(vip_pos(world, t) - p)
-    assert (moved > 1.0) if margin else (moved < 0.05)
+    assert (moved > 1.0) if walks else (moved < 0.05)
 
 
 def test_following_success_only_after_delivery():
