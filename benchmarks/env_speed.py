@@ -3,10 +3,10 @@
 Usage::
 
     python benchmarks/env_speed.py [--seconds S] [--sizes 8,16,32] [--json out.json] [--profile]
-                                   [--skip-sb3] [--skip-workers]
+                                   [--skip-sb3] [--skip-workers] [--task navigation|guiding|following|all]
 
 Every run uses the complete observation in the ``random`` scenario with 20
-pedestrians (task navigation, 180 s time limit) and uniformly random
+pedestrians (task navigation unless ``--task``, 180 s time limit) and uniformly random
 discrete actions drawn beforehand from a fixed seed; episodes that end are
 reset (random actions collide often, so resets are part of the cost, as in
 training). Measured, each for ``S`` seconds after a warm-up (numba JIT):
@@ -47,6 +47,7 @@ import numpy as np
 
 from hybridnav.agents.env import CrowdEnv
 from hybridnav.agents.vec_env import CrowdVecEnv
+from hybridnav.tasks import TASKS
 
 ENV_KWARGS: dict[str, Any] = {
     "scenario": "random",
@@ -307,7 +308,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile-steps", type=int, default=20_000, help="steps profiled (default 20000)")
     parser.add_argument("--skip-sb3", action="store_true", help="no DummyVecEnv / SubprocVecEnv comparison")
     parser.add_argument("--skip-workers", action="store_true", help="no CrowdVecEnv(workers=2)")
+    parser.add_argument(
+        "--task", choices=(*TASKS, "all"), default="navigation", help="the envs' task (all: drawn per episode)"
+    )
     args = parser.parse_args(argv)
+    ENV_KWARGS["task"] = TASKS if args.task == "all" else args.task
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     if not sizes or min(sizes) < 2 or not args.seconds > 0:
         parser.error("--sizes must be integers >= 2 and --seconds > 0")

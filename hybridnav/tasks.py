@@ -171,6 +171,10 @@ class Task:
             self._spot = world.peds.pos[self.vip].copy()
         world.steer(self.vip, self._spot)
 
+    def vip_state(self, world: World) -> int:
+        """The VIP's social state as a Python ``int`` (comparing a numpy scalar with an ``IntEnum`` costs ~10 µs)."""
+        return int(world.peds.state[self.vip])
+
     def vip_distance(self, world: World) -> float:
         """ρ_vip [m], the robot–VIP centre distance (``nan`` without a VIP)."""
         if self.vip is None:
@@ -205,7 +209,7 @@ class Task:
 
         Returns True on the step the task starts.
         """
-        if world.peds.state[self.vip] != requesting:
+        if self.vip_state(world) != requesting:
             return False
         self._hold_spot(world)
         if rho > self.config.start_distance:
@@ -240,7 +244,7 @@ class GuidingTask(Task):
         if self._begins(world, rho, SocialState.REQUESTING_GUIDE, SocialState.FOLLOWING_GUIDE):
             self._base_speed = float(p.speed[i])
             self._switch_at = world.time
-        if p.state[i] != SocialState.FOLLOWING_GUIDE:
+        if self.vip_state(world) != SocialState.FOLLOWING_GUIDE:
             return None
         if world.time >= self._switch_at:
             factor = 2.0 if p.speed[i] <= self._base_speed else 1.0
@@ -256,7 +260,7 @@ class GuidingTask(Task):
         return self._extra(world, magnitude * away)
 
     def flag_and_subgoal(self, world: World) -> tuple[TaskFlag, np.ndarray]:
-        if world.peds.state[self.vip] == SocialState.FOLLOWING_GUIDE and (
+        if self.vip_state(world) == SocialState.FOLLOWING_GUIDE and (
             self.vip_distance(world) <= self.config.start_distance
         ):
             return TaskFlag.FOLLOWING_GUIDE, self.goal
@@ -287,7 +291,7 @@ class FollowingTask(Task):
         if self._begins(world, rho, SocialState.REQUESTING_FOLLOWER, SocialState.GUIDE_TO_GOAL):
             p.speed[i] *= 2.0
             self.route = [self._subgoal_near_goal(world), self.goal.copy()]
-        if p.state[i] == SocialState.GUIDE_TO_GOAL:
+        if self.vip_state(world) == SocialState.GUIDE_TO_GOAL:
             if np.linalg.norm(p.pos[i] - self.route[0]) < c.vip_goal_radius:
                 self.route.pop(0)
                 if not self.route:
@@ -303,7 +307,7 @@ class FollowingTask(Task):
                 else:
                     self._spot = None  # walking on; a later wait holds the spot where it begins
                     world.steer(i, self.route[0])
-        if p.state[i] == SocialState.CLEARING_GOAL and rho < c.start_distance:
+        if self.vip_state(world) == SocialState.CLEARING_GOAL and rho < c.start_distance:
             away = (p.pos[i] - world.robot.position) / max(rho, 1e-9)
             return self._extra(world, c.pull_away_gain / max(rho, 0.1) * away)
         return None
@@ -320,7 +324,7 @@ class FollowingTask(Task):
         return self.goal.copy()
 
     def flag_and_subgoal(self, world: World) -> tuple[TaskFlag, np.ndarray]:
-        state = world.peds.state[self.vip]
+        state = self.vip_state(world)
         if state == SocialState.CLEARING_GOAL:
             return TaskFlag.CLEARING_GOAL, self.goal
         flag = TaskFlag.REQUESTING_FOLLOWER if state == SocialState.REQUESTING_FOLLOWER else TaskFlag.GUIDE_TO_GOAL
@@ -329,10 +333,10 @@ class FollowingTask(Task):
         return flag, world.peds.pos[self.vip].copy()
 
     def outcome(self, world: World) -> tuple[str | None, str]:
-        if world.peds.state[self.vip] == SocialState.CLEARING_GOAL and not self.delivered:
+        if self.vip_state(world) == SocialState.CLEARING_GOAL and not self.delivered:
             self.vip_lost_events += 1
             return "vip_lost", "the VIP reached the goal with the robot out of reach"
-        if world.peds.state[self.vip] == SocialState.GUIDE_TO_GOAL and self._lost(world):
+        if self.vip_state(world) == SocialState.GUIDE_TO_GOAL and self._lost(world):
             return "vip_lost", f"VIP farther than {self.config.lost_distance} m from the robot"
         if self.delivered and self._robot_at_goal(world):
             return "success", "VIP delivered to the goal, then the robot arrived"

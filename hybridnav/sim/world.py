@@ -514,18 +514,22 @@ class World:
     def _crowd_events(self) -> None:
         """Waypoints reached, routes advanced, stuck walkers and ended standing states: new waypoints."""
         p, sf = self.peds, self.config.social_force
-        walking = ~p.controlled & ~_IS_STANDING[p.state]
         # Walkers that stay nearly still (blocked by a wall between them and their
         # waypoint, or deadlocked with another walker) give up and pick a new waypoint.
         stuck = self._stuck > sf.stuck_time
-        if self._arrived.any() or self._routed.any():
+        if self._routed.any():
             self._arrived &= ~self._advance_routes(self._arrived)
-        if self._arrived.any() or stuck.any():
-            self._new_waypoints(walking & (self._arrived | stuck))
+        renew = self._arrived | stuck
+        if renew.any():  # most calls have none to renew (a standing VIP on its spot counts as arrived)
+            renew &= ~p.controlled & ~_IS_STANDING[p.state]
+            if renew.any():
+                self._new_waypoints(renew)
             self._stuck[stuck] = 0.0
-        expired = np.isfinite(p.timer) & ~p.controlled & (p.timer <= 0.0)
+        expired = p.timer <= 0.0
         if expired.any():
-            self._end_standing(expired)
+            expired &= np.isfinite(p.timer) & ~p.controlled
+            if expired.any():
+                self._end_standing(expired)
 
     def _new_waypoints(self, mask: np.ndarray) -> None:
         """Send the masked pedestrians (and their whole groups) to new random free points."""
