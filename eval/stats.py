@@ -1,4 +1,5 @@
-"""Aggregates over stored episode rows: rates with Wilson intervals, means with bootstrap intervals, Fisher tests.
+"""Aggregates over stored episode rows: rates with Wilson intervals, means with bootstrap intervals, Fisher and
+McNemar tests.
 
 Every function works on plain data (counts, arrays, ``list[dict]`` rows from
 the results store); nothing here runs an episode.
@@ -22,6 +23,7 @@ __all__ = [
     "fisher_success",
     "group_rows",
     "holm",
+    "mcnemar_exact",
     "pairwise_success",
     "summarize",
     "wilson",
@@ -84,6 +86,13 @@ def fisher_success(successes_a: int, n_a: int, successes_b: int, n_b: int) -> tu
     table = [[successes_a, n_a - successes_a], [successes_b, n_b - successes_b]]
     result = sps.fisher_exact(table, alternative="two-sided")
     return float(result.statistic), float(result.pvalue)
+
+
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value of paired outcomes from the discordant pairs: ``only_a`` episodes that only
+    A succeeded in, ``only_b`` only B (a binomial test at 1/2; 1 without discordant pairs)."""
+    n = only_a + only_b
+    return float(sps.binomtest(only_a, n, 0.5).pvalue) if n else 1.0
 
 
 def holm(p_values: Sequence[float]) -> list[float]:

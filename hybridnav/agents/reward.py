@@ -16,7 +16,14 @@ Per step, after ``episode.step(...)``,
   (``rule_03``, arena-sim-to-real) uses ``w = 0.07 · d_safe`` and adds
   ``0.2 · |v_robot|`` per intrusion, and includes robot obstacles: set
   ``safety_weight=0``, ``safety_weight_per_metre=0.07``,
-  ``safety_speed_weight=0.2`` for it.
+  ``safety_speed_weight=0.2`` for it. ``safety_zone="yield"`` (beyond the
+  paper, off by default) sizes ``d_safe`` by how little the state gives way to
+  the robot in the ``aware`` crowd (:func:`zone_factors`) instead of the
+  authors' state factors, which give talking-and-walking people (who barely
+  yield and cause most collisions) a smaller zone than walking ones. A quick
+  trial (``benchmarks/results/agents_v8/README.md`` § 11) found no gain: the
+  policy alone 0.67 against 0.72 with the paper's zones, with the check
+  0.80 against 0.81, on the same 240 validation episodes.
 * ``progress``: the paper's ``r_d`` towards the task's current goal (the
   subgoal): ``+0.018 · exp(1 − t)`` (``t = step / max_steps``) when the
   robot got closer and the task condition holds, −0.03 when the distance is
@@ -78,8 +85,9 @@ import numpy as np
 from numba import njit
 
 from hybridnav.episode import Episode
-from hybridnav.settings import boolean, checked_init, number, setting
-from hybridnav.sim.pedestrians import SAFETY_RADIUS, STATE_FACTOR, PedType
+from hybridnav.settings import boolean, checked_init, number, one_of, setting
+from hybridnav.sim.awareness import AwarenessConfig
+from hybridnav.sim.pedestrians import SAFETY_RADIUS, STATE_FACTOR, PedType, SocialState
 from hybridnav.tasks import TaskFlag
 
 __all__ = ["TERMS", "Reward", "RewardConfig", "outcome_code", "reward_batch", "reward_terms"]
@@ -88,6 +96,26 @@ TERMS = ("goal", "collision", "too_close", "safety", "progress", "smooth")
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
 
 _IS_PERSON = np.array([k in (PedType.ADULT, PedType.CHILD, PedType.ELDER) for k in PedType], dtype=bool)
+
+SAFETY_ZONES = ("paper", "yield")
+"""How the safety term's ``d_safe`` depends on the social state (:attr:`RewardConfig.safety_zone`)."""
+
+
+def zone_factors(zone: str) -> np.ndarray:
+    """The safety distance's factor per :class:`SocialState` under ``zone`` (see :attr:`RewardConfig.safety_zone`).
+
+    ``"paper"``: the authors' :data:`~hybridnav.sim.pedestrians.STATE_FACTOR`. ``"yield"``: walking's 1.1 times
+    ``2 - yield``, the yield being the state's share of the robot force in the ``aware`` crowd
+    (:class:`~hybridnav.sim.awareness.AwarenessConfig`): walking 1.1, group walking 1.65, talking 1.76, running
+    1.87, talking while walking 1.98; the VIP's states keep the authors' factors.
+    """
+    if zone == "paper":
+        return STATE_FACTOR.copy()
+    factors = STATE_FACTOR[SocialState.WALKING] * (2.0 - np.asarray(AwarenessConfig().state_yield))
+    vip = np.arange(len(SocialState)) >= SocialState.REQUESTING_GUIDE
+    return np.where(vip, STATE_FACTOR, factors)
+
+
 _WAIT_FLAGS = (int(TaskFlag.REQUESTING_FOLLOWER), int(TaskFlag.GUIDE_TO_GOAL))
 _NAVIGATION, _REQUESTING_GUIDE, _FOLLOWING_GUIDE = (
     int(TaskFlag.NAVIGATION),
@@ -126,6 +154,14 @@ class RewardConfig:
         unit="s/m",
         check=number(ge=0),
         doc="per intruded agent, ``-weight × |v|`` more, ``v`` the robot's speed (paper: 0; code: 0.2)",
+    )
+    safety_zone: str = setting(
+        "paper",
+        check=one_of(SAFETY_ZONES),
+        doc='``d_safe`` = the type\'s safety radius × a factor of the social state: ``"paper"``, the authors\' '
+        'factors (walking 1.1, talking while walking 0.9); ``"yield"`` (beyond the paper), larger the less the '
+        "state gives way to the robot in the aware crowd (walking 1.1, talking while walking 1.98: "
+        ":func:`zone_factors`)",
     )
     safety_includes_robots: bool = setting(
         True,
@@ -180,10 +216,10 @@ class RewardConfig:
 
 
 _OUTCOME_CODES = {"success": 1, "collision": 2}  # the outcomes the reward reads, as the kernels' codes
-# Indices of the constants in Reward.params (the order of _params).
+# Indices of the constants in Reward.params (the order of _params); the per-state zone factors from _ZONE on.
 (_GOAL, _COLLISION, _TOO_CLOSE, _TOO_CLOSE_FACTOR, _SW, _SW_M, _SW_V, _SW_ROBOTS, _PROGRESS, _STILL, _AWAY, _TOL,
  _WAIT, _GUIDE_MIN, _LEAD_MAX, _FOLLOW_MIN, _SMOOTH_W, _SMOOTH_V, _PER_METRE, _AWAY_PER_METRE,
- _FLIP) = range(21)  # fmt: skip
+ _FLIP, _ZONE) = range(22)  # fmt: skip
 
 
 def _params(c: RewardConfig) -> np.ndarray:
@@ -210,6 +246,7 @@ def _params(c: RewardConfig) -> np.ndarray:
             c.progress_per_metre,
             c.progress_away_per_metre,
             c.smooth_flip,
+            *zone_factors(c.safety_zone),
         ]
     )
 
@@ -258,7 +295,7 @@ def reward_terms(
     total, count = 0.0, 0
     for j in range(pos.shape[0]):
         d = math.hypot(pos[j, 0] - x, pos[j, 1] - y)
-        d_safe = SAFETY_RADIUS[kind[j]] * STATE_FACTOR[state[j]]
+        d_safe = SAFETY_RADIUS[kind[j]] * c[_ZONE + state[j]]
         if d < d_safe and (c[_SW_ROBOTS] != 0.0 or _IS_PERSON[kind[j]]):
             total += (c[_SW] + c[_SW_M] * d_safe) * math.exp(1.0 - d / d_safe)
             count += 1

@@ -213,6 +213,24 @@ def test_safety_zone_by_type_and_state(kind, state, distance, intrudes):
     assert terms["progress"] == pytest.approx(-0.03) and terms["goal"] == terms["collision"] == 0.0
 
 
+YIELD_ZONE_CASES = [
+    # kind, state, centre distance, d_safe with the paper's factors, with "yield" (None: no intrusion)
+    (PedType.ADULT, SocialState.WALKING, 0.8, 1.1, 1.1),  # yields fully: the same zone
+    (PedType.ADULT, SocialState.TALKING_AND_WALKING, 1.5, None, 1.98),  # yields 0.2: 0.9 -> 2 - 0.2 times 1.1
+    (PedType.CHILD, SocialState.RUNNING, 1.5, 1.68, 1.2 * 1.87),  # yields 0.3
+    (PedType.ADULT, SocialState.FOLLOWING_GUIDE, 1.9, 2.0, 2.0),  # the VIP's states keep the paper's factors
+]
+
+
+@pytest.mark.parametrize(("kind", "state", "distance", "paper", "yielding"), YIELD_ZONE_CASES)
+def test_the_yield_zone_grows_as_the_state_gives_way_less(kind, state, distance, paper, yielding):
+    for zone, d_safe in (("paper", paper), ("yield", yielding)):
+        episode = one_agent(kind, state, distance)
+        terms = started(episode, RewardConfig(smooth_w=0.0, smooth_v=0.0, safety_zone=zone))(episode)[1]
+        expected = -0.08 * math.exp(1 - distance / d_safe) if d_safe and distance < d_safe else 0.0
+        assert terms["safety"] == pytest.approx(expected), zone
+
+
 def test_robots_can_be_left_out_of_the_safety_term():
     episode = one_agent(PedType.FORKLIFT, SocialState.DRIVING, 2.0)
     assert started(episode)(episode)[1]["safety"] < 0
@@ -302,7 +320,14 @@ def test_reward_before_reset_is_an_error():
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("goal", -1.0), ("collision", 4.0), ("too_close_factor", 0.0), ("safety_weight", -0.08), ("progress", math.nan)],
+    [
+        ("goal", -1.0),
+        ("collision", 4.0),
+        ("too_close_factor", 0.0),
+        ("safety_weight", -0.08),
+        ("progress", math.nan),
+        ("safety_zone", "wide"),
+    ],
 )
 def test_config_is_validated_naming_the_field(field, value):
     with pytest.raises(ValueError, match=f"RewardConfig.{field}"):

@@ -57,6 +57,14 @@ def test_fisher_known_case():
     assert stats.fisher_success(10, 10, 0, 10)[1] == pytest.approx(2 / math.comb(20, 10))
 
 
+def test_mcnemar_exact():
+    # 2 of 10 discordant pairs one way: 2 × P(X <= 2), X ~ Bin(10, 1/2) = 2 × 56 / 1024
+    assert stats.mcnemar_exact(2, 8) == pytest.approx(112 / 1024)
+    assert stats.mcnemar_exact(8, 2) == stats.mcnemar_exact(2, 8)
+    assert stats.mcnemar_exact(5, 5) == 1.0 and stats.mcnemar_exact(0, 0) == 1.0
+    assert stats.mcnemar_exact(0, 12) == pytest.approx(2 / 4096)
+
+
 def test_holm():
     assert stats.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
     assert stats.holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])

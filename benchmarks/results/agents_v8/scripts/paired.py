@@ -14,9 +14,7 @@ out.
 import sys
 from pathlib import Path
 
-from scipy.stats import binomtest
-
-from eval.stats import holm
+from eval.stats import holm, mcnemar_exact
 from eval.store import Store
 
 
@@ -25,10 +23,6 @@ def outcomes(run: Path, planner: str) -> dict[tuple[str, int], bool]:
     with Store.open(run) as store:
         rows = store.rows()
     return {(r["cell"], int(r["episode"])): r["outcome"] == "success" for r in rows if r["planner"] == planner}
-
-
-def mcnemar(only_a: int, only_b: int) -> float:
-    return binomtest(only_a, only_a + only_b, 0.5).pvalue if only_a + only_b else 1.0
 
 
 first, second, pairs = Path(sys.argv[1]), Path(sys.argv[2]), [p.split("=") for p in sys.argv[3:]]
@@ -44,7 +38,7 @@ for a, b in pairs:
         keys = [k for k in shared if cell in ("all", k[0])]
         sa, sb = sum(oa[k] for k in keys), sum(ob[k] for k in keys)
         only_a, only_b = sum(oa[k] and not ob[k] for k in keys), sum(ob[k] and not oa[k] for k in keys)
-        rows.append([cell, len(keys), sa, sb, only_a, only_b, mcnemar(only_a, only_b)])
+        rows.append([cell, len(keys), sa, sb, only_a, only_b, mcnemar_exact(only_a, only_b)])
     total = [t + x for t, x in zip(total, rows[-1][1:6], strict=True)]
     adjusted = [*holm([r[-1] for r in rows[:-1]]), "–"]
     for (cell, n, sa, sb, only_a, only_b, p), q in zip(rows, adjusted, strict=True):
@@ -54,4 +48,5 @@ for a, b in pairs:
 if len(pairs) > 1:  # every pair's episodes pooled (the same episodes recur across pairs: a summary, not independent)
     n, sa, sb, only_a, only_b = total
     rates = f"{sa} ({sa / n:.0%}) | {sb} ({sb / n:.0%})"
-    print(f"| every A | every B | all | {n} | {rates} | {only_a} | {only_b} | {mcnemar(only_a, only_b):.3g} | – |")
+    p = mcnemar_exact(only_a, only_b)
+    print(f"| every A | every B | all | {n} | {rates} | {only_a} | {only_b} | {p:.3g} | – |")
