@@ -697,6 +697,8 @@ class EnvBatch:
             s["prev_command"],
             counts["pos"],
             s["pos"],
+            s["vel"],
+            s["radius"],
             s["kind"],
             s["state"],
             self._subgoal,

@@ -24,6 +24,12 @@ Per step, after ``episode.step(...)``,
   trial (``benchmarks/results/agents_v8/README.md`` § 11) found no gain: the
   policy alone 0.67 against 0.72 with the paper's zones, with the check
   0.80 against 0.81, on the same 240 validation episodes.
+  ``contact_weight`` (beyond the paper, 0 by default) adds to the term, per
+  person (the VIP aside) whose disc would touch the robot's within
+  ``contact_horizon`` seconds if both kept their velocities,
+  ``−contact_weight × (1 − t / contact_horizon)``, ``t`` that time (0 when
+  they touch): it prices standing in someone's way before they are near,
+  which distance alone does not.
 * ``progress``: the paper's ``r_d`` towards the task's current goal (the
   subgoal): ``+0.018 · exp(1 − t)`` (``t = step / max_steps``) when the
   robot got closer and the task condition holds, −0.03 when the distance is
@@ -158,10 +164,19 @@ class RewardConfig:
     safety_zone: str = setting(
         "paper",
         check=one_of(SAFETY_ZONES),
-        doc='``d_safe`` = the type\'s safety radius × a factor of the social state: ``"paper"``, the authors\' '
+        doc="``d_safe`` = the type's safety radius × a factor of the social state: ``\"paper\"``, the authors' "
         'factors (walking 1.1, talking while walking 0.9); ``"yield"`` (beyond the paper), larger the less the '
         "state gives way to the robot in the aware crowd (walking 1.1, talking while walking 1.98: "
         ":func:`zone_factors`)",
+    )
+    contact_weight: float = setting(
+        0.0,
+        check=number(ge=0),
+        doc="per person (not the VIP) on a course to touch the robot within ``contact_horizon`` at constant "
+        "velocities, ``-weight × (1 - t / horizon)`` in the safety term (beyond the paper; 0: off)",
+    )
+    contact_horizon: float = setting(
+        2.0, unit="s", check=number(gt=0), doc="how far ahead ``contact_weight`` looks for a contact"
     )
     safety_includes_robots: bool = setting(
         True,
@@ -219,7 +234,7 @@ _OUTCOME_CODES = {"success": 1, "collision": 2}  # the outcomes the reward reads
 # Indices of the constants in Reward.params (the order of _params); the per-state zone factors from _ZONE on.
 (_GOAL, _COLLISION, _TOO_CLOSE, _TOO_CLOSE_FACTOR, _SW, _SW_M, _SW_V, _SW_ROBOTS, _PROGRESS, _STILL, _AWAY, _TOL,
  _WAIT, _GUIDE_MIN, _LEAD_MAX, _FOLLOW_MIN, _SMOOTH_W, _SMOOTH_V, _PER_METRE, _AWAY_PER_METRE,
- _FLIP, _ZONE) = range(22)  # fmt: skip
+ _FLIP, _CONTACT_W, _CONTACT_H, _ZONE) = range(24)  # fmt: skip
 
 
 def _params(c: RewardConfig) -> np.ndarray:
@@ -246,6 +261,8 @@ def _params(c: RewardConfig) -> np.ndarray:
             c.progress_per_metre,
             c.progress_away_per_metre,
             c.smooth_flip,
+            c.contact_weight,
+            c.contact_horizon,
             *zone_factors(c.safety_zone),
         ]
     )
@@ -254,6 +271,32 @@ def _params(c: RewardConfig) -> np.ndarray:
 def outcome_code(outcome: str | None) -> int:
     """The code of an episode's outcome that the reward kernels take (0: running, or no reward of its own)."""
     return _OUTCOME_CODES.get(outcome, 0) if outcome is not None else 0
+
+
+@njit(cache=True)
+def _contacts(x, y, theta, v, robot_radius, pos, vel, radius, kind, vip, horizon) -> float:
+    """Σ (1 − t / horizon) over the people (the VIP aside) whose disc touches the robot's at a time ``t`` <
+    ``horizon`` at constant velocities (``t`` = 0 while they touch)."""
+    vx, vy = v * math.cos(theta), v * math.sin(theta)
+    total = 0.0
+    for j in range(pos.shape[0]):
+        if j == vip or not _IS_PERSON[kind[j]]:
+            continue
+        rx, ry = pos[j, 0] - x, pos[j, 1] - y
+        ux, uy = vel[j, 0] - vx, vel[j, 1] - vy
+        reach = radius[j] + robot_radius
+        gap = rx * rx + ry * ry - reach * reach
+        if gap <= 0.0:
+            t = 0.0
+        else:
+            a, b = ux * ux + uy * uy, rx * ux + ry * uy  # |r + u t|² = reach²: a t² + 2 b t + gap = 0
+            disc = b * b - a * gap
+            if b >= 0.0 or disc < 0.0:  # moving apart, or passing clear
+                continue
+            t = (-b - math.sqrt(disc)) / a
+        if t < horizon:
+            total += 1.0 - t / horizon
+    return total
 
 
 @njit(cache=True)
@@ -269,6 +312,8 @@ def reward_terms(
     prev: np.ndarray,
     prev_command: np.ndarray,
     pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
     kind: np.ndarray,
     state: np.ndarray,
     subgoal: np.ndarray,
@@ -281,7 +326,7 @@ def reward_terms(
 
     ``c``: :attr:`Reward.params`; ``robot``: ``(x, y, theta, v, w)``;
     ``prev``/``prev_command``: the robot's position and command at the last
-    call, updated here; ``pos``/``kind``/``state``: the pedestrians; ``vip``:
+    call, updated here; ``pos``/``vel``/``radius``/``kind``/``state``: the pedestrians; ``vip``:
     the VIP's row (-1: none); ``outcome``: :func:`outcome_code`.
     """
     x, y, v, w = robot[0], robot[1], robot[3], robot[4]
@@ -300,6 +345,9 @@ def reward_terms(
             total += (c[_SW] + c[_SW_M] * d_safe) * math.exp(1.0 - d / d_safe)
             count += 1
     terms[3] = -(total + c[_SW_V] * abs(v) * count) if count else 0.0
+    if c[_CONTACT_W] > 0.0:
+        contacts = _contacts(x, y, robot[2], v, robot_radius, pos, vel, radius, kind, vip, c[_CONTACT_H])
+        terms[3] -= c[_CONTACT_W] * contacts
     # progress towards the current subgoal, under the task's condition
     gx, gy = subgoal[0], subgoal[1]
     now = math.hypot(x - gx, y - gy)
@@ -349,6 +397,8 @@ def reward_batch(
     prev_command: np.ndarray,
     n_peds: np.ndarray,
     pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
     kind: np.ndarray,
     state: np.ndarray,
     subgoal: np.ndarray,
@@ -372,6 +422,8 @@ def reward_batch(
             prev[b],
             prev_command[b],
             pos[b, :n],
+            vel[b, :n],
+            radius[b, :n],
             kind[b, :n],
             state[b, :n],
             subgoal[b],
@@ -432,6 +484,8 @@ class Reward:
             self._prev,
             self._prev_command,
             peds.pos,
+            peds.vel,
+            peds.radius,
             peds.kind,
             peds.state,
             np.asarray(episode.subgoal if subgoal is None else subgoal, dtype=float),

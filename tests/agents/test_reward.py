@@ -231,6 +231,38 @@ def test_the_yield_zone_grows_as_the_state_gives_way_less(kind, state, distance,
         assert terms["safety"] == pytest.approx(expected), zone
 
 
+CONTACT_CASES = [
+    # the person's offset from the robot [m] and velocity [m/s]; the robot stands. None: no contact ahead.
+    ((0.0, 1.0), (0.0, -0.5), lambda reach: (1.0 - reach) / 0.5),  # walks straight at it
+    ((0.0, 1.0), (0.0, 0.5), None),  # walks away
+    ((1.0, 0.0), (0.0, 0.5), None),  # passes beside, farther than the two radii
+    ((0.0, 3.0), (0.0, -0.5), None),  # on course, but beyond the 2 s horizon
+    ((0.0, 0.4), (0.0, 0.0), lambda reach: 0.0),  # touching already
+]
+
+
+@pytest.mark.parametrize(("offset", "velocity", "contact_time"), CONTACT_CASES)
+def test_the_contact_term_prices_a_person_on_course_to_touch_the_robot(offset, velocity, contact_time):
+    episode = one_agent(PedType.ADULT, SocialState.WALKING, 0.0)
+    p, robot = episode.world.peds, episode.world.robot
+    p.pos[0] = (robot.x + offset[0], robot.y + offset[1])
+    p.vel[0] = velocity
+    reach = float(p.radius[0]) + robot.config.radius
+    plain = started(episode, PAPER)(episode)[1]["safety"]
+    priced = started(episode, RewardConfig(smooth_w=0.0, smooth_v=0.0, contact_weight=0.2))(episode)[1]["safety"]
+    expected = 0.0 if contact_time is None else -0.2 * (1.0 - contact_time(reach) / 2.0)
+    assert priced - plain == pytest.approx(expected)
+
+
+def test_the_contact_term_leaves_the_vip_out():
+    episode = navigation(n=3, task="guiding")
+    away_from_the_robot(episode)
+    p, robot, vip = episode.world.peds, episode.world.robot, episode.task.vip
+    p.pos[vip], p.vel[vip] = (robot.x, robot.y + 1.0), (0.0, -0.5)
+    config = RewardConfig(smooth_w=0.0, smooth_v=0.0, contact_weight=0.2)
+    assert started(episode, config)(episode)[1]["safety"] == started(episode, PAPER)(episode)[1]["safety"]
+
+
 def test_robots_can_be_left_out_of_the_safety_term():
     episode = one_agent(PedType.FORKLIFT, SocialState.DRIVING, 2.0)
     assert started(episode)(episode)[1]["safety"] < 0
@@ -327,6 +359,8 @@ def test_reward_before_reset_is_an_error():
         ("safety_weight", -0.08),
         ("progress", math.nan),
         ("safety_zone", "wide"),
+        ("contact_weight", -0.1),
+        ("contact_horizon", 0.0),
     ],
 )
 def test_config_is_validated_naming_the_field(field, value):

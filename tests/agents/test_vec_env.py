@@ -176,7 +176,17 @@ def random_case(seed: int) -> tuple[int, int, dict]:
             "crowd_behaviour": pick(["aware", "attentive", "oblivious"]),
         },
         waypoints=bool(pick([False, True])),
-        reward_config=pick([None, {"progress_per_metre": 1.5, "progress_away_per_metre": 3.0}]),
+        reward_config=pick(
+            [
+                None,
+                {
+                    "progress_per_metre": 1.5,
+                    "progress_away_per_metre": 3.0,
+                    "contact_weight": 0.2,
+                    "safety_zone": "yield",
+                },
+            ]
+        ),
     )
     kwargs["lookahead"] = kwargs["actions"] == "discrete" and seed % 2 == 0  # no draw: the other cases stay
     return int(rng.integers(2, 7)), int(rng.integers(1000)), kwargs
