@@ -29,7 +29,10 @@ Per step, after ``episode.step(...)``,
   ``contact_horizon`` seconds if both kept their velocities,
   ``−contact_weight × (1 − t / contact_horizon)``, ``t`` that time (0 when
   they touch): it prices standing in someone's way before they are near,
-  which distance alone does not.
+  which distance alone does not. Four quick trials (weights 0.05–0.5,
+  horizons 2 and 4 s; ``benchmarks/results/agents_v8/README.md`` § 12) were
+  level with the control: the policy alone 0.67–0.75 against 0.72, and 0.27–0.28
+  against 0.26 in a crowd that never makes way.
 * ``progress``: the paper's ``r_d`` towards the task's current goal (the
   subgoal): ``+0.018 · exp(1 − t)`` (``t = step / max_steps``) when the
   robot got closer and the task condition holds, −0.03 when the distance is
