@@ -180,7 +180,7 @@ def crowd_step(
                 sf[_SF_ROBOT_FACTOR],
                 robot_gain,
             )
-        n_arrived = social_force_step(
+        social_force_step(
             pos,
             vel,
             goal,
@@ -216,7 +216,6 @@ def crowd_step(
             int(sf[14]),
             arrived,
         )
-        events = n_arrived > 0
         for i in range(n):
             # A walker slower than 20 % of its speed for stuck_time gives up its waypoint (World.end_step).
             slow = 0.2 * speed[i]
@@ -224,7 +223,9 @@ def crowd_step(
                 stuck[i] = stuck[i] + dt
             else:
                 stuck[i] = 0.0
-            if stuck[i] > sf[_SF_STUCK_TIME] or routed[i]:
+            # Arrivals matter to walkers (a new waypoint) and routed pedestrians (the next corner) only:
+            # a VIP that stands on its spot has arrived on every step.
+            if stuck[i] > sf[_SF_STUCK_TIME] or routed[i] or (arrived[i] and walking[i]):
                 events = True
             if not controlled[i] and math.isfinite(timer[i]):
                 timer[i] -= dt
