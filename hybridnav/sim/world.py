@@ -223,8 +223,9 @@ def crowd_step(
                 stuck[i] = stuck[i] + dt
             else:
                 stuck[i] = 0.0
-            # Arrivals matter to walkers (a new waypoint) and routed pedestrians (the next corner) only:
-            # a VIP that stands on its spot has arrived on every step.
+            # An arrival is an event for a walker (a new waypoint); a routed pedestrian is one on every step
+            # (its next corner may have come into view); a VIP standing on its spot arrives on every step
+            # and needs nothing.
             if stuck[i] > sf[_SF_STUCK_TIME] or routed[i] or (arrived[i] and walking[i]):
                 events = True
             if not controlled[i] and math.isfinite(timer[i]):
@@ -521,7 +522,7 @@ class World:
         if self._routed.any():
             self._arrived &= ~self._advance_routes(self._arrived)
         renew = self._arrived | stuck
-        if renew.any():  # most calls have none to renew (a standing VIP on its spot counts as arrived)
+        if renew.any():
             renew &= ~p.controlled & ~_IS_STANDING[p.state]
             if renew.any():
                 self._new_waypoints(renew)
