@@ -355,8 +355,7 @@ def social_force_step(
     desired direction: machines slow down and stop for the robot but hold
     their course); ``reach`` ``(N,)`` [m] is the radius within
     which each waypoint counts as reached; ``extra_acc`` ``(N, 2)`` is added to each
-    pedestrian's acceleration (tasks use it for their VIP forces). Returns the
-    number of pedestrians that reached their waypoint.
+    pedestrian's acceleration (tasks use it for their VIP forces).
     """
     n = pos.shape[0]
     acc = np.zeros((n, 2))
@@ -491,7 +490,6 @@ def social_force_step(
                 acc[i, 1] += group_strength * dy / d
 
     # --- integrate (semi-implicit Euler), cap speed and per-step displacement
-    n_arrived = 0
     for i in range(n):
         vx = vel[i, 0] + acc[i, 0] * dt
         vy = vel[i, 1] + acc[i, 1] * dt
@@ -550,6 +548,3 @@ def social_force_step(
         gx = goal[i, 0] - px
         gy = goal[i, 1] - py
         arrived[i] = gx * gx + gy * gy < reach[i] * reach[i]
-        if arrived[i]:
-            n_arrived += 1
-    return n_arrived
