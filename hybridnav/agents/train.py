@@ -46,6 +46,7 @@ __all__ = [
     "Stage",
     "TrainConfig",
     "choice",
+    "episode_outcomes",
     "evaluate",
     "imitate",
     "make_model",
@@ -177,17 +178,26 @@ def held_out(tasks: tuple[str, ...] = TASKS) -> tuple[Condition, ...]:
     return tuple(c for c in HELD_OUT if c.task in tasks)
 
 
+def episode_outcomes(
+    planner, episodes: int, seed0: int = EVAL_SEED_OFFSET, conditions: tuple[Condition, ...] = HELD_OUT
+) -> list[tuple[str, str]]:
+    """``(condition label, outcome)`` of ``planner`` on ``episodes`` held-out episodes, in order: episode ``k``
+    runs condition ``k mod len(conditions)`` with seed ``seed0 + k``."""
+    outcomes = []
+    for k in range(episodes):
+        condition = conditions[k % len(conditions)]
+        outcomes.append((condition.label, run_episode(condition.make(seed0 + k), planner).outcome))
+    return outcomes
+
+
 def evaluate(
     planner, episodes: int, seed0: int = EVAL_SEED_OFFSET, conditions: tuple[Condition, ...] = HELD_OUT
 ) -> dict[str, float]:
-    """Success rate of ``planner`` on ``episodes`` held-out episodes: overall (every condition weighs the same)
-    and per condition (``success_<label>``). Episode ``k`` runs condition ``k mod len(conditions)`` with seed
-    ``seed0 + k``."""
+    """Success rate of ``planner`` on ``episodes`` held-out episodes (:func:`episode_outcomes`): overall (every
+    condition weighs the same) and per condition (``success_<label>``)."""
     per: dict[str, list[bool]] = {}
-    for k in range(episodes):
-        condition = conditions[k % len(conditions)]
-        ok = run_episode(condition.make(seed0 + k), planner).outcome == "success"
-        per.setdefault(f"success_{condition.label}", []).append(ok)
+    for label, outcome in episode_outcomes(planner, episodes, seed0, conditions):
+        per.setdefault(f"success_{label}", []).append(outcome == "success")
     rates = {key: float(np.mean(v)) for key, v in per.items()}
     return {"success": float(np.mean(list(rates.values()))), **rates}
 

@@ -24,8 +24,7 @@ import torch
 
 from eval.stats import mcnemar_exact
 from hybridnav.agents.policy import SDRLPlanner
-from hybridnav.agents.train import HELD_OUT, VALIDATION_SEED_OFFSET
-from hybridnav.episode import run_episode
+from hybridnav.agents.train import HELD_OUT, VALIDATION_SEED_OFFSET, episode_outcomes
 
 EPISODES = 240
 CELLS = ("random", "crowd")
@@ -36,10 +35,7 @@ def run(weights: str, crowd: str | None, alone: bool) -> dict:
     if crowd:
         conditions = tuple(dataclasses.replace(c, params={**c.params, "crowd_behaviour": crowd}) for c in conditions)
     planner = SDRLPlanner(weights, lookahead=0.0) if alone else SDRLPlanner(weights)
-    outcomes = []
-    for k in range(EPISODES):
-        condition = conditions[k % len(conditions)]
-        outcomes.append(run_episode(condition.make(VALIDATION_SEED_OFFSET + k), planner).outcome)
+    outcomes = [o for _, o in episode_outcomes(planner, EPISODES, VALIDATION_SEED_OFFSET, conditions)]
     n = len(conditions)
     per = {f"success_{c.label}": outcomes[i::n].count("success") / (EPISODES // n) for i, c in enumerate(conditions)}
     return {
