@@ -39,16 +39,14 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import math
 import sys
 from collections import Counter, deque
 
 import numpy as np
 import torch
-from numba import njit
 
 from eval.stats import mcnemar_exact
-from hybridnav.agents.lookahead import _PERSON_LIDAR_SLACK, Lookahead, static_points
+from hybridnav.agents.lookahead import _PERSON_LIDAR_SLACK, Lookahead, first_contacts, static_points
 from hybridnav.agents.train import HELD_OUT, VALIDATION_SEED_OFFSET
 from hybridnav.episode import Episode, run_episode
 from hybridnav.interface import Observation
@@ -60,30 +58,18 @@ MODES = ("shipped", "plain", "oracle", "intent", "model", "history", "relax")
 HISTORY = 2.0  # [s] the window of ``history`` and ``relax``'s desired velocity
 
 
-@njit(cache=True)
 def first_contacts_along(
     paths: np.ndarray, people: np.ndarray, radius: np.ndarray, points: np.ndarray, robot_radius: float, margin: float
 ) -> np.ndarray:
-    """:func:`~hybridnav.agents.lookahead.first_contacts` against people's given paths ``(N, T, 2)`` [m]."""
+    """:func:`~hybridnav.agents.lookahead.first_contacts` against people's given paths ``(N, T, 2)`` [m]: the
+    check's own contact test, asked step by step with the people standing where their paths put them."""
     n_paths, n_steps = paths.shape[0], paths.shape[1]
     out = np.full(n_paths, n_steps, dtype=np.int64)
-    reach = robot_radius + margin
-    for s in range(n_paths):
-        for t in range(n_steps):
-            x, y = paths[s, t, 0], paths[s, t, 1]
-            hit = False
-            for i in range(people.shape[0]):
-                if math.hypot(people[i, t, 0] - x, people[i, t, 1] - y) - radius[i] < reach:
-                    hit = True
-                    break
-            if not hit:
-                for j in range(points.shape[0]):
-                    if math.hypot(points[j, 0] - x, points[j, 1] - y) < reach:
-                        hit = True
-                        break
-            if hit:
-                out[s] = t
-                break
+    still = np.zeros((people.shape[0], 2))
+    for t in range(n_steps):
+        step = np.ascontiguousarray(paths[:, t : t + 1])
+        hit = first_contacts(step, np.ascontiguousarray(people[:, t]), still, radius, points, robot_radius, margin, 1.0)
+        out[(hit == 0) & (out == n_steps)] = t
     return out
 
 
