@@ -94,7 +94,8 @@ class RolledOut:
         return np.mean(self.velocities, axis=0)
 
     def people_paths(self, ids: np.ndarray) -> np.ndarray:
-        """``(N, T, 2)``: the people ``ids`` at each of the horizon's steps, the episode's copy rolled forward."""
+        """``(N, T, 2)``: the people ``ids`` at each of the horizon's steps: the episode's copy rolled forward (the
+        mode's intentions put in), or, ``relax``, the relaxation computed from their velocities."""
         n_steps, dt = self.look._n_steps, self.episode.world.config.dt
         if self.mode == "relax":
             p = self.episode.world.peds
