@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 from eval.stats import mcnemar_exact
-from hybridnav.agents.lookahead import _PERSON_LIDAR_SLACK, Lookahead, first_contacts, static_points
+from hybridnav.agents.lookahead import Lookahead, first_contacts
 from hybridnav.agents.train import HELD_OUT, VALIDATION_SEED_OFFSET
 from hybridnav.episode import Episode, run_episode
 from hybridnav.interface import Observation
@@ -121,25 +121,13 @@ class RolledOut:
         return out
 
     def choose(self, logits: np.ndarray, obs: Observation, actions: np.ndarray) -> int:
-        look, humans = self.look, obs.humans
-        radius = np.ascontiguousarray(humans.radius, float)
-        pose = np.asarray(obs.robot_pose, float)
-        reach = float(np.abs(actions[:, 0]).max()) * look._n_steps * look.dt + obs.robot_radius + look.margin
-        points = static_points(
-            pose,
-            np.asarray(obs.lidar_ranges, float),
-            np.asarray(obs.lidar_angles, float),
-            float(obs.lidar_range_max),
-            np.ascontiguousarray(humans.pos, float),
-            radius,
-            _PERSON_LIDAR_SLACK,
-            reach,
-        )
-        paths = look.paths(pose, actions)
+        look = self.look
+        scene = look._scene(obs, actions)  # the check's own pose, people's radii and static points in reach
+        paths = look.paths(scene.pose, actions)
         n, n_next, n_steps, _ = paths.shape
-        people = self.people_paths(np.asarray(humans.id))
+        people = self.people_paths(np.asarray(obs.humans.id))
         steps = first_contacts_along(
-            paths.reshape(n * n_next, n_steps, 2), people, radius, points, float(obs.robot_radius), look.margin
+            paths.reshape(n * n_next, n_steps, 2), people, scene.radius, scene.points, scene.robot_radius, look.margin
         )
         ttc = steps.reshape(n, n_next).max(axis=1)
         preferred = int(np.argmax(logits))
