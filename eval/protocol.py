@@ -8,6 +8,8 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
     timeout = 180.0                 # [s] an episode's time limit (simulated time), in TIMEOUT_RANGE
     planners = ["mpc", "ompl"]      # planner names (see hybridnav.planners.make_planner), or tables with settings:
     # planners = [{ name = "mpc", label = "mpc-h12", horizon = 12 }, "ompl"]
+    # a composition's local planner takes its settings in `local`:
+    # { name = "ompl+mpc", label = "ompl+mpc-rti", local = { solver = "rti" } }
     metrics = "all"                 # or a list of eval.metrics.METRICS names
 
     [[cells]]                       # one cell: a scenario, a task and a number of episodes

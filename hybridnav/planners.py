@@ -7,7 +7,9 @@ shipped agents from :mod:`hybridnav.agents.policy`, the ``baselines``, or a
 user's own), or ``"package.module:ClassName"``. ``"<global>+<local>"`` names
 a global planner that hands a local planner its subgoals (e.g.
 ``"ompl+mpc"``): the global part is looked up as ``"<global>+"`` and called
-with the local planner. The registry imports nothing above the planner
+with the local planner; ``local={...}`` gives the local planner its settings
+(``make_planner("ompl+mpc", local={"solver": "rti"}, lookahead=2.0)``: the
+MPC's solver, the global planner's lookahead). The registry imports nothing above the planner
 interface: every shipped planner comes in through its entry point.
 
 A ``"package.module:Name"`` must be a class with ``reset`` and ``act``
@@ -24,7 +26,7 @@ from __future__ import annotations
 
 import importlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
@@ -157,10 +159,20 @@ def _factory(name: str) -> Callable[..., Planner]:
 
 
 def make_planner(name: str, **kwargs: Any) -> Planner:
-    """A planner by name (see the module docstring), constructed with ``kwargs``."""
+    """A planner by name (see the module docstring), constructed with ``kwargs``.
+
+    For ``"<global>+<local>"``, ``kwargs`` go to the global planner but ``local``, a mapping of the local
+    planner's settings.
+    """
     if "+" in name and ":" not in name:
         outer, _, inner = name.partition("+")
-        return _factory(outer + "+")(local=make_planner(inner), **kwargs)
+        local = kwargs.pop("local", {})
+        if not isinstance(local, Mapping):
+            raise ValueError(
+                f"planner {name!r}: setting 'local' = {local!r} is invalid; allowed: a table of settings of the "
+                f"local planner {inner!r} (e.g. local = {{ solver = \"rti\" }})"
+            )
+        return _factory(outer + "+")(local=make_planner(inner, **local), **kwargs)
     planner = _factory(name)(**kwargs)
     if not isinstance(planner, Planner):
         raise ValueError(f"planner {name!r} does not have reset(info) and act(obs) methods")

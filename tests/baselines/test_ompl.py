@@ -76,6 +76,16 @@ def test_flat_settings_reach_the_path_settings():
     assert isinstance(make_planner("ompl"), OMPLPlanner)
 
 
+def test_local_settings_reach_the_local_planner_of_a_composition():
+    g = make_planner("ompl+reference", lookahead=1.5, local={"turn_gain": 2.5, "stop_distance": 0.4})
+    assert g.settings.lookahead == 1.5
+    assert g.local == ReferencePlanner(turn_gain=2.5, stop_distance=0.4)
+    with pytest.raises(ValueError, match=r"'turn_gian' is unknown; allowed: \[.*'turn_gain'"):
+        make_planner("ompl+reference", local={"turn_gian": 2.5})
+    with pytest.raises(ValueError, match=r"'local' = 'rti' is invalid; allowed: a table of settings of the local"):
+        make_planner("ompl+reference", local="rti")
+
+
 # ------------------------------------------------------------------ grid maps
 def test_ros_grid_maps_plan_through_their_gaps(tmp_path):
     """A 10 x 6 m occupancy grid with a wall at x = 5 m and a 1.2 m gap at y in [4, 5.2] m."""
