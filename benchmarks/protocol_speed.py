@@ -27,6 +27,17 @@ episodes per cell the projection is a rough guide; other load on the machine
 (training runs) slows everything down and is reported (load average).
 
 Markdown goes to stdout, progress to stderr; ``--json FILE`` writes every number.
+
+``--whole paper --episodes N --out DIR`` measures instead the whole protocol in one run, as
+``hybridnav benchmark`` runs it: every cell, at most ``N`` episodes each, with the last of
+``--workers`` (default 2), into the store in ``DIR`` (a rerun resumes it and reports the run as
+resumed). ``--mpc-solver rti`` runs the MPC, also inside ``ompl+mpc``, with that solver
+(labels ``mpc-rti``, ``ompl+mpc-rti``). It reports the run's wall time, the workers' speed-up,
+the store's bytes per episode, and the full protocol's projection: each (cell, planner)'s
+measured mean episode time × the cell's full episode count (a cell that ran whole is its own
+sum), divided by the run's speed-up.
+
+    python benchmarks/protocol_speed.py --whole paper --episodes 100 --mpc-solver rti --out runs/paper_rti_100
 """
 
 from __future__ import annotations
@@ -34,6 +45,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import platform
 import statistics
@@ -94,14 +106,111 @@ def project(paper: protocols.Protocol, serial: dict[str, dict[str, Any]]) -> dic
     return dict(totals)
 
 
+def with_solver(proto: protocols.Protocol, solver: str) -> protocols.Protocol:
+    """``proto`` with ``mpc`` and ``ompl+mpc`` run by the MPC with ``solver`` (labels ``mpc-<solver>``, ...)."""
+    tables = {
+        "mpc": {"name": "mpc", "label": f"mpc-{solver}", "solver": solver},
+        "ompl+mpc": {"name": "ompl+mpc", "label": f"ompl+mpc-{solver}", "local": {"solver": solver}},
+    }
+    proto, _ = protocols.add_planners(proto, list(tables.values()))
+
+    def swap(labels: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(tables[p]["label"] if p in tables else p for p in labels)
+
+    cells = tuple(c if c.planners is None else dataclasses.replace(c, planners=swap(c.planners)) for c in proto.cells)
+    return dataclasses.replace(proto, planners=swap(proto.planners), cells=cells)
+
+
+def whole(proto: protocols.Protocol, out: Path, workers: int, episodes: int | None) -> dict[str, Any]:
+    """Run ``proto`` (at most ``episodes`` per cell) into ``out``; its wall time, store size and full projection."""
+    summary = run_protocol(
+        proto, out, workers=workers, episodes=episodes, log=lambda text: print(text, file=sys.stderr)
+    )
+    with Store.open(out) as store:
+        rows, size = store.rows(), store.size()
+    times: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for r in rows:
+        times[(r["cell"], r["planner"])].append(r["wall_s"])
+    full_s = sum(
+        cell.episodes * statistics.fmean(times[(cell.label, planner)])
+        for cell in proto.cells
+        for planner in proto.cell_planners(cell)
+        if times[(cell.label, planner)]
+    )
+    ran_s = sum(r["wall_s"] for r in rows)
+    speedup = ran_s / summary.wall_s if summary.ran == len(rows) else math.nan  # a resumed run has no speed-up
+    by_planner: dict[str, list[float]] = defaultdict(list)
+    for (_, planner), walls in times.items():
+        by_planner[planner] += walls
+    return {
+        "protocol": proto.name,
+        "episodes_per_cell": episodes,
+        "workers": workers,
+        "episodes": len(rows),
+        "ran_now": summary.ran,
+        "errors": summary.errors,
+        "wall_s": summary.wall_s,
+        "episode_s": ran_s,
+        "speedup": speedup,
+        "store_file_bytes": size["file_bytes"],
+        "store_kb_per_episode": size["file_bytes"] / max(len(rows), 1) / 1e3,
+        "trajectory_kb_per_episode": size["trajectory_bytes"] / max(size["trajectories"], 1) / 1e3,
+        "full_episodes": len(protocols.select(proto)),
+        "full_episode_s": full_s,
+        "full_projected_wall_s": full_s / speedup if speedup == speedup else math.nan,
+        "planners": {p: {"episodes": len(w), "mean_episode_s": statistics.fmean(w)} for p, w in by_planner.items()},
+        "outcomes": {o: sum(r["outcome"] == o for r in rows) for o in sorted({r["outcome"] for r in rows})},
+    }
+
+
+def print_whole(result: dict[str, Any]) -> None:
+    print(f"# {result['protocol']}: the whole protocol, at most {result['episodes_per_cell']} episodes per cell\n")
+    print(f"Machine: {platform.node()} ({os.cpu_count()} CPUs, load average {os.getloadavg()})\n")
+    print("| planner | episodes | mean episode [s] |\n|---|---|---|")
+    for planner, p in result["planners"].items():
+        print(f"| {planner} | {p['episodes']} | {p['mean_episode_s']:.2f} |")
+    print(
+        f"\n- {result['episodes']} episodes ({result['ran_now']} run now, {result['errors']} errors) in "
+        f"{result['wall_s'] / 60:.1f} min wall on {result['workers']} workers; episode time "
+        f"{result['episode_s'] / 60:.1f} min, speed-up {result['speedup']:.2f}"
+    )
+    print(
+        f"- store: {result['store_file_bytes'] / 1e6:.1f} MB, {result['store_kb_per_episode']:.1f} KB per episode "
+        f"(trajectories {result['trajectory_kb_per_episode']:.1f} KB)"
+    )
+    print(
+        f"- the full protocol ({result['full_episodes']} episodes): {result['full_episode_s'] / 3600:.2f} h of "
+        f"episode time, {result['full_projected_wall_s'] / 3600:.2f} h wall at this speed-up"
+    )
+    print(f"- outcomes: {result['outcomes']}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--planners", default=None, help="comma-separated (default: quick.toml's usable planners)")
     parser.add_argument("--cells", default=",".join(DEFAULT_CELLS), help="quick.toml cells to run (labels)")
-    parser.add_argument("--episodes", type=int, default=2, help="at most this many episodes per cell (default: 2)")
-    parser.add_argument("--workers", default="1,2", help="worker counts; the first is the baseline (default: 1,2)")
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="at most this many episodes per cell (default: 2; --whole: all)"
+    )
+    parser.add_argument(
+        "--workers", default=None, help="worker counts; the first is the baseline (default: 1,2; --whole: one count, 2)"
+    )
     parser.add_argument("--json", type=Path, default=None, help="write every number to this file")
+    parser.add_argument("--whole", default=None, help="run this protocol whole instead (see the module docstring)")
+    parser.add_argument("--mpc-solver", default=None, help="with --whole: the MPC's solver (MPCConfig.solver)")
+    parser.add_argument("--out", type=Path, default=None, help="with --whole: the run folder (required)")
     args = parser.parse_args(argv)
+    if args.whole is not None:
+        if args.out is None:
+            parser.error("argument --out: required with --whole")
+        proto = protocols.load(args.whole)
+        if args.mpc_solver is not None:
+            proto = with_solver(proto, args.mpc_solver)
+        result = whole(proto, args.out, int(args.workers or 2), args.episodes)
+        print_whole(result)
+        if args.json:
+            args.json.write_text(json.dumps(result, indent=2))
+        return 0
 
     quick, paper = protocols.load("quick"), protocols.load("paper")
     labels = [c.strip() for c in args.cells.split(",") if c.strip()]
@@ -109,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"argument --cells: {unknown} not in quick.toml; allowed: {[c.label for c in quick.cells]}")
     sliced = dataclasses.replace(quick, cells=tuple(c for c in quick.cells if c.label in labels))
-    worker_counts = [int(w) for w in args.workers.split(",")]
+    worker_counts = [int(w) for w in (args.workers or "1,2").split(",")]
+    episodes = args.episodes or 2
     requested = [p.strip() for p in args.planners.split(",")] if args.planners else None
     planners, skipped = usable_planners(quick, requested)
     runs: dict[int, dict[str, dict[str, Any]]] = {w: {} for w in worker_counts}
@@ -118,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
             for w in worker_counts:
                 t0 = time.perf_counter()
                 print(f"{planner}: {w} worker(s) ...", file=sys.stderr, flush=True)
-                result = measure(sliced, planner, w, args.episodes, Path(tmp))
+                result = measure(sliced, planner, w, episodes, Path(tmp))
                 if result is not None:
                     runs[w][planner] = result
                     print(f"  {result['episodes']} episodes in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
@@ -150,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     paper_measured = sum(1 for s in protocols.expand(paper) if s.planner in totals)
 
     print(f"# Protocol speed on {platform.node()} ({os.cpu_count()} CPUs, load average {os.getloadavg()})\n")
-    print(f"Slice of quick.toml: cells {labels}, at most {args.episodes} episodes per cell.\n")
+    print(f"Slice of quick.toml: cells {labels}, at most {episodes} episodes per cell.\n")
     head = ["planner", "episodes", "mean episode [s]"]
     head += [f"ep/min, {w} worker(s)" for w in worker_counts] + [f"speed-up {w}" for w in worker_counts[1:]]
     print("| " + " | ".join(head) + " |")
@@ -176,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
             json.dumps(
                 {
                     "machine": {"host": platform.node(), "cpus": os.cpu_count(), "loadavg": os.getloadavg()},
-                    "slice": {"cells": labels, "episodes": args.episodes},
+                    "slice": {"cells": labels, "episodes": episodes},
                     "table": table,
                     "runs": {str(w): runs[w] for w in worker_counts},
                     "skipped": skipped,
