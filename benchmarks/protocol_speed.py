@@ -35,7 +35,8 @@ resumed). ``--mpc-solver rti`` runs the MPC, also inside ``ompl+mpc``, with that
 (labels ``mpc-rti``, ``ompl+mpc-rti``). It reports the run's wall time, the workers' speed-up,
 the store's bytes per episode, and the full protocol's projection: each (cell, planner)'s
 measured mean episode time × the cell's full episode count (a cell that ran whole is its own
-sum), divided by the run's speed-up.
+sum), divided by the run's speed-up; the same for the stored trajectories' bytes, plus the
+store's measured overhead per episode.
 
     python benchmarks/protocol_speed.py --whole paper --episodes 100 --mpc-solver rti --out runs/paper_rti_100
 """
@@ -126,37 +127,50 @@ def whole(proto: protocols.Protocol, out: Path, workers: int, episodes: int | No
     summary = run_protocol(
         proto, out, workers=workers, episodes=episodes, log=lambda text: print(text, file=sys.stderr)
     )
+    result = summarise(proto, out, summary.wall_s, summary.ran)
+    return {"episodes_per_cell": episodes, "workers": workers} | result
+
+
+def summarise(proto: protocols.Protocol, out: Path, wall_s: float, ran: int) -> dict[str, Any]:
+    """The numbers of a whole run of ``proto`` in ``out`` that took ``wall_s`` to run ``ran`` of its episodes."""
     with Store.open(out) as store:
-        rows, size = store.rows(), store.size()
+        rows, size, sizes = store.rows(), store.size(), store.trajectory_sizes()
     times: dict[tuple[str, str], list[float]] = defaultdict(list)
+    stored: dict[tuple[str, str], list[int]] = defaultdict(list)
     for r in rows:
         times[(r["cell"], r["planner"])].append(r["wall_s"])
-    full_s = sum(
-        cell.episodes * statistics.fmean(times[(cell.label, planner)])
-        for cell in proto.cells
-        for planner in proto.cell_planners(cell)
-        if times[(cell.label, planner)]
-    )
+        stored[(r["cell"], r["planner"])].append(sizes.get(r["key"], 0))
+
+    def full(per: dict[tuple[str, str], list]) -> float:
+        """The full protocol's sum of a per-episode quantity: each (cell, planner)'s mean × the cell's count."""
+        return sum(
+            cell.episodes * statistics.fmean(per[(cell.label, planner)])
+            for cell in proto.cells
+            for planner in proto.cell_planners(cell)
+            if per[(cell.label, planner)]
+        )
+
+    full_s, full_episodes = full(times), len(protocols.select(proto))
+    overhead = (size["file_bytes"] - size["trajectory_bytes"]) / max(len(rows), 1)  # rows, index, free pages
     ran_s = sum(r["wall_s"] for r in rows)
-    speedup = ran_s / summary.wall_s if summary.ran == len(rows) else math.nan  # a resumed run has no speed-up
+    speedup = ran_s / wall_s if ran == len(rows) else math.nan  # a resumed run has no speed-up
     by_planner: dict[str, list[float]] = defaultdict(list)
     for (_, planner), walls in times.items():
         by_planner[planner] += walls
     return {
         "protocol": proto.name,
-        "episodes_per_cell": episodes,
-        "workers": workers,
         "episodes": len(rows),
-        "ran_now": summary.ran,
-        "errors": summary.errors,
-        "wall_s": summary.wall_s,
+        "ran_now": ran,
+        "errors": sum(r["outcome"] == "error" for r in rows),
+        "wall_s": wall_s,
         "episode_s": ran_s,
         "speedup": speedup,
         "store_file_bytes": size["file_bytes"],
         "store_kb_per_episode": size["file_bytes"] / max(len(rows), 1) / 1e3,
         "trajectory_kb_per_episode": size["trajectory_bytes"] / max(size["trajectories"], 1) / 1e3,
-        "full_episodes": len(protocols.select(proto)),
+        "full_episodes": full_episodes,
         "full_episode_s": full_s,
+        "full_projected_kb_per_episode": (full(stored) / full_episodes + overhead) / 1e3,
         "full_projected_wall_s": full_s / speedup if speedup == speedup else math.nan,
         "planners": {p: {"episodes": len(w), "mean_episode_s": statistics.fmean(w)} for p, w in by_planner.items()},
         "outcomes": {o: sum(r["outcome"] == o for r in rows) for o in sorted({r["outcome"] for r in rows})},
@@ -180,7 +194,8 @@ def print_whole(result: dict[str, Any]) -> None:
     )
     print(
         f"- the full protocol ({result['full_episodes']} episodes): {result['full_episode_s'] / 3600:.2f} h of "
-        f"episode time, {result['full_projected_wall_s'] / 3600:.2f} h wall at this speed-up"
+        f"episode time, {result['full_projected_wall_s'] / 3600:.2f} h wall at this speed-up; store "
+        f"{result['full_projected_kb_per_episode']:.1f} KB per episode"
     )
     print(f"- outcomes: {result['outcomes']}")
 

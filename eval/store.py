@@ -419,6 +419,10 @@ class Store:
             "trajectories": int(count),
         }
 
+    def trajectory_sizes(self) -> dict[str, int]:
+        """Bytes of each stored (encoded) trajectory, by episode key."""
+        return dict(self._conn.execute("SELECT key, LENGTH(npz) FROM trajectories"))
+
     def meta(self) -> dict[str, Any]:
         """The store's metadata: protocol (dict), protocol_hash, code_version, machine (dict), created, runs."""
         return _read_meta(self._conn)

@@ -139,8 +139,9 @@ def test_size_counts_the_trajectories(tmp_path: Path):
         for i, blob in enumerate(blobs):
             store.add(row(i), blob)
         store.add(row(3), None)
-        size = store.size()
+        size, sizes = store.size(), store.trajectory_sizes()
     assert size["trajectories"] == 3 and size["trajectory_bytes"] == sum(map(len, blobs))
+    assert sizes == {row(i)["key"]: len(blob) for i, blob in enumerate(blobs)}  # the episode without one: absent
     assert size["file_bytes"] >= (tmp_path / FILENAME).stat().st_size > 0
 
 
