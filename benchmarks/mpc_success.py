@@ -3,12 +3,14 @@
 Usage::
 
     python benchmarks/mpc_success.py [--episodes 200] [--first 300] [--cells random,crowd,running]
-                                     [--solvers ipopt,rti] [--out mpc_success.jsonl] [--summary]
+                                     [--solvers ipopt,rti] [--planner mpc] [--out mpc_success.jsonl] [--summary]
 
-Every solver (``MPCPlanner(solver=...)``, built once) drives the same
+Every solver (``MPCPlanner(solver=...)``, built once; with ``--planner ompl+mpc``, OMPL's global
+path feeding that MPC: ``make_planner("ompl+mpc", local={"solver": ...})``) drives the same
 episodes of the ``paper.toml`` cells named by ``--cells``: episode indices
 ``first .. first + episodes - 1`` of each cell, the protocol's own seeds
-(:func:`eval.protocol.episode_seed`) and its 180 s timeout. The default
+(:func:`eval.protocol.episode_seed`, defined for any index: also beyond a cell's
+episode count) and its 180 s timeout. The default
 ``--first 300`` leaves out the first episodes (those of ``quick.toml`` and
 of the development runs): held-out episodes. Order: episode index first,
 then cell, then solver, so that a run stopped at any time has about as
@@ -17,7 +19,8 @@ many episodes of each.
 One JSON line per finished episode is appended to ``--out`` (flushed
 at once); a rerun skips the episodes already there, so a killed run resumes.
 ``--summary`` (also printed at the end) reads the file: per cell and
-solver, episodes, successes, collisions, per-step solve time median and
+solver (a cell driven by ``ompl+mpc`` is listed as ``indoor (ompl+mpc)``), episodes,
+successes, collisions, per-step solve time median and
 p99 [ms, wall], and per cell the two-sided Fisher test of success and of
 collision of each solver against the first (ipopt), Holm-adjusted over the
 cells.
@@ -26,6 +29,7 @@ cells.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -35,33 +39,40 @@ from typing import Any
 
 import numpy as np
 
-from baselines.mpc import MPCPlanner
 from baselines.mpc_config import SOLVERS
 from eval import protocol as protocols
 from eval.stats import fisher_success, holm
 from hybridnav.episode import run_episode
+from hybridnav.planners import make_planner
 
 
 def run(args: argparse.Namespace) -> None:
     """Run the missing episodes, appending one line each to ``args.out``."""
     proto = protocols.load("paper")
-    selected = protocols.select(proto, episodes=args.first + args.episodes, planners=["mpc"])
+    last = args.first + args.episodes
+    proto = dataclasses.replace(proto, cells=tuple(dataclasses.replace(c, episodes=last) for c in proto.cells))
+    selected = protocols.select(proto, planners=["mpc"])  # every paper cell lists the MPC: its seeds and timeout
     specs = {(s.cell, s.episode): s for s in selected if s.cell in args.cells and s.episode >= args.first}
-    done = {(r["solver"], r["cell"], r["index"]) for r in read(args.out)}
-    planners = {s: MPCPlanner(solver=s) for s in args.solvers}
+    done = {(r["solver"], r["planner"], r["cell"], r["index"]) for r in read(args.out)}
+    planners = {
+        s: make_planner(args.planner, local={"solver": s}) if "+" in args.planner else make_planner("mpc", solver=s)
+        for s in args.solvers
+    }
     with args.out.open("a") as out:
         for index in range(args.first, args.first + args.episodes):
             for label in args.cells:
                 spec = specs[(label, index)]
                 for solver, planner in planners.items():
-                    if (solver, label, index) in done:
+                    if (solver, args.planner, label, index) in done:
                         continue
                     scenario = spec.make_scenario()
                     t0 = time.perf_counter()
                     result = run_episode(scenario, planner, spec.timeout)
-                    solve = 1e3 * np.array([s["solve_time"] for s in planner.stats])
+                    mpc = planner.local if "+" in args.planner else planner
+                    solve = 1e3 * np.array([s["solve_time"] for s in mpc.stats])
                     row = {
                         "solver": solver,
+                        "planner": args.planner,
                         "cell": label,
                         "index": index,
                         "seed": spec.seed,
@@ -70,7 +81,7 @@ def run(args: argparse.Namespace) -> None:
                         "wall_s": time.perf_counter() - t0,
                         "solve_ms_median": float(np.median(solve)) if len(solve) else None,
                         "solve_ms_p99": float(np.percentile(solve, 99)) if len(solve) else None,
-                        "fallbacks": planner.fallback_count,
+                        "fallbacks": mpc.fallback_count,
                     }
                     out.write(json.dumps(row) + "\n")
                     out.flush()
@@ -78,10 +89,10 @@ def run(args: argparse.Namespace) -> None:
 
 
 def read(path: Path) -> list[dict[str, Any]]:
-    """The finished episodes in ``path`` (none when it does not exist)."""
+    """The finished episodes in ``path`` (none when it does not exist); lines without a planner are the MPC's."""
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [{"planner": "mpc"} | json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def summary(rows: list[dict[str, Any]], solvers: list[str]) -> str:
@@ -91,7 +102,8 @@ def summary(rows: list[dict[str, Any]], solvers: list[str]) -> str:
     """
     by_episode: dict[tuple[str, int], dict[str, dict[str, Any]]] = defaultdict(dict)
     for r in rows:
-        by_episode[(r["cell"], r["index"])][r["solver"]] = r
+        cell = r["cell"] if r["planner"] == "mpc" else f"{r['cell']} ({r['planner']})"
+        by_episode[(cell, r["index"])][r["solver"]] = r
     paired = {k: v for k, v in by_episode.items() if all(s in v for s in solvers)}
     lines = [
         "| cell | solver | episodes | success | collision | solve ms median (of episode medians) | "
@@ -138,6 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cells", default="random,crowd,running", help="paper.toml cells (default the three)")
     parser.add_argument("--solvers", default=",".join(SOLVERS), help=f"MPC solvers, the first the reference "
                         f"(default {','.join(SOLVERS)})")  # fmt: skip
+    parser.add_argument("--planner", default="mpc", choices=("mpc", "ompl+mpc"), help="the MPC alone (default) "
+                        "or under OMPL's global path")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("mpc_success.jsonl"), help="the resumable results file")
     parser.add_argument("--summary", action="store_true", help="only print the summary of --out")
     args = parser.parse_args(argv)
