@@ -13,7 +13,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from baselines.ompl.settings import ALGORITHMS, PathSettings
+from baselines.ompl.settings import ALGORITHMS, MULTITHREADED, PathSettings
 from hybridnav.sim.clearance import ClearanceGrid, label_components, segment_in_mask
 from hybridnav.sim.maps import Map
 
@@ -191,7 +191,7 @@ class OMPLPathPlanner:
         b[0], b[1] = float(goal[0]), float(goal[1])
         ss.setStartAndGoalStates(a, b)
         ptc = ob.timedPlannerTerminationCondition(st.time_limit)
-        if st.max_iterations is not None:
+        if st.max_iterations is not None and st.planner not in MULTITHREADED:
             count = [0]
 
             def enough() -> bool:

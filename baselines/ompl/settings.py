@@ -56,31 +56,26 @@ def _non_negative(default: float, unit: str, doc: str) -> float:
 
 
 # ---------------------------------------------------------------------------------------------- settings
-@checked_init(
-    rules=[
-        Rule(
-            "max_iterations",
-            f"None for a multithreaded planner (planner in {sorted(MULTITHREADED)})",
-            lambda s: s.max_iterations is None or s.planner not in MULTITHREADED,
-        )
-    ],
-)
+@checked_init
 @dataclass(frozen=True)
 class PathSettings:
     """How :class:`OMPLPathPlanner` plans; every field is validated at construction."""
 
     planner: str = setting("rrtconnect", check=one_of(sorted(ALGORITHMS)), doc="the OMPL planner")
     time_limit: float = _positive(
-        0.2,
+        2.0,
         "s",
-        "wall-clock budget of one solve. RRTConnect and PRM stop at their first solution; RRT*, informed RRT* and "
-        "BIT* use all of it unless ``max_iterations`` stops them first",
+        "wall-clock limit of one solve, a safety net: ``max_iterations`` ends a solve of the single-threaded "
+        "planners long before it on this machine (50,000 iterations of RRTConnect take about 0.3 s), so that "
+        'their paths do not depend on the machine\'s speed or load. ``"prm"`` stops on it alone',
     )
     max_iterations: int | None = setting(
-        None,
+        50_000,
         check=optional(integer(ge=1)),
-        doc="stop after this many planner iterations (None: the time limit alone); makes the optimising planners "
-        'reproducible. Not available for ``"prm"`` (it iterates in a second thread)',
+        doc="budget of one solve in planner iterations (calls of its termination check), which makes paths "
+        "reproducible on any machine: RRTConnect stops at its first solution (at most 21,192 iterations over "
+        "1,622 solves of station and indoor episodes), RRT*, informed RRT* and BIT* refine until the budget or "
+        '``time_limit``. None: the time limit alone. ``"prm"`` iterates in a second thread and ignores it',
     )
     attempts: int = setting(
         3,

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import time
 
 import numpy as np
 import pytest
 
-from baselines.ompl.paths import OMPLPathPlanner
+from baselines.ompl.paths import OMPLPathPlanner, _MaskMotionValidator
 from baselines.ompl.planner import OMPLGlobalPlanner, OMPLPlanner
 from baselines.ompl.settings import ALGORITHMS, GlobalPlannerSettings, OMPLPlannerSettings, PathSettings
 from hybridnav import run_episode, scenarios
@@ -52,8 +53,6 @@ def test_settings_are_validated_with_the_field_and_what_is_allowed():
         PathSettings(planner="rrt_magic")
     with pytest.raises(ValueError, match=r"time_limit=0.*> 0"):
         PathSettings(time_limit=0)
-    with pytest.raises(ValueError, match=r"max_iterations=100.*'prm'"):
-        PathSettings(planner="prm", max_iterations=100)
     with pytest.raises(ValueError, match=r"attempts=0"):
         PathSettings(attempts=0)
     with pytest.raises(ValueError, match=r"slow_distance=0.3.*stop_distance"):
@@ -144,6 +143,32 @@ def test_path_planning_is_reproducible_and_fast_enough(station):
     for want in first:
         np.testing.assert_array_equal(b.plan(STATION_START, STATION_GOAL), want)
     assert len(a.times) == 3 and all(t > 0 for t in a.times)
+
+
+def test_a_slow_machine_plans_the_same_path(monkeypatch):
+    """A solve ends on its iteration budget, not the clock: 0.2 ms more per motion check, the same path.
+
+    Behind a 1.05 m gap (5 cm wider than the robot's clearance) RRTConnect needs about 2,000 motion checks
+    with this seed; slowed down, that is about 0.5 s. The clock alone (0.2 s, the setting before) cut it off.
+    """
+    room = maps.open_room(10.0, 10.0)
+    wall = np.array([[5.0, 0.0, 5.0, 4.475], [5.0, 5.525, 5.0, 10.0]])
+    the_map = maps.Map("gap", room.bounds, np.vstack([room.segments, wall]))
+
+    def plan(settings: PathSettings) -> np.ndarray | None:
+        return OMPLPathPlanner(the_map, ROBOT_RADIUS, settings, seed=2).plan((2.0, 2.0), (8.0, 8.0))
+
+    fast = plan(PathSettings(attempts=1))
+    assert fast is not None
+    check = _MaskMotionValidator.checkMotion
+
+    def slow(self, *args):
+        time.sleep(2e-4)
+        return check(self, *args)
+
+    monkeypatch.setattr(_MaskMotionValidator, "checkMotion", slow)
+    np.testing.assert_array_equal(plan(PathSettings(attempts=1)), fast)
+    assert plan(PathSettings(attempts=1, time_limit=0.2, max_iterations=None)) is None
 
 
 def test_no_path_when_the_goal_is_enclosed_or_inside_an_obstacle(station):
