@@ -14,7 +14,14 @@ their ratios; then the time of one deterministic action for one observation
 with :class:`~hybridnav.agents.policy.SDRLPlanner`'s path and with SB3's
 ``predict``.
 
+``--bounds`` measures instead what limits the rate: where a PPO step's time goes on
+``CrowdVecEnv`` (the sub-environments' steps, the updates, and the rest: the rollout's
+forward passes and SB3's buffer), the policy's forward pass against its batch size, and
+PPO over sub-environment counts and torch threads, the rollout held at the shipped
+2,048 steps per update so that the updates cost the same per env step in every variant.
+
     python benchmarks/train_speed.py [--steps 16384] [--envs 16] [--json out.json]
+    python benchmarks/train_speed.py --bounds [--steps 16384] [--json out.json]
 """
 
 from __future__ import annotations
@@ -67,13 +74,89 @@ def inference_ms(planner: SDRLPlanner, repeats: int = 500) -> tuple[float, float
     return median(lambda: planner.act(obs)), median(lambda: planner.policy.predict(x, deterministic=True))
 
 
+SWEEP = ((16, 1), (32, 1), (64, 1), (16, 2))  # (sub-environments, torch threads)
+ROLLOUT = 2048  # env steps per PPO update: the shipped n_steps × n_envs (128 × 16)
+
+
+def phases(steps: int) -> dict[str, float]:
+    """Seconds of ``steps`` PPO env steps on 16 sub-environments: env steps, updates, and the rest of the rollouts."""
+    env = CrowdVecEnv(16, seed=0, **ENV_KWARGS)
+    model = make_model(TrainConfig(n_envs=16), env)
+    model.learn(ROLLOUT)  # warm-up
+    spent = {"env": 0.0, "updates": 0.0}
+
+    def timed(part: str, fn):
+        def call(*args, **kwargs):
+            t = time.perf_counter()
+            out = fn(*args, **kwargs)
+            spent[part] += time.perf_counter() - t
+            return out
+
+        return call
+
+    env.step_wait = timed("env", env.step_wait)
+    model.train = timed("updates", model.train)
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    total = time.perf_counter() - start
+    env.close()
+    return {"total": total, **spent, "rollout_rest": total - sum(spent.values())}
+
+
+def forward_ms(batches: tuple[int, ...] = (1, 16, 32, 64, 512), repeats: int = 100) -> dict[int, float]:
+    """Median ms of one forward pass of the policy (as the rollouts call it) per batch size."""
+    env = CrowdVecEnv(16, seed=0, **ENV_KWARGS)
+    policy = make_model(TrainConfig(n_envs=16), env).policy
+    obs = env.reset()
+    out = {}
+    with torch.no_grad():
+        for b in batches:
+            x = torch.as_tensor(np.repeat(obs[:1], b, axis=0))
+            times = []
+            for _ in range(repeats + 10):
+                t = time.perf_counter()
+                policy(x)
+                times.append(time.perf_counter() - t)
+            out[b] = 1e3 * float(np.median(times[10:]))
+    env.close()
+    return out
+
+
+def bounds(steps: int) -> dict[str, object]:
+    split = phases(steps)
+    sweep = {}
+    for envs, threads in SWEEP:
+        torch.set_num_threads(threads)
+        config = TrainConfig(n_envs=envs, n_steps=ROLLOUT // envs)
+        sweep[f"{envs}x{threads}"] = ppo_steps_per_second(CrowdVecEnv(envs, seed=0, **ENV_KWARGS), steps, config)
+    torch.set_num_threads(1)
+    forward = forward_ms()
+    print(f"| part of {steps:,} PPO env steps (16 sub-envs, 1 thread) | s | µs per env step |\n|---|---|---|")
+    for part, seconds in split.items():
+        print(f"| {part} | {seconds:.2f} | {1e6 * seconds / steps:.0f} |")
+    print("\n| policy forward pass, batch | " + " | ".join(map(str, forward)) + " |")
+    print("|---|" + "---|" * len(forward))
+    print("| ms | " + " | ".join(f"{ms:.2f}" for ms in forward.values()) + " |")
+    print(f"\n| sub-envs × torch threads (rollout {ROLLOUT}) | PPO env steps/s |\n|---|---|")
+    for name, rate in sweep.items():
+        print(f"| {name} | {rate:,.0f} |")
+    return {"phases_s": split, "forward_ms": forward, "ppo_steps_per_s": sweep, "steps": steps}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=16384, help="timed PPO steps per env kind")
     parser.add_argument("--envs", type=int, default=16, help="sub-environments")
     parser.add_argument("--json", default=None)
+    parser.add_argument("--bounds", action="store_true", help="what limits the rate (see the module docstring)")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if args.bounds:
+        result = bounds(args.steps)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(result, f, indent=2)
+        return
     config = TrainConfig(n_envs=args.envs)
     batched = ppo_steps_per_second(CrowdVecEnv(args.envs, seed=0, **ENV_KWARGS), args.steps, config)
     loop = ppo_steps_per_second(CrowdVecEnv(args.envs, seed=0, batched=False, **ENV_KWARGS), args.steps, config)
