@@ -237,7 +237,8 @@ def table(planners: list[dict[str, Any]], tracker: dict[str, Any] | None, clock:
         if "own_stats" in r:
             s = r["own_stats"]
             notes.append(
-                f"solver median {fmt(s['solve_ms'].get('median'))} ms (wall), iterations median "
+                f"solver median {fmt(s['solve_ms'].get('median'))} ms (wall), tracker median "
+                f"{fmt(s['tracker_ms'].get('median'))} ms (wall), iterations median "
                 f"{fmt(s['iterations'].get('median'), 0)} max {fmt(s['iterations'].get('max'), 0)}, "
                 f"cold restarts {s['restarts']}, fallbacks {s['fallbacks']}, "
                 f"tracks median {fmt(s['tracks'].get('median'), 0)} max {fmt(s['tracks'].get('max'), 0)}"
