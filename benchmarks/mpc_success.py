@@ -5,8 +5,9 @@ Usage::
     python benchmarks/mpc_success.py [--episodes 200] [--first 300] [--cells random,crowd,running]
                                      [--solvers ipopt,rti] [--planner mpc] [--out mpc_success.jsonl] [--summary]
 
-Every solver (``MPCPlanner(solver=...)``, built once; with ``--planner ompl+mpc``, OMPL's global
-path feeding that MPC: ``make_planner("ompl+mpc", local={"solver": ...})``) drives the same
+Every solver (``MPCPlanner(solver=...)``, built once; ``rti@slacks=each`` adds settings; with
+``--planner ompl+mpc``, OMPL's global path feeding that MPC:
+``make_planner("ompl+mpc", local={"solver": ...})``) drives the same
 episodes of the ``paper.toml`` cells named by ``--cells``: episode indices
 ``first .. first + episodes - 1`` of each cell, the protocol's own seeds
 (:func:`eval.protocol.episode_seed`, defined for any index: also beyond a cell's
@@ -54,10 +55,11 @@ def run(args: argparse.Namespace) -> None:
     selected = protocols.select(proto, planners=["mpc"])  # every paper cell lists the MPC: its seeds and timeout
     specs = {(s.cell, s.episode): s for s in selected if s.cell in args.cells and s.episode >= args.first}
     done = {(r["solver"], r["planner"], r["cell"], r["index"]) for r in read(args.out)}
-    planners = {
-        s: make_planner(args.planner, local={"solver": s}) if "+" in args.planner else make_planner("mpc", solver=s)
-        for s in args.solvers
-    }
+    planners = {}
+    for s in args.solvers:
+        settings = solver_settings(s)
+        local = "+" in args.planner
+        planners[s] = make_planner(args.planner, local=settings) if local else make_planner("mpc", **settings)
     with args.out.open("a") as out:
         for index in range(args.first, args.first + args.episodes):
             for label in args.cells:
@@ -86,6 +88,16 @@ def run(args: argparse.Namespace) -> None:
                     out.write(json.dumps(row) + "\n")
                     out.flush()
                     print(f"{solver} {label} {index}: {result.outcome} ({row['wall_s']:.1f} s)", file=sys.stderr)
+
+
+def solver_settings(solver: str) -> dict[str, Any]:
+    """``MPCConfig`` settings of a ``--solvers`` entry: ``"rti"``, or with more settings ``"rti@slacks=each"``."""
+    name, *pairs = solver.split("@")
+    settings: dict[str, Any] = {"solver": name}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        settings[key] = json.loads(value) if value[:1].isdigit() or value in ("true", "false") else value
+    return settings
 
 
 def read(path: Path) -> list[dict[str, Any]]:
@@ -149,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first", type=int, default=300, help="index of the first episode (default 300)")
     parser.add_argument("--cells", default="random,crowd,running", help="paper.toml cells (default the three)")
     parser.add_argument("--solvers", default=",".join(SOLVERS), help=f"MPC solvers, the first the reference "
-                        f"(default {','.join(SOLVERS)})")  # fmt: skip
+                        f"(default {','.join(SOLVERS)}); 'rti@slacks=each' adds MPCConfig settings")  # fmt: skip
     parser.add_argument("--planner", default="mpc", choices=("mpc", "ompl+mpc"), help="the MPC alone (default) "
                         "or under OMPL's global path")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("mpc_success.jsonl"), help="the resumable results file")
