@@ -54,9 +54,12 @@ about 0.45), p99 3.9, build 0.14 s (ratios 0.37, 0.08, 0.15 in the same
 run). Success and collisions on the same held-out ``paper.toml`` episodes:
 ``benchmarks/mpc_success.py``, 200 episodes per cell (counts and Fisher
 tests in ``benchmarks/README.md``): random 94 % (rti) against 95 % (ipopt),
-crowd 79 against 82 %, running 54 against 58 % (p ≥ 0.42 in each) — no
-difference shown, but 1–4 points below in every cell, so ipopt stays the
-default. The first rti (one slack per constraint, hpipm's balanced mode:
+crowd 79 against 82 %, running 54 against 58 % (p ≥ 0.42 in each); on 100
+each of the other paper cells (2026-12-20): guiding 77 against 84 %,
+following 66 against 67 %, under OMPL's path station 81 against 89 % and
+indoor floors 47 against 64 % (paired p 0.006). Over all 1,000 episodes
+rti succeeds in 724 against 776 (Fisher p 0.008): it is the faster and the
+weaker MPC, and ipopt stays the default. The first rti (one slack per constraint, hpipm's balanced mode:
 1.9 ms per QP, 2.9 ms per step idle) succeeded in 46 % against runners
 (p 0.021 against ipopt).
 Tried and left out: fatrop (4 ms median, no faster than ipopt, its warm
