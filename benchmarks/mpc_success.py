@@ -55,11 +55,11 @@ def run(args: argparse.Namespace) -> None:
     selected = protocols.select(proto, planners=["mpc"])  # every paper cell lists the MPC: its seeds and timeout
     specs = {(s.cell, s.episode): s for s in selected if s.cell in args.cells and s.episode >= args.first}
     done = {(r["solver"], r["planner"], r["cell"], r["index"]) for r in read(args.out)}
+    composed = "+" in args.planner  # ompl+mpc: the solver's settings go to the local MPC
     planners = {}
     for s in args.solvers:
         settings = solver_settings(s)
-        local = "+" in args.planner
-        planners[s] = make_planner(args.planner, local=settings) if local else make_planner("mpc", **settings)
+        planners[s] = make_planner(args.planner, local=settings) if composed else make_planner("mpc", **settings)
     with args.out.open("a") as out:
         for index in range(args.first, args.first + args.episodes):
             for label in args.cells:
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> None:
                     scenario = spec.make_scenario()
                     t0 = time.perf_counter()
                     result = run_episode(scenario, planner, spec.timeout)
-                    mpc = planner.local if "+" in args.planner else planner
+                    mpc = planner.local if composed else planner
                     solve = 1e3 * np.array([s["solve_time"] for s in mpc.stats])
                     row = {
                         "solver": solver,

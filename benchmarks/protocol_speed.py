@@ -171,7 +171,7 @@ def summarise(proto: protocols.Protocol, out: Path, wall_s: float, ran: int) -> 
         "full_episodes": full_episodes,
         "full_episode_s": full_s,
         "full_projected_kb_per_episode": (full(stored) / full_episodes + overhead) / 1e3,
-        "full_projected_wall_s": full_s / speedup if speedup == speedup else math.nan,
+        "full_projected_wall_s": full_s / speedup,  # NaN after a resumed run
         "planners": {p: {"episodes": len(w), "mean_episode_s": statistics.fmean(w)} for p, w in by_planner.items()},
         "outcomes": {o: sum(r["outcome"] == o for r in rows) for o in sorted({r["outcome"] for r in rows})},
     }
@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         proto = protocols.load(args.whole)
         if args.mpc_solver is not None:
             proto = with_solver(proto, args.mpc_solver)
-        result = whole(proto, args.out, int(args.workers or 2), args.episodes)
+        result = whole(proto, args.out, int((args.workers or "2").split(",")[-1]), args.episodes)
         print_whole(result)
         if args.json:
             args.json.write_text(json.dumps(result, indent=2))
