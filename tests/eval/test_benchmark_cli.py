@@ -55,8 +55,10 @@ def test_benchmark_quick_mpc(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     out = tmp_path / "run"
     argv = ["benchmark", "--episodes", "1", "--out", str(out), "--planners", "mpc,ompl+mpc", "--no-progress"]
     assert cli.main(argv) == 0
-    rows = check_outputs(out, len(protocols.load("quick").cells) + 1)
-    assert {r["planner"] for r in rows} == {"mpc", "ompl+mpc"}
+    quick = protocols.load("quick")
+    expected = [(c.label, p) for c in quick.cells for p in quick.cell_planners(c) if p in ("mpc", "ompl+mpc")]
+    rows = check_outputs(out, len(expected))  # the MPC in every cell, under OMPL on the station and indoor floors
+    assert sorted((r["cell"], r["planner"]) for r in rows) == sorted(expected)
 
 
 def test_benchmark_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
