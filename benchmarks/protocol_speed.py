@@ -89,21 +89,28 @@ def measure(
     }
 
 
-def project(paper: protocols.Protocol, serial: dict[str, dict[str, Any]]) -> dict[str, float]:
-    """Sum of the estimated 1-worker episode times [s] of the paper protocol, per measured planner."""
+def project(
+    paper: protocols.Protocol, values: dict[str, dict[str, float]], where: dict[str, tuple[str, str, str]]
+) -> dict[str, float]:
+    """The paper protocol's sum of a per-episode quantity (1-worker time [s], stored bytes), per measured planner.
+
+    ``values[planner][key]``: the quantity of each measured episode; ``where[key]``: its ``(cell, task, map)``.
+    Every paper episode of a planner counts the mean of its measured episodes of the same cell, else of its cells
+    with the same task and map, else of all of them.
+    """
     totals: dict[str, float] = defaultdict(float)
-    for planner, run in serial.items():
+    for planner, measured in values.items():
         by_cell, by_kind, everything = defaultdict(list), defaultdict(list), []
-        for key, wall in run["episode_wall_s"].items():
-            cell, task, the_map = run["cells"][key]
-            by_cell[cell].append(wall)
-            by_kind[(task, the_map)].append(wall)
-            everything.append(wall)
+        for key, value in measured.items():
+            cell, task, the_map = where[key]
+            by_cell[cell].append(value)
+            by_kind[(task, the_map)].append(value)
+            everything.append(value)
         for cell in paper.cells:
             if planner not in paper.cell_planners(cell):
                 continue
-            times = by_cell.get(cell.label) or by_kind.get((cell.task, cell.map)) or everything
-            totals[planner] += cell.episodes * statistics.fmean(times)
+            found = by_cell.get(cell.label) or by_kind.get((cell.task, cell.map)) or everything
+            totals[planner] += cell.episodes * statistics.fmean(found)
     return dict(totals)
 
 
@@ -135,28 +142,21 @@ def summarise(proto: protocols.Protocol, out: Path, wall_s: float, ran: int) -> 
     """The numbers of a whole run of ``proto`` in ``out`` that took ``wall_s`` to run ``ran`` of its episodes."""
     with Store.open(out) as store:
         rows, size, sizes = store.rows(), store.size(), store.trajectory_sizes()
-    times: dict[tuple[str, str], list[float]] = defaultdict(list)
-    stored: dict[tuple[str, str], list[int]] = defaultdict(list)
+    times: dict[str, dict[str, float]] = defaultdict(dict)
+    stored: dict[str, dict[str, float]] = defaultdict(dict)
     for r in rows:
-        times[(r["cell"], r["planner"])].append(r["wall_s"])
-        stored[(r["cell"], r["planner"])].append(sizes.get(r["key"], 0))
+        times[r["planner"]][r["key"]] = r["wall_s"]
+        stored[r["planner"]][r["key"]] = sizes.get(r["key"], 0)
+    where = {r["key"]: (r["cell"], r["task"], r["map"]) for r in rows}
 
-    def full(per: dict[tuple[str, str], list]) -> float:
-        """The full protocol's sum of a per-episode quantity: each (cell, planner)'s mean × the cell's count."""
-        return sum(
-            cell.episodes * statistics.fmean(per[(cell.label, planner)])
-            for cell in proto.cells
-            for planner in proto.cell_planners(cell)
-            if per[(cell.label, planner)]
-        )
+    def full(per: dict[str, dict[str, float]]) -> float:
+        """The full protocol's sum of a per-episode quantity (:func:`project`, over every planner)."""
+        return sum(project(proto, per, where).values())
 
     full_s, full_episodes = full(times), len(protocols.select(proto))
     overhead = (size["file_bytes"] - size["trajectory_bytes"]) / max(len(rows), 1)  # rows, index, free pages
     ran_s = sum(r["wall_s"] for r in rows)
     speedup = ran_s / wall_s if ran == len(rows) else math.nan  # a resumed run has no speed-up
-    by_planner: dict[str, list[float]] = defaultdict(list)
-    for (_, planner), walls in times.items():
-        by_planner[planner] += walls
     return {
         "protocol": proto.name,
         "episodes": len(rows),
@@ -172,7 +172,7 @@ def summarise(proto: protocols.Protocol, out: Path, wall_s: float, ran: int) -> 
         "full_episode_s": full_s,
         "full_projected_kb_per_episode": (full(stored) / full_episodes + overhead) / 1e3,
         "full_projected_wall_s": full_s / speedup,  # NaN after a resumed run
-        "planners": {p: {"episodes": len(w), "mean_episode_s": statistics.fmean(w)} for p, w in by_planner.items()},
+        "planners": {p: {"episodes": len(w), "mean_episode_s": statistics.fmean(w.values())} for p, w in times.items()},
         "outcomes": {o: sum(r["outcome"] == o for r in rows) for o in sorted({r["outcome"] for r in rows})},
     }
 
@@ -263,7 +263,11 @@ def main(argv: list[str] | None = None) -> int:
                 line[f"episodes_per_min_w{w}"] = runs[w][planner]["episodes_per_min"]
                 line[f"speedup_w{w}"] = serial_sum / runs[w][planner]["wall_s"]
         table.append(line)
-    totals = project(paper, serial)
+    totals = project(
+        paper,
+        {p: r["episode_wall_s"] for p, r in serial.items()},
+        {key: where for r in serial.values() for key, where in r["cells"].items()},
+    )
     speedups = {
         w: sum(sum(serial[p]["episode_wall_s"].values()) for p in runs[w]) / sum(runs[w][p]["wall_s"] for p in runs[w])
         for w in worker_counts

@@ -47,13 +47,32 @@ ENV_KWARGS = {"scenario": "random", "task": TASKS, "observation": "complete", "s
 
 
 def ppo_steps_per_second(env, steps: int, config: TrainConfig) -> float:
+    return steps / ppo_phases(env, steps, config)["total"]
+
+
+def ppo_phases(env, steps: int, config: TrainConfig) -> dict[str, float]:
+    """Seconds of ``steps`` PPO env steps on ``env`` (after a rollout's warm-up: numba, torch): in all, in the
+    sub-environments' steps, in the updates, and the rest of the rollouts (forward passes, SB3's buffer)."""
     model = make_model(config, env)
-    model.learn(config.n_steps * env.num_envs)  # warm-up: numba, torch
+    model.learn(config.n_steps * env.num_envs)
+    spent = {"env": 0.0, "updates": 0.0}
+
+    def timed(part: str, fn):
+        def call(*args, **kwargs):
+            t = time.perf_counter()
+            out = fn(*args, **kwargs)
+            spent[part] += time.perf_counter() - t
+            return out
+
+        return call
+
+    env.step_wait = timed("env", env.step_wait)
+    model.train = timed("updates", model.train)
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
-    rate = steps / (time.perf_counter() - start)
+    total = time.perf_counter() - start
     env.close()
-    return rate
+    return {"total": total, **spent, "rollout_rest": total - sum(spent.values())}
 
 
 def inference_ms(planner: SDRLPlanner, repeats: int = 500) -> tuple[float, float]:
@@ -78,31 +97,6 @@ SWEEP = ((16, 1), (32, 1), (64, 1), (16, 2))  # (sub-environments, torch threads
 ROLLOUT = 2048  # env steps per PPO update: the shipped n_steps × n_envs (128 × 16)
 
 
-def phases(steps: int) -> dict[str, float]:
-    """Seconds of ``steps`` PPO env steps on 16 sub-environments: env steps, updates, and the rest of the rollouts."""
-    env = CrowdVecEnv(16, seed=0, **ENV_KWARGS)
-    model = make_model(TrainConfig(n_envs=16), env)
-    model.learn(ROLLOUT)  # warm-up
-    spent = {"env": 0.0, "updates": 0.0}
-
-    def timed(part: str, fn):
-        def call(*args, **kwargs):
-            t = time.perf_counter()
-            out = fn(*args, **kwargs)
-            spent[part] += time.perf_counter() - t
-            return out
-
-        return call
-
-    env.step_wait = timed("env", env.step_wait)
-    model.train = timed("updates", model.train)
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    total = time.perf_counter() - start
-    env.close()
-    return {"total": total, **spent, "rollout_rest": total - sum(spent.values())}
-
-
 def forward_ms(batches: tuple[int, ...] = (1, 16, 32, 64, 512), repeats: int = 100) -> dict[int, float]:
     """Median ms of one forward pass of the policy (as the rollouts call it) per batch size."""
     env = CrowdVecEnv(16, seed=0, **ENV_KWARGS)
@@ -123,7 +117,7 @@ def forward_ms(batches: tuple[int, ...] = (1, 16, 32, 64, 512), repeats: int = 1
 
 
 def bounds(steps: int) -> dict[str, object]:
-    split = phases(steps)
+    split = ppo_phases(CrowdVecEnv(16, seed=0, **ENV_KWARGS), steps, TrainConfig(n_envs=16))
     sweep = {}
     for envs, threads in SWEEP:
         torch.set_num_threads(threads)
