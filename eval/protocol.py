@@ -65,7 +65,7 @@ import numpy as np
 
 from eval.metrics import METRICS
 from hybridnav import scenarios
-from hybridnav.planners import Planner, available_planners, make_planner
+from hybridnav.planners import Planner, available_planners, composition, make_planner
 from hybridnav.settings import shown
 from hybridnav.sim.rosmap import map_digest
 from hybridnav.tasks import TASKS
@@ -667,24 +667,26 @@ def validate_planner_name(name: str) -> None:
     """Raise ``ValueError`` unless ``name`` is a planner :func:`~hybridnav.planners.make_planner` can resolve.
 
     Known names are :func:`~hybridnav.planners.available_planners`, compositions
-    ``"<global>+<local>"`` of known names (``"ompl+mpc"``), and
-    ``"package.module:ClassName"`` (imported only when the planner is made).
+    ``"<global>+<local>"`` of a known global planner and any such name (``"ompl+mpc"``,
+    ``"ompl+my_planners:MyPlanner"``), and ``"package.module:ClassName"`` (imported only when the planner is made).
     """
     known = available_planners()
     allowed = (
         f"one of {[n for n in known if not n.endswith('+')]}, a composition "
-        f"{[n + '<local>' for n in known if n.endswith('+')]}, or 'package.module:ClassName'"
+        f"{[n + '<local>' for n in known if n.endswith('+')]} (<local>: any of these), or 'package.module:ClassName'"
     )
+    outer, inner = composition(name)
+    if inner:
+        if outer + "+" in known:
+            validate_planner_name(inner)
+            return
+        raise ValueError(f"planner {name!r} is unknown; allowed: {allowed}")
     if ":" in name:
         module, _, attr = name.partition(":")
         if module and attr.isidentifier() and all(part.isidentifier() for part in module.split(".")):
             return
         raise ValueError(f"planner {name!r} is malformed; allowed: {allowed}")
     if "+" in name:
-        outer, _, inner = name.partition("+")
-        if outer + "+" in known and inner:
-            validate_planner_name(inner)
-            return
         raise ValueError(f"planner {name!r} is unknown; allowed: {allowed}")
     if name in known and not name.endswith("+"):
         return
@@ -748,9 +750,10 @@ def select(protocol: Protocol, *, episodes: int | None = None, planners: Sequenc
 
     Args:
         episodes: at most this many episodes per cell (the first ones: same seeds as the full protocol).
-        planners: run only these of each cell's planners (``None``: all of them); a name that no cell
-            lists (a planner of your own, ``"package.module:ClassName"``) joins the cells that use the
-            protocol's default planner list.
+        planners: run only these of each cell's planners (``None``: all of them); a planner that no cell
+            lists (a planner of your own, ``"package.module:ClassName"``, ``"ompl+my_planners:MyPlanner"``, a
+            table with settings) joins every cell, those with a planner list of their own too: it is compared
+            with each cell's planners everywhere.
     """
     if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1):
         raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1 or None")
@@ -758,9 +761,7 @@ def select(protocol: Protocol, *, episodes: int | None = None, planners: Sequenc
     extra = [] if chosen is None else [p for p in chosen if p not in protocol.all_planners]
     plan = []
     for cell in protocol.cells:
-        names = [p for p in protocol.cell_planners(cell) if chosen is None or p in chosen]
-        if cell.planners is None:
-            names += extra
+        names = [p for p in protocol.cell_planners(cell) if chosen is None or p in chosen] + extra
         plan.append((cell, tuple(names), cell.episodes if episodes is None else min(episodes, cell.episodes)))
     return Episodes(protocol, plan)
 

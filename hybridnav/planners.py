@@ -6,10 +6,11 @@ that packages declare in the ``hybridnav.planners`` entry-point group (the
 shipped agents from :mod:`hybridnav.agents.policy`, the ``baselines``, or a
 user's own), or ``"package.module:ClassName"``. ``"<global>+<local>"`` names
 a global planner that hands a local planner its subgoals (e.g.
-``"ompl+mpc"``): the global part is looked up as ``"<global>+"`` and called
-with the local planner; ``local={...}`` gives the local planner its settings
-(``make_planner("ompl+mpc", local={"solver": "rti"}, lookahead=2.0)``: the
-MPC's solver, the global planner's lookahead). The registry imports nothing above the planner
+``"ompl+mpc"``, ``"ompl+my_planners:MyPlanner"``): the global part, a name before the first ``+``, is looked
+up as ``"<global>+"`` and called with the local planner, which is any planner name this function takes
+(a registered name, a composition, a ``"package.module:ClassName"``); ``local={...}`` gives the local
+planner its settings (``make_planner("ompl+mpc", local={"solver": "rti"}, lookahead=2.0)``: the MPC's
+solver, the global planner's lookahead). The registry imports nothing above the planner
 interface: every shipped planner comes in through its entry point.
 
 A ``"package.module:Name"`` must be a class with ``reset`` and ``act``
@@ -45,6 +46,7 @@ __all__ = [
     "Planner",
     "ReferencePlanner",
     "available_planners",
+    "composition",
     "make_planner",
     "register_planner",
     "registered_factories",
@@ -115,11 +117,21 @@ def registered_factories(name: str) -> dict[str, Callable[..., Planner]]:
     Built-in and entry-point planners are left out: a fresh process (a benchmark worker) knows those
     by itself; these it must be given (:func:`eval.runner.run_protocol` does).
     """
-    outer, plus, inner = name.partition("+")
-    if plus and inner and ":" not in name:  # "a+b" (but not the global planner "a+" itself)
+    outer, inner = composition(name)
+    if inner:  # "a+b" (but not the global planner "a+" itself)
         return registered_factories(outer + "+") | registered_factories(inner)
     own = name in _REGISTRY and name not in _BUILTIN and name not in _entry_points()
     return {name: _REGISTRY[name]} if own else {}
+
+
+def composition(name: str) -> tuple[str, str]:
+    """``(global, local)`` of a composition ``"<global>+<local>"``, else ``(name, "")``.
+
+    The global part is a name (no ``:``) before the first ``+``; the local part is any planner name, a
+    ``"package.module:ClassName"`` too (a module path has no ``+``, so the first one separates them).
+    """
+    outer, plus, inner = name.partition("+")
+    return (outer, inner) if plus and inner and ":" not in outer else (name, "")
 
 
 def _entry_points() -> dict[str, Any]:
@@ -170,8 +182,8 @@ def make_planner(name: str, **kwargs: Any) -> Planner:
     For ``"<global>+<local>"``, ``kwargs`` go to the global planner but ``local``, a mapping of the local
     planner's settings.
     """
-    if "+" in name and ":" not in name:
-        outer, _, inner = name.partition("+")
+    outer, inner = composition(name)
+    if inner:
         local = kwargs.pop("local", {})
         if not isinstance(local, Mapping):
             raise SettingError(

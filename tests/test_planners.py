@@ -145,6 +145,18 @@ def test_composition_calls_the_plus_factory_with_local():
     assert isinstance(inner.local, Wrapper) and isinstance(inner.local.local, ReferencePlanner)
 
 
+def test_a_module_path_planner_goes_behind_a_global_planner():
+    """``"ompl+mine:Planner"`` was read as the module ``ompl+mine`` (refused): a user's planner could not
+    take OMPL's path."""
+    register_planner("wrap+", Wrapper)
+    p = make_planner("wrap+tests.test_planners:Plain", local={"speed": 0.3}, gain=2.0)
+    assert isinstance(p, Wrapper) and type(p.local).__name__ == "Plain" and (p.local.speed, p.gain) == (0.3, 2.0)
+    ompl = make_planner("ompl+tests.test_planners:Plain", local={"speed": 0.2})
+    assert type(ompl).__name__ == "OMPLGlobalPlanner" and ompl.local.speed == 0.2
+    assert planners.registered_factories("wrap+tests.test_planners:Plain") == {"wrap+": Wrapper}
+    assert planners.composition("ompl+a.b:C") == ("ompl", "a.b:C") and planners.composition("a.b:C") == ("a.b:C", "")
+
+
 def test_composition_with_unknown_parts():
     with pytest.raises(ValueError, match="nope\\+"):
         make_planner("nope+reference")

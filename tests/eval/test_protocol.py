@@ -144,9 +144,21 @@ def test_episode_override_and_planner_subset_keep_the_seeds(tmp_path: Path):
     assert all(s == full[s.key] for s in few)
     # More than a cell has: the cell's own count.
     assert len(expand(p, episodes=100)) == len(full)
-    # A planner no cell lists joins the cells with the default planner list.
-    extra = expand(p, planners=["reference", "my.pkg:Planner"])
-    assert [s.key for s in extra if s.planner == "my.pkg:Planner"] == [f"my.pkg:Planner|a|{i}" for i in range(3)]
+    # A planner no cell lists joins every cell, one with a planner list of its own ("b") too: it ran in no
+    # station or indoor cell of the built-in protocols.
+    extra = expand(p, planners=["reference", "my.pkg:Planner", "ompl+my.pkg:Planner"])
+    for name in ("my.pkg:Planner", "ompl+my.pkg:Planner"):
+        keys = [s.key for s in extra if s.planner == name]
+        assert keys == [f"{name}|a|{i}" for i in range(3)] + [f"{name}|b|{i}" for i in range(2)]
+    assert [s.key for s in extra if s.cell == "b" and s.episode == 0] == [
+        "reference|b|0", "my.pkg:Planner|b|0", "ompl+my.pkg:Planner|b|0"
+    ]  # fmt: skip
+    # ompl+<module:Class> is a planner name a protocol and --planners take (it was "malformed").
+    protocols.validate_planner_name("ompl+my.pkg:Planner")
+    _, labels = protocols.add_planners(p, ["ompl+my.pkg:Planner"])
+    assert labels == ("ompl+my.pkg:Planner",)
+    # A planner of the protocol runs where the protocol lists it: "ompl" stays out of "b".
+    assert {s.cell for s in expand(p, planners=["ompl"])} == {"a"}
     with pytest.raises(ValueError, match="episodes"):
         expand(p, episodes=0)
 
