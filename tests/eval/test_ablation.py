@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -91,18 +93,47 @@ def test_seed_labels_are_valid_protocol_planner_labels(tmp_path):
     assert [agent_of(p) for p in protocols.load(path).all_planners] == ["reference", "reference"]
 
 
-def test_the_committed_ablation_protocol_runs_every_seed_of_every_agent():
-    """eval/protocols/ablation.toml: three seeds of each agent, each a committed agent file, on agents.toml's cells."""
+def seeds_commit(root: Path) -> str:
+    """The commit that holds the seeds' weights: docs/results.md's restore command for ``runs/seeds``."""
+    text = (root / "docs" / "results.md").read_text(encoding="utf-8")
+    [commit] = re.findall(r"git archive ([0-9a-f]{12,40}) benchmarks/results/agents_v7 \| tar -x -C runs/seeds", text)
+    return commit
+
+
+def test_the_ablation_protocol_runs_every_seed_of_every_agent():
+    """eval/protocols/ablation.toml: three seeds of each agent, on agents.toml's cells, each a checkpoint that
+    docs/results.md's restore command brings back into runs/seeds (checked in git's history where it is there)."""
     root = Path(__file__).resolve().parents[2]
     ablation = protocols.load(root / "eval" / "protocols" / "ablation.toml")
     agents = protocols.load("agents")
     seeds = [ablation.definition(label) for label in ablation.all_planners if label != "reference"]
     assert sorted({agent_of(p.label) for p in seeds}) == sorted(agents.planners)
     assert all(sum(agent_of(p.label) == a for p in seeds) == 3 for a in agents.planners)
+    commit = seeds_commit(root)
+    in_history = (root / ".git").exists() and subprocess.run(
+        ["git", "-C", str(root), "cat-file", "-e", f"{commit}^{{commit}}"], capture_output=True, check=False
+    ).returncode == 0
     for planner in seeds:
-        _, meta = load_policy(root / planner.settings["agent"])
+        agent = planner.settings["agent"]
+        assert agent.startswith("runs/seeds/agents_v7/"), planner.label
+        if (root / agent).with_suffix(".pt").exists():  # restored
+            _, meta = load_policy(root / agent)
+        elif in_history:
+            stored = "benchmarks/results/" + agent.removeprefix("runs/seeds/")
+            for suffix in (".pt", ".json"):
+                shown = subprocess.run(
+                    ["git", "-C", str(root), "cat-file", "-e", f"{commit}:{stored}{suffix}"], check=False
+                )
+                assert shown.returncode == 0, (planner.label, stored + suffix)
+            meta = json.loads(
+                subprocess.run(
+                    ["git", "-C", str(root), "show", f"{commit}:{stored}.json"], capture_output=True, check=True
+                ).stdout
+            )
+        else:
+            continue
         assert meta["variant"] == planner.name.removeprefix("sdrl-") and meta["waypoints"], planner.label
-    assert "reference" in ablation.all_planners  # the trivial planner, the floor every agent must clear
+    assert "reference" in ablation.all_planners  # the trivial planner, the lower bound every agent must clear
     # The same base seed and cell labels: a cell's first episodes are agents.toml's.
     assert ablation.base_seed == agents.base_seed
     assert [c.label for c in ablation.cells] == [c.label for c in agents.cells]
