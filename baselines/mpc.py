@@ -59,26 +59,9 @@ Solvers (``MPCConfig.solver``):
   over steps; the collision check and the fallback guard each command as
   they do ipopt's.
 
-Measured 2026-12-18 on the 2-core machine beside one other job,
-``benchmarks/planner_speed.py --planners mpc,mpc-rti --episodes 3``
-(random scenario, 20 pedestrians, CPU ms per ``act``): ipopt median 5.0,
-p99 49.5, build 0.96 s; rti median 1.83 (its QP step 0.95, the tracker
-about 0.45), p99 3.9, build 0.14 s (ratios 0.37, 0.08, 0.15 in the same
-run). Success and collisions on the same held-out ``paper.toml`` episodes:
-``benchmarks/mpc_success.py``, 200 episodes per cell (counts and Fisher
-tests in ``benchmarks/README.md``): random 94 % (rti) against 95 % (ipopt),
-crowd 79 against 82 %, running 54 against 58 % (p ≥ 0.42 in each); on 100
-each of the other paper cells (2026-12-20): guiding 77 against 84 %,
-following 66 against 67 %, under OMPL's path station 81 against 89 % and
-indoor floors 47 against 64 % (paired p 0.006). Over all 1,000 episodes
-rti succeeds in 724 against 776 (Fisher p 0.008): it is the faster and the
-weaker MPC, and ipopt stays the default. The first rti (one slack per constraint, hpipm's balanced mode:
-1.9 ms per QP, 2.9 ms per step idle) succeeded in 46 % against runners
-(p 0.021 against ipopt).
-Tried and left out: fatrop (4 ms median, no faster than ipopt, its warm
-start did not take and it hit the head-on walker), sqpmethod with osqp
-(hit the walker: ADMM's inexact QP solutions) and with qrqp (20–200 ms per
-QP). A solve that fails, ends over ``max_solve_time`` (if set), or whose
+``"rti"`` is the faster solver and the weaker MPC, so ipopt stays the default
+(its speed and success against ipopt's on the same episodes, and the solvers
+tried and left out: ``docs/results.md``). A solve that fails, ends over ``max_solve_time`` (if set), or whose
 first step would drive the robot's body into a predicted pedestrian's
 (moving out of an overlap is allowed) gives a fallback command instead:
 the previous plan shifted on (when it is still clear), else a brake

@@ -26,11 +26,9 @@ builds its planner objects afresh, so that a planner's paths depend on its
 seed and its own history only. A solve ends on an iteration budget
 (``PathSettings.max_iterations``), not on the clock (``time_limit`` is a safety
 net well beyond it), and the simplifier runs to convergence (``simplifyMax``):
-paths do not depend on the machine's speed or load. Under a wall-clock limit
-alone (the setting before 2026-12-20: 0.2 s) a hard solve ended wherever the
-clock stopped it, and the same episode came out differently on a loaded
-machine (a paper ``indoor`` episode of ``ompl``: a timeout in one run, a
-collision in another). The asymptotically optimal planners are reproducible
+paths do not depend on the machine's speed or load (under a wall-clock limit
+a hard solve ends wherever the clock stops it, and the same episode comes out
+differently on a loaded machine: ``docs/results.md``). The asymptotically optimal planners are reproducible
 as long as the budget stops them before ``time_limit`` does. ``"prm"`` grows its
 roadmap in a second thread and is not reproducible. Planning from several
 threads at once is not supported (the seed generator is shared).
