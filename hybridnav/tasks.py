@@ -20,7 +20,7 @@ VIP state machine:
   waits only once the robot is ``vip_wait_margin`` (0.2 m) beyond
   ``start_distance``, where the robot is told to wait: with the two rules on
   one line, a robot standing just beyond it and a VIP waiting for it to come
-  closer stalled each other (``benchmarks/results/agents_v8``, § 9). It
+  closer stall each other (``docs/results.md``). It
   counts as delivered if the robot is within ``start_distance +
   deliver_margin`` when it arrives (a stopping VIP drifts about v·tau = 0.3 m).
 

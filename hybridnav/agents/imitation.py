@@ -1,15 +1,10 @@
 """Behaviour cloning from a teacher planner: where the agents' PPO starts (beyond the paper).
 
-Why, measured (2026-12-17): PPO alone, over twelve runs of 3 M steps and two curricula, plateaus at a
-validation success of about 0.33, the drive-at-the-goal reference planner's level, while the casadi MPC
-with its commands snapped to the six discrete actions (:func:`nearest_action`) succeeds in 18 of 20
-open-room navigation episodes, as many as the MPC itself: a policy in the agents' own action space that
-avoids people who do not make way exists; PPO from a random start does not find it. SARL (Chen et al.
-2019), whose network the agents use, starts its reinforcement learning the same way, from imitation of
-ORCA demonstrations. What it gave (seed 0 of complete and raw, ``benchmarks/results/agents_v5/README.md``):
-the clone validates at 0.18–0.20, PPO from it ends where PPO from a random start does (0.22–0.42), because
-the teacher itself succeeds in only 0.40 of the last stage's episodes; so it is off by default
-(``TrainConfig.demonstrations`` empty).
+Why: PPO from a random start does not find a policy, in the agents' own six actions, that avoids people who
+do not make way, though one exists (the MPC with its commands snapped to those actions, :func:`nearest_action`,
+succeeds as often as the MPC). SARL (Chen et al. 2019), whose network the agents use, starts its
+reinforcement learning the same way, from imitation of ORCA demonstrations. Off by default
+(``TrainConfig.demonstrations`` empty, the paper's); what the trials gave: ``docs/results.md``.
 
 :func:`demonstrate` runs the teacher (a planner by name, ``DEMONSTRATION_TEACHER`` by default) on episodes of
 :func:`~hybridnav.scenarios.rotation` and records, every step, the ``complete`` observation vector the
@@ -217,7 +212,7 @@ class Rehearsal:
     so that PPO improves the clone without unlearning what it copied (PPO + BC, as in DAPG, Rajeswaran et
     al. 2018, there as one loss). Why: PPO from a clone of the reference planner moved the most likely action
     off braking within 0.2-0.6 M actions at any learning rate; with the rehearsal it kept braking and passed its
-    teacher (``benchmarks/results/agents_v7``). A resumed run starts the rehearsal afresh: its Adam's moments
+    teacher (``docs/results.md``). A resumed run starts the rehearsal afresh: its Adam's moments
     and its draws are not in the checkpoint."""
 
     def __init__(self, policy: ActorCriticPolicy, demonstrations: Demonstrations, variant: str, seed: int = 0) -> None:

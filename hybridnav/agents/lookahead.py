@@ -1,9 +1,7 @@
 """The lookahead: which of an agent's actions keep the robot out of contact over the next seconds.
 
-Beyond the paper. The trained policies react to the present observation; the held-out evaluation found
-them level with the drive-at-the-goal reference planner wherever people do not make way, and 91–100 % of
-their collisions were people walking into a robot that (nearly) stood (``benchmarks/results/agents_v7``).
-The lookahead checks each of the agent's actions against where people will be:
+Beyond the paper. The trained policies react to the present observation, and most of their collisions were
+people walking into a robot that (nearly) stood (``docs/results.md``). The lookahead checks each of the agent's actions against where people will be:
 
 * **Candidates.** Each action is held for :attr:`Lookahead.hold` seconds, then any action (the same set)
   for the rest of the :attr:`Lookahead.horizon`: ``A × A`` command sequences, rolled out with the robot's
@@ -20,10 +18,9 @@ The lookahead checks each of the agent's actions against where people will be:
   one of them stays clear throughout).
 * **Turned people** (:attr:`Lookahead.turn`, 45° over 2 s by default; 0 turns it off): each person is
   also predicted turned by ``±turn`` at the same speed over the first :attr:`Lookahead.turn_horizon`
-  seconds, and actions that stay clear of the turned people as well are preferred. Nearly every
-  collision left with the plain check follows a change of course 1–3 s before the contact that constant
-  velocity could not foresee (``benchmarks/results/agents_v8``, § 5); held-out, the turned people lift
-  the three agents that predict people from 69.1 to 70.6 % over 4,200 paired episodes (§ 6 there).
+  seconds, and actions that stay clear of the turned people as well are preferred: the collisions left
+  with the plain check follow changes of course that constant velocity cannot foresee (what the turned
+  people gave, held-out: ``docs/results.md``).
 
 :meth:`Lookahead.choose` keeps the policy's most likely action when it stays clear for the whole horizon;
 otherwise it takes the most likely action that does, and when none does, the action whose contact comes
