@@ -4,9 +4,10 @@ The MPC baseline does not see the world's true pedestrian velocities. It
 sees *detections*: the positions of the pedestrians in
 :attr:`Observation.humans <hybridnav.interface.Observation>`, with Gaussian
 noise, random dropouts and a limited range and field of view
-(:func:`detect`). A :class:`Tracker` turns these into tracks: one filterpy
-``KalmanFilter`` per pedestrian with the constant-velocity state
-``(x, y, vx, vy)``, Hungarian association (``scipy.optimize.linear_sum_assignment``)
+(:func:`detect`). A :class:`Tracker` turns these into tracks: a Kalman
+filter per pedestrian with the constant-velocity state ``(x, y, vx, vy)``,
+all of them run together by filterpy's ``predict`` and ``update`` on stacked
+arrays, Hungarian association (``scipy.optimize.linear_sum_assignment``)
 behind a Mahalanobis or Euclidean gate, track birth (at once or after a
 number of hits) and deletion after a number of missed frames. The semantic
 fields of a detection (radius, type, social state, safety distance) ride
@@ -26,18 +27,27 @@ from dataclasses import dataclass
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
+from filterpy.kalman import predict as kf_predict
+from filterpy.kalman import update as kf_update
 from scipy.optimize import linear_sum_assignment
 
 from hybridnav.interface import Humans
 from hybridnav.settings import checked_init, integer, number, one_of, optional, setting
 
-__all__ = ["GATES", "Detections", "Prediction", "Track", "TrackSet", "Tracker", "TrackerConfig", "detect"]
+__all__ = ["GATES", "Detections", "Prediction", "TrackSet", "Tracker", "TrackerConfig", "detect"]
 
 GATES = ("mahalanobis", "euclidean")
 """Association gates: squared Mahalanobis distance of the innovation, or centre distance [m]."""
 
 _NO_MATCH = 1e9  # cost of a gated-out pair in the assignment problem
+
+_SEMANTICS = (  # a track's field, the detection's field it takes, its type
+    ("radius", "radius", float),
+    ("kind", "kind", np.int64),
+    ("state", "state", np.int64),
+    ("safety_distance", "safety_distance", float),
+    ("detection_id", "id", np.int64),
+)
 
 
 @checked_init
@@ -136,12 +146,6 @@ class Detections:
         )
 
 
-def _inv2(s: np.ndarray) -> np.ndarray:
-    """Inverse of a 2 × 2 matrix in closed form (filterpy's ``inv`` hook; 5× faster than ``np.linalg.inv``)."""
-    a, b, c, d = s[0, 0], s[0, 1], s[1, 0], s[1, 1]
-    return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
-
-
 def detect(humans: Humans, robot_pose: np.ndarray, config: TrackerConfig, rng: np.random.Generator) -> Detections:
     """Noisy detections of the ``humans`` the robot at ``robot_pose`` ``(x, y, theta)`` can see.
 
@@ -173,44 +177,9 @@ def detect(humans: Humans, robot_pose: np.ndarray, config: TrackerConfig, rng: n
     )
 
 
-@dataclass(eq=False)
-class Track:
-    """One tracked pedestrian: its Kalman filter and the semantics of its last detection.
-
-    Attributes:
-        id: the tracker's id, unique over the tracker's life.
-        kf: the filter; ``kf.x`` is the ``(4, 1)`` state ``(x, y, vx, vy)`` [m, m/s], ``kf.P`` its covariance.
-        hits: detections associated so far.
-        misses: consecutive frames without a detection.
-        confirmed: whether it has had ``confirm_hits`` detections.
-        radius, kind, state, safety_distance, detection_id: from the last associated detection.
-    """
-
-    id: int
-    kf: KalmanFilter
-    hits: int
-    misses: int
-    confirmed: bool
-    radius: float
-    kind: int
-    state: int
-    safety_distance: float
-    detection_id: int
-
-    @property
-    def position(self) -> np.ndarray:
-        """``(x, y)`` [m]."""
-        return self.kf.x[:2, 0].copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """``(vx, vy)`` [m/s]."""
-        return self.kf.x[2:, 0].copy()
-
-
 @dataclass(frozen=True, eq=False)
 class TrackSet:
-    """The confirmed tracks as arrays, one row each."""
+    """Tracks as arrays, one row each."""
 
     pos: np.ndarray  # (T, 2) [m]
     vel: np.ndarray  # (T, 2) [m/s]
@@ -243,12 +212,23 @@ class Prediction:
 
 
 class Tracker:
-    """Constant-velocity multi-pedestrian tracker on filterpy's ``KalmanFilter``.
+    """Constant-velocity multi-pedestrian tracker: filterpy's ``predict`` and ``update`` over all tracks at once.
+
+    The tracks are the rows of arrays: their states ``(x, y, vx, vy)``
+    [m, m/s], covariances, ids, hit and miss counts and the semantics of
+    their last detections. A frame predicts every track with one
+    ``filterpy.kalman.predict`` on the stacked states and covariances and
+    updates the associated tracks with one ``filterpy.kalman.update`` over
+    their block-diagonal state: the numbers of one filterpy ``KalmanFilter``
+    per track (to rounding), in two calls per frame.
 
     Args:
         config: detection model and tracker settings.
         dt: [s] frame period (the time between two :meth:`update` calls).
         rng: generator of the detection noise (:meth:`detect`, :meth:`step`).
+
+    Attributes:
+        F, H, Q, R: the filter's transition, measurement, process noise and measurement noise matrices.
     """
 
     def __init__(self, config: TrackerConfig | None = None, dt: float = 0.1, rng: np.random.Generator | None = None):
@@ -258,19 +238,25 @@ class Tracker:
         self.dt = float(dt)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         c = self.config
-        self._F = np.array([[1.0, 0, dt, 0], [0, 1.0, 0, dt], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
-        self._H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
-        self._Q = Q_discrete_white_noise(dim=2, dt=dt, var=c.accel_std**2, block_size=2, order_by_dim=False)
-        self._R = np.eye(2) * c.filter_std**2
+        self.F = np.array([[1.0, 0, dt, 0], [0, 1.0, 0, dt], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+        self.H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+        self.Q = Q_discrete_white_noise(dim=2, dt=dt, var=c.accel_std**2, block_size=2, order_by_dim=False)
+        self.R = np.eye(2) * c.filter_std**2
         self._P0 = np.diag([c.filter_std**2, c.filter_std**2, c.initial_velocity_std**2, c.initial_velocity_std**2])
-        self.tracks: list[Track] = []
-        self._next_id = 0
-        self.frames = 0
+        self._blocks: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # tracks updated -> block-diagonal (H, R)
         self._q_cache: dict[tuple[float, int], np.ndarray] = {}
+        self.reset()
 
     def reset(self, rng: np.random.Generator | None = None) -> None:
         """Forget every track (and take a new generator, if given)."""
-        self.tracks = []
+        self._rows: dict[str, np.ndarray] = {
+            "x": np.zeros((0, 4)),  # states (x, y, vx, vy)
+            "P": np.zeros((0, 4, 4)),  # their covariances
+            "id": np.zeros(0, dtype=np.int64),
+            "hits": np.zeros(0, dtype=np.int64),
+            "misses": np.zeros(0, dtype=np.int64),
+            **{field: np.zeros(0, dtype=dtype) for field, _, dtype in _SEMANTICS},
+        }
         self._next_id = 0
         self.frames = 0
         if rng is not None:
@@ -288,33 +274,60 @@ class Tracker:
     def update(self, detections: Detections) -> None:
         """One frame: predict every track by ``dt``, associate, update, give birth, delete."""
         self.frames += 1
-        for t in self.tracks:
-            t.kf.predict()
-        matches, unmatched = self._associate(detections)
-        for ti, di in matches:
-            t = self.tracks[ti]
-            t.kf.update(detections.pos[di].reshape(2, 1))
-            t.hits += 1
-            t.misses = 0
-            t.confirmed = t.confirmed or t.hits >= self.config.confirm_hits
-            self._take_semantics(t, detections, di)
-        matched = {ti for ti, _ in matches}
-        for ti, t in enumerate(self.tracks):
-            if ti not in matched:
-                t.misses += 1
-        self.tracks = [t for t in self.tracks if t.misses <= self.config.max_misses]
-        for di in unmatched:
-            self._birth(detections, di)
+        r = self._rows
+        if len(r["x"]):
+            # np.dot contracts F with each covariance's rows: dot(F, P) of P (T, 4, 4) is (4, T, 4), and so is
+            # filterpy's F P Fᵀ + Q with Q as (4, 1, 4); the states go as the (4, T) matrix of their columns.
+            x, p = kf_predict(r["x"].T, r["P"], self.F, self.Q[:, None, :])
+            r["x"], r["P"] = np.ascontiguousarray(x.T), np.ascontiguousarray(p.transpose(1, 0, 2))
+        rows, cols = self._associate(detections)
+        if len(rows):
+            self._correct(rows, detections.pos[cols])
+        r["hits"][rows] += 1
+        hit = np.zeros(len(r["x"]), dtype=bool)
+        hit[rows] = True
+        r["misses"] = np.where(hit, 0, r["misses"] + 1)
+        for field, source, _ in _SEMANTICS:
+            r[field][rows] = getattr(detections, source)[cols]
+        keep = r["misses"] <= self.config.max_misses
+        born = np.ones(len(detections), dtype=bool)
+        born[cols] = False
+        b = int(born.sum())
+        if b == 0 and keep.all():
+            return
+        x0 = np.zeros((b, 4))
+        x0[:, :2] = detections.pos[born]
+        new = {
+            "x": x0,
+            "P": np.broadcast_to(self._P0, (b, 4, 4)),
+            "id": self._next_id + np.arange(b, dtype=np.int64),
+            "hits": np.ones(b, dtype=np.int64),
+            "misses": np.zeros(b, dtype=np.int64),
+            **{field: getattr(detections, source)[born] for field, source, _ in _SEMANTICS},
+        }
+        self._rows = {k: np.concatenate([v[keep], new[k].astype(v.dtype)]) for k, v in r.items()}
+        self._next_id += b
 
-    def _associate(self, det: Detections) -> tuple[list[tuple[int, int]], list[int]]:
-        """Hungarian assignment of detections to tracks behind the gate; returns matches and unmatched detections."""
-        n_t, n_d = len(self.tracks), len(det)
+    def _correct(self, rows: np.ndarray, z: np.ndarray) -> None:
+        """Update tracks ``rows`` with detections ``z`` ``(M, 2)``: one call over their block-diagonal state."""
+        r, m = self._rows, len(rows)
+        if m not in self._blocks:
+            self._blocks[m] = (np.kron(np.eye(m), self.H), np.kron(np.eye(m), self.R))
+        h, big_r = self._blocks[m]
+        x, p = kf_update(r["x"][rows].reshape(4 * m, 1), _block_diagonal(r["P"][rows]), z.reshape(2 * m, 1), big_r, h)
+        r["x"][rows] = x.reshape(m, 4)
+        i = np.arange(m)
+        r["P"][rows] = p.reshape(m, 4, m, 4)[i, :, i, :]
+
+    def _associate(self, det: Detections) -> tuple[np.ndarray, np.ndarray]:
+        """Hungarian assignment of detections to tracks behind the gate: the matched track rows and detections."""
+        x, P = self._rows["x"], self._rows["P"]
+        n_t, n_d = len(x), len(det)
         if n_t == 0 or n_d == 0:
-            return [], list(range(n_d))
-        x = np.array([t.kf.x[:2, 0] for t in self.tracks])  # (T, 2)
-        diff = det.pos[None, :, :] - x[:, None, :]  # (T, D, 2)
+            return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+        diff = det.pos[None, :, :] - x[:, None, :2]  # (T, D, 2)
         if self.config.gate == "mahalanobis":
-            s = np.array([t.kf.P[:2, :2] for t in self.tracks]) + self._R  # (T, 2, 2) innovation covariance
+            s = P[:, :2, :2] + self.R  # (T, 2, 2) innovation covariance
             a, b, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
             det_s = a * d - b * b
             # d² = yᵀ S⁻¹ y with the closed-form 2 × 2 inverse.
@@ -329,65 +342,29 @@ class Tracker:
             limit = self.config.euclidean_gate
         cost = np.where(cost <= limit, cost, _NO_MATCH)
         rows, cols = linear_sum_assignment(cost)
-        matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if cost[r, c] < _NO_MATCH]
-        taken = {c for _, c in matches}
-        return matches, [j for j in range(n_d) if j not in taken]
-
-    def _birth(self, det: Detections, di: int) -> None:
-        kf = KalmanFilter(dim_x=4, dim_z=2)
-        kf.x = np.array([[det.pos[di, 0]], [det.pos[di, 1]], [0.0], [0.0]])
-        kf.F = self._F.copy()
-        kf.H = self._H.copy()
-        kf.Q = self._Q.copy()
-        kf.R = self._R.copy()
-        kf.P = self._P0.copy()
-        kf.inv = _inv2
-        t = Track(self._next_id, kf, 1, 0, self.config.confirm_hits <= 1, 0.0, 0, 0, 0.0, -1)
-        self._take_semantics(t, det, di)
-        self._next_id += 1
-        self.tracks.append(t)
-
-    @staticmethod
-    def _take_semantics(t: Track, det: Detections, di: int) -> None:
-        t.radius = float(det.radius[di])
-        t.kind = int(det.kind[di])
-        t.state = int(det.state[di])
-        t.safety_distance = float(det.safety_distance[di])
-        t.detection_id = int(det.id[di])
+        ok = cost[rows, cols] < _NO_MATCH
+        return rows[ok], cols[ok]
 
     # ------------------------------------------------------------------ outputs
-    def confirmed(self) -> list[Track]:
-        """The confirmed tracks."""
-        return [t for t in self.tracks if t.confirmed]
+    @property
+    def tracks(self) -> TrackSet:
+        """Every track, confirmed or not, as arrays (rows in the order of birth)."""
+        return self._track_set(np.ones(len(self._rows["x"]), dtype=bool))
 
     def estimates(self) -> TrackSet:
-        """The confirmed tracks' current estimates as arrays."""
-        ts = self.confirmed()
-        if not ts:
-            return TrackSet(
-                np.zeros((0, 2)),
-                np.zeros((0, 2)),
-                np.zeros((0, 4, 4)),
-                np.zeros(0),
-                np.zeros(0, dtype=np.int64),
-                np.zeros(0, dtype=np.int64),
-                np.zeros(0),
-                np.zeros(0, dtype=np.int64),
-                np.zeros(0, dtype=np.int64),
-                np.zeros(0, dtype=np.int64),
-            )
-        xs = np.array([t.kf.x[:, 0] for t in ts])
+        """The confirmed tracks (those with ``confirm_hits`` detections) as arrays."""
+        return self._track_set(self._rows["hits"] >= self.config.confirm_hits)
+
+    def _track_set(self, rows: np.ndarray) -> TrackSet:
+        r = self._rows
+        x = r["x"][rows]
         return TrackSet(
-            pos=xs[:, :2].copy(),
-            vel=xs[:, 2:].copy(),
-            cov=np.array([t.kf.P for t in ts]),
-            radius=np.array([t.radius for t in ts]),
-            kind=np.array([t.kind for t in ts], dtype=np.int64),
-            state=np.array([t.state for t in ts], dtype=np.int64),
-            safety_distance=np.array([t.safety_distance for t in ts]),
-            id=np.array([t.id for t in ts], dtype=np.int64),
-            detection_id=np.array([t.detection_id for t in ts], dtype=np.int64),
-            misses=np.array([t.misses for t in ts], dtype=np.int64),
+            pos=x[:, :2].copy(),
+            vel=x[:, 2:].copy(),
+            cov=r["P"][rows],
+            id=r["id"][rows],
+            misses=r["misses"][rows],
+            **{field: r[field][rows] for field, _, _ in _SEMANTICS},
         )
 
     def predict(self, horizon: int, dt: float | None = None, tracks: TrackSet | None = None) -> Prediction:
@@ -423,3 +400,12 @@ class Tracker:
                 out[k] = acc[:2, :2]
             self._q_cache[key] = out
         return self._q_cache[key]
+
+
+def _block_diagonal(blocks: np.ndarray) -> np.ndarray:
+    """The ``(M k, M k)`` block-diagonal matrix of ``blocks`` ``(M, k, k)``."""
+    m, k, _ = blocks.shape
+    out = np.zeros((m, k, m, k))
+    i = np.arange(m)
+    out[i, :, i, :] = blocks
+    return out.reshape(m * k, m * k)

@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/planner_speed.py [--planners reference,mpc] [--episodes 3] [--max-steps 600]
-                                       [--pedestrians 20] [--seed 0] [--tracker-frames 3000]
+                                       [--pedestrians 20] [--seed 0] [--tracker-frames 3000] [--tracker-walkers 20]
                                        [--clock cpu|wall] [--json out.json]
 
 Each planner (made by name with :func:`hybridnav.planners.make_planner`,
@@ -15,7 +15,7 @@ building the planner is reported apart. Planners with a ``stats`` list (the
 MPC) also report their own numbers: ipopt's solve time and iterations, the
 tracker's share, and fallbacks.
 
-The tracker is timed on its own: 20 pedestrians walking straight at 0.3 m/s
+The tracker is timed on its own: ``--tracker-walkers`` pedestrians (20) walking straight at 0.3 m/s
 in random directions (bouncing off the walls of a 20 × 20 m room), detected
 with 0.05 m noise, ``--tracker-frames`` frames of ``Tracker.update`` after
 100 frames of warm-up; also ``Tracker.predict`` over the MPC's horizon.
@@ -210,7 +210,7 @@ def bench_tracker(
             cpu.append(c_ms)
             pred_wall.append(pw)
             pred_cpu.append(pc)
-            tracks.append(len(tracker.confirmed()))
+            tracks.append(len(tracker.estimates()))
     return {
         "pedestrians": n,
         "frames": frames,
@@ -219,7 +219,8 @@ def bench_tracker(
         "predict_ms": {"wall": percentiles(np.array(pred_wall)), "cpu": percentiles(np.array(pred_cpu))},
         "predict_horizon": horizon,
         "target_ms": TRACKER_TARGET_MS,
-        "implementation": "filterpy 2.0.0 KalmanFilter, one per track; scipy linear_sum_assignment",
+        "implementation": "filterpy predict (stacked) and update (block-diagonal state of the associated tracks); "
+        "scipy linear_sum_assignment",
     }
 
 
@@ -305,12 +306,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--tracker-frames", type=int, default=3000, help="tracker frames to time; 0: skip (default 3000)"
     )
+    parser.add_argument(
+        "--tracker-walkers", type=int, default=20, help="pedestrians of the tracker's timing (default 20)"
+    )
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu", help="clock of the table (default cpu)")
     parser.add_argument("--json", type=Path, help="write the numbers to this file")
     args = parser.parse_args(argv)
     names = [s.strip() for s in args.planners.split(",") if s.strip()]
     if args.episodes < 1 or args.max_steps < 1 or args.pedestrians < 0 or args.tracker_frames < 0:
         parser.error("--episodes and --max-steps must be >= 1, --pedestrians and --tracker-frames >= 0")
+    if args.tracker_walkers < 1:
+        parser.error(f"--tracker-walkers={args.tracker_walkers} is invalid; allowed: >= 1")
 
     results = []
     for name in names:
@@ -320,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     tracker = None
     if args.tracker_frames:
         print(f"tracker: {args.tracker_frames} frames ...", file=sys.stderr, flush=True)
-        tracker = bench_tracker(args.tracker_frames)
+        tracker = bench_tracker(args.tracker_frames, args.tracker_walkers)
 
     print(table(results, tracker, args.clock))
     print(

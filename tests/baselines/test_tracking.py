@@ -6,9 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+from scipy.optimize import linear_sum_assignment
 
 from baselines.tracking import Detections, Tracker, TrackerConfig, detect
-from hybridnav.planners import Humans
+from hybridnav import scenarios
+from hybridnav.episode import Episode
+from hybridnav.planners import Humans, make_planner
 
 DT = 0.1  # [s]
 
@@ -89,8 +94,8 @@ def test_velocity_converges_on_a_straight_walker():
         for k, p in enumerate(walk([2.0, 3.0], v, 31)):  # t = 0 .. 3 s
             tracker.update(detect(humans(p[None]), np.zeros(3), tracker.config, rng))
             if k in errors:
-                (track,) = tracker.confirmed()
-                errors[k].append(np.linalg.norm(track.velocity - v))
+                (vel,) = tracker.estimates().vel
+                errors[k].append(np.linalg.norm(vel - v))
     assert np.mean(errors[30]) < 0.05
     assert np.mean(errors[1]) > 0.2  # a new track starts at rest: it did converge
 
@@ -103,24 +108,25 @@ def test_tracks_survive_dropouts_and_are_deleted_after_the_timeout():
     ids = set()
     for p in path:
         tracker.update(detect(humans(p[None]), np.zeros(3), cfg, rng))
-        ids |= {t.id for t in tracker.tracks}
+        ids |= set(tracker.tracks.id.tolist())
     assert ids == {0}  # one track for the whole walk despite 30 % dropouts
     # The pedestrian disappears: the track coasts for max_misses frames, then goes.
-    coast_start = tracker.tracks[0].position
+    coast_start = tracker.tracks.pos[0]
     for k in range(cfg.max_misses):
         tracker.update(Detections.from_positions(np.zeros((0, 2))))
         assert len(tracker.tracks) == 1, f"deleted after {k + 1} misses"
-    assert tracker.tracks[0].position[0] > coast_start[0]  # predicted on at constant velocity
+        assert tracker.tracks.misses[0] == k + 1
+    assert tracker.tracks.pos[0, 0] > coast_start[0]  # predicted on at constant velocity
     tracker.update(Detections.from_positions(np.zeros((0, 2))))
-    assert tracker.tracks == []
+    assert len(tracker.tracks) == 0
 
 
 def test_confirmation_after_hits():
     tracker = Tracker(TrackerConfig(confirm_hits=3), DT, np.random.default_rng(0))
     for k in range(3):
         tracker.update(Detections.from_positions([[0.03 * k, 0.0]]))
-        assert len(tracker.confirmed()) == (1 if k == 2 else 0)
-    assert len(tracker.estimates()) == 1
+        assert len(tracker.estimates()) == (1 if k == 2 else 0)
+    assert len(tracker.tracks) == 1
 
 
 @pytest.mark.parametrize("gate", ["mahalanobis", "euclidean"])
@@ -135,8 +141,9 @@ def test_crossing_pedestrians_keep_their_identities(gate):
     owner: dict[int, int] = {}
     for pa, pb in zip(a, b, strict=True):
         tracker.update(detect(humans(np.vstack([pa, pb]), ids=np.array([10, 20])), np.zeros(3), cfg, rng))
-        for t in tracker.confirmed():
-            assert owner.setdefault(t.id, t.detection_id) == t.detection_id, "a track swapped pedestrians"
+        est = tracker.estimates()
+        for track_id, detection_id in zip(est.id.tolist(), est.detection_id.tolist(), strict=True):
+            assert owner.setdefault(track_id, detection_id) == detection_id, "a track swapped pedestrians"
     assert sorted(owner.values()) == [10, 20]
     assert len(owner) == 2  # no track lost and reborn
     est = tracker.estimates()
@@ -171,9 +178,136 @@ def test_predictions_with_covariance():
     est = tracker.estimates()
     np.testing.assert_allclose(pred.mean[0], est.pos[0] + np.outer(pred.times, est.vel[0]))
     # The covariance is the filter's own propagation, F P Fᵀ + Q step by step, and it grows.
-    kf = tracker.tracks[0].kf
-    p = kf.P.copy()
+    p = est.cov[0]
     for k in range(15):
-        p = kf.F @ p @ kf.F.T + kf.Q
+        p = tracker.F @ p @ tracker.F.T + tracker.Q
         np.testing.assert_allclose(pred.cov[0, k], p[:2, :2], rtol=1e-10, atol=1e-14)
     assert np.all(np.diff(pred.cov[0, :, 0, 0]) > 0)
+
+
+# ------------------------------------------------------------------ against one filterpy KalmanFilter per track
+class PerTrackTracker:
+    """The reference: the tracker as it was before it was batched (baselines/tracking.py at c77f68f).
+
+    One filterpy ``KalmanFilter`` per track, predicted and updated one by one, with the same
+    association, birth and deletion. Its rows are in the batched tracker's order.
+    """
+
+    def __init__(self, config: TrackerConfig, dt: float):
+        self.config = config
+        c = config
+        self._F = np.array([[1.0, 0, dt, 0], [0, 1.0, 0, dt], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
+        self._H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+        self._Q = Q_discrete_white_noise(dim=2, dt=dt, var=c.accel_std**2, block_size=2, order_by_dim=False)
+        self._R = np.eye(2) * c.filter_std**2
+        self._P0 = np.diag([c.filter_std**2, c.filter_std**2, c.initial_velocity_std**2, c.initial_velocity_std**2])
+        self.tracks: list[dict] = []  # {"id", "kf", "hits", "misses", "detection_id"}
+        self._next_id = 0
+
+    def update(self, det: Detections) -> None:
+        for t in self.tracks:
+            t["kf"].predict()
+        matches, unmatched = self._associate(det)
+        for ti, di in matches:
+            t = self.tracks[ti]
+            t["kf"].update(det.pos[di].reshape(2, 1))
+            t["hits"] += 1
+            t["misses"] = 0
+            t["detection_id"] = int(det.id[di])
+        matched = {ti for ti, _ in matches}
+        for ti, t in enumerate(self.tracks):
+            if ti not in matched:
+                t["misses"] += 1
+        self.tracks = [t for t in self.tracks if t["misses"] <= self.config.max_misses]
+        for di in unmatched:
+            kf = KalmanFilter(dim_x=4, dim_z=2)
+            kf.x = np.array([[det.pos[di, 0]], [det.pos[di, 1]], [0.0], [0.0]])
+            kf.F, kf.H, kf.Q, kf.R, kf.P = (
+                self._F.copy(),
+                self._H.copy(),
+                self._Q.copy(),
+                self._R.copy(),
+                self._P0.copy(),
+            )
+            kf.inv = _inv2
+            self.tracks.append({"id": self._next_id, "kf": kf, "hits": 1, "misses": 0, "detection_id": int(det.id[di])})
+            self._next_id += 1
+
+    def _associate(self, det: Detections) -> tuple[list[tuple[int, int]], list[int]]:
+        n_t, n_d = len(self.tracks), len(det)
+        if n_t == 0 or n_d == 0:
+            return [], list(range(n_d))
+        x = np.array([t["kf"].x[:2, 0] for t in self.tracks])
+        diff = det.pos[None, :, :] - x[:, None, :]
+        if self.config.gate == "mahalanobis":
+            s = np.array([t["kf"].P[:2, :2] for t in self.tracks]) + self._R
+            a, b, d = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
+            cost = (
+                d[:, None] * diff[..., 0] ** 2
+                - 2 * b[:, None] * diff[..., 0] * diff[..., 1]
+                + a[:, None] * diff[..., 1] ** 2
+            ) / (a * d - b * b)[:, None]
+            limit = self.config.mahalanobis_gate
+        else:
+            cost = np.hypot(diff[..., 0], diff[..., 1])
+            limit = self.config.euclidean_gate
+        cost = np.where(cost <= limit, cost, 1e9)
+        rows, cols = linear_sum_assignment(cost)
+        matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if cost[r, c] < 1e9]
+        taken = {c for _, c in matches}
+        return matches, [j for j in range(n_d) if j not in taken]
+
+
+def _inv2(s: np.ndarray) -> np.ndarray:
+    a, b, c, d = s[0, 0], s[0, 1], s[1, 0], s[1, 1]
+    return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
+
+
+def recorded_detections(scenario: str, seed: int, people: int, frames: int, config: TrackerConfig) -> list[Detections]:
+    """The detections an MPC's tracker gets over ``frames`` steps of an episode, the robot driven by the reference."""
+    episode = Episode(scenarios.make(scenario, seed, n_pedestrians=people))
+    planner = make_planner("reference")
+    planner.reset(episode.info)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(frames):
+        obs = episode.observe()
+        out.append(detect(obs.humans, obs.robot_pose, config, rng))
+        cmd = planner.act(obs)
+        episode.step(float(cmd.v), float(cmd.w))
+        if episode.done:
+            break
+    return out
+
+
+@pytest.mark.parametrize(
+    ("scenario", "seed", "people", "config"),
+    [
+        ("crowd", 1, 40, TrackerConfig(dropout=0.2)),  # up to 33 tracks
+        ("running", 3, 30, TrackerConfig(position_noise=0.1, dropout=0.1, fov_deg=180.0, gate="euclidean")),
+    ],
+)
+def test_batched_filter_equals_one_filterpy_filter_per_track(scenario, seed, people, config):
+    """States and covariances of every track equal to 1e-9 at every frame of detections recorded in an episode."""
+    frames = recorded_detections(scenario, seed, people, 200, config)
+    assert len(frames) == 200
+    batched, reference = Tracker(config, DT), PerTrackTracker(config, DT)
+    births = deaths = coasting = 0
+    for k, det in enumerate(frames):
+        before = set(batched.tracks.id.tolist())
+        batched.update(det)
+        reference.update(det)
+        got, want = batched.tracks, reference.tracks
+        assert got.id.tolist() == [t["id"] for t in want], f"frame {k}: the tracks differ"
+        assert got.misses.tolist() == [t["misses"] for t in want], f"frame {k}"
+        assert got.detection_id.tolist() == [t["detection_id"] for t in want], f"frame {k}"
+        if want:
+            np.testing.assert_allclose(got.pos, [t["kf"].x[:2, 0] for t in want], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(got.vel, [t["kf"].x[2:, 0] for t in want], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(got.cov, [t["kf"].P for t in want], rtol=0, atol=1e-9)
+        after = set(got.id.tolist())
+        births += len(after - before) if k else 0
+        deaths += len(before - after)
+        coasting += int((got.misses > 0).sum())
+    # The recording exercises what it should: tracks born after the start, deleted, and coasting through misses.
+    assert births > 0 and deaths > 0 and coasting > 0, (births, deaths, coasting)
