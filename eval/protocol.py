@@ -375,7 +375,7 @@ def load(source: str | Path) -> Protocol:
         path, label = Path(source), str(source)
         if not path.is_file():
             raise ValueError(
-                f"protocol {label!r}: no such file; allowed: one of {list(BUILTIN_PROTOCOLS)} or a path to a .toml file"
+                f"protocol {label!r} not found; allowed: one of {list(BUILTIN_PROTOCOLS)} or a path to a .toml file"
             )
     try:
         if path.stat().st_size > MAX_FILE_BYTES:
@@ -520,7 +520,10 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
         try:  # the parameters' own checks, once per cell, before anything runs (a ROS map's files are read)
             cell = Cell(label, scenario, task, episodes, fixed, params, cell_planners, description)
             scenarios.make(scenario, seed=episode_seed(base_seed, label, 0), **cell.scenario_kwargs())
-        except (ValueError, TypeError, FileNotFoundError) as err:
+        except FileNotFoundError as err:  # a ROS map's or a recording's file
+            found = f"{err.filename!r} not found; allowed: the path of an existing file" if err.filename else str(err)
+            raise ValueError(f"{where}: key {at + 'params'!r}: {found}") from None
+        except (ValueError, TypeError) as err:
             raise ValueError(f"{where}: key {at + 'params'!r}: {err}") from None
         cells.append(cell)
     description = text("description", data.get("description", ""))

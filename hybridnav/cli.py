@@ -82,6 +82,19 @@ def _map_name(text: str) -> str:
     return text
 
 
+def _not_found(option: str, paths: Any, allowed: str) -> str:
+    """The one-line error of an input path (or a list of them) that does not exist: ``argument <option>:
+    'x' not found; allowed: ...``."""
+    return f"argument {option}: {paths if isinstance(paths, list) else str(paths)!r} not found; allowed: {allowed}"
+
+
+def _output_file(path: str | Path) -> Path:
+    """An output file's path (:func:`~hybridnav.options.output_file`), its folder made first with its parents
+    (``--out runs/x.npz`` where ``runs/`` does not exist yet); ``ValueError`` naming the path where that fails."""
+    output_folder(Path(path).parent)
+    return output_file(path)
+
+
 # ------------------------------------------------------------------ render
 _SCENARIO_FIELDS = ("task", "map", "crowd_behaviour", "n_pedestrians", "fixed")
 """The ``ScenarioParams`` fields ``hybridnav render`` has options for."""
@@ -205,6 +218,8 @@ def _stored_for_render(args: argparse.Namespace, parser: argparse.ArgumentParser
         parser.error(f"argument --from: {', '.join(given)} cannot be combined with it (the stored episode has its own)")
     if args.key is None:
         parser.error("argument --from: needs --key <episode key> (the `key` column of the run's episodes.csv)")
+    if not Path(args.source).exists():
+        parser.error(_not_found("--from", args.source, "a `hybridnav benchmark` run folder (its --out)"))
     readers = list(entry_points(group=STORES_GROUP))
     if not readers:
         parser.error("argument --from: no results store is installed here (pip install 'hybridnav[eval]')")
@@ -254,7 +269,7 @@ def _render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error(f"argument --out: with --png the output must end in .png, got {str(out)!r}")
     try:
         fmt = render.check_output(out)
-        output_file(out)
+        _output_file(out)
     except (ValueError, RuntimeError) as e:
         parser.error(f"argument --out: {e}")
     t0 = time.perf_counter()
@@ -308,7 +323,9 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
         help=f"stop after this many steps of 0.1 s (default: run to the episode's end, at most {MAX_TIME:g} s)",
     )
     p.add_argument(
-        "--out", default=None, help="output file .gif, .mp4 or .png (default: <scenario>.gif, or .png with --png)"
+        "--out",
+        default=None,
+        help="output file .gif, .mp4 or .png, its folder made if missing (default: <scenario>.gif, or .png with --png)",
     )
     p.add_argument("--png", action="store_true", help="write one PNG of the last step instead of an animation")
     p.add_argument(
@@ -353,6 +370,8 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         config = TrainConfig(**settings)
     except ValueError as e:
         parser.error(field_error(str(e), TrainConfig))
+    if config.demonstrations and not Path(config.demonstrations).exists():
+        parser.error(_not_found("--demonstrations", config.demonstrations, "a file written by `hybridnav demonstrate`"))
     out = Path(args.out) if args.out else Path("runs") / "train" / f"{config.agent}__seed{config.seed}"
     try:
         train(config, out, resume=not args.fresh, progress=not args.no_progress)
@@ -390,7 +409,7 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
 def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``hybridnav demonstrate``: a teacher planner's steps on the curriculum's last stage, for behaviour cloning."""
     try:
-        output_file(args.out)
+        _output_file(args.out)
     except ValueError as e:
         parser.error(f"argument --out: {e}")
     try:
@@ -464,7 +483,9 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--workers", type=option_type(int, integer(ge=1, le=1024)), default=1, help="processes to run the episodes on"
     )
-    p.add_argument("--out", type=Path, required=True, help="the demonstrations file to write (.npz), checked first")
+    p.add_argument(
+        "--out", type=Path, required=True, help="the demonstrations file to write (.npz; its folder is made), checked first"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=partial(_demonstrate, parser=p))
 
@@ -473,6 +494,9 @@ def _ship(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``hybridnav ship``: the median of an agent's trainings over seeds into the weights folder."""
     from hybridnav.agents.train import check_agent_name, ship
 
+    missing = [r for r in args.runs if not Path(r).exists()]
+    if missing:
+        parser.error(_not_found("RUN", missing, "`hybridnav train` --out folders"))
     missing = [r for r in args.runs if not Path(r, "final.json").is_file()]
     if missing:
         parser.error(f"runs={missing} hold no finished training (final.json); allowed: `hybridnav train` --out folders")

@@ -33,14 +33,31 @@ def dummy_planners(monkeypatch: pytest.MonkeyPatch) -> None:
 
 # ------------------------------------------------------------------ outputs first (row 12)
 def test_an_output_that_cannot_be_written_is_refused_before_the_simulation(tmp_path: Path, capsys):
-    """``render --out missing/dir/x.png`` and ``demonstrate --out missing/d.npz`` ran the episodes first."""
-    missing = tmp_path / "missing" / "dir"
-    message = cli_error(capsys, ["render", "--out", str(missing / "x.png")])
-    assert "argument --out" in message and "does not exist" in message
-    message = cli_error(capsys, ["demonstrate", "--episodes", "1", "--out", str(missing / "d.npz")])
-    assert "argument --out" in message and "does not exist" in message
+    """``render --out file/x.png`` and ``demonstrate --out file/d.npz`` ran the episodes first."""
+    (tmp_path / "file").write_text("")
+    message = cli_error(capsys, ["render", "--out", str(tmp_path / "file" / "dir" / "x.png")])
+    assert "argument --out" in message and "is a file, not a folder" in message
+    message = cli_error(capsys, ["demonstrate", "--episodes", "1", "--out", str(tmp_path / "file" / "d.npz")])
+    assert "argument --out" in message and "is a file, not a folder" in message
     (tmp_path / "a.png").mkdir()
     assert "is a folder" in cli_error(capsys, ["render", "--png", "--out", str(tmp_path / "a.png")])
+
+
+def test_an_outputs_missing_folders_are_made(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """``demonstrate --out runs/x.npz`` where ``runs/`` did not exist was refused ("does not exist"); so was
+    ``render --out``'s. The teacher's episodes and the drawing are stubbed: what is checked is the path."""
+    from hybridnav.agents import imitation
+    from hybridnav.sim import render
+
+    steps = Demonstrations(np.zeros((2, 504), np.float32), np.zeros(2, np.int64), ("success",))
+    monkeypatch.setattr(imitation, "demonstrate", lambda *args, **kwargs: steps)
+    out = tmp_path / "runs" / "new" / "x.npz"
+    assert cli.main(["demonstrate", "--episodes", "1", "--teacher", "reference", "--out", str(out)]) == 0
+    assert len(Demonstrations.load(out).actions) == 2
+    monkeypatch.setattr(render, "save_png", lambda the_map, frame, path, **kwargs: Path(path).write_bytes(b"png"))
+    out = tmp_path / "figures" / "x.png"
+    argv = ["render", "--png", "--steps", "1", "--pedestrians", "0", "--wall-limit", "60", "--out", str(out)]
+    assert cli.main(argv) == 0 and out.read_bytes() == b"png"
 
 
 # ------------------------------------------------------------------ a teacher's failure (rows 5, 13)
@@ -156,3 +173,37 @@ def test_an_agent_map_or_demonstrations_file_that_is_damaged_is_named(tmp_path: 
     (tmp_path / "m.yaml").write_bytes("image: caf\xe9.pgm\nresolution: 0.1\n".encode("latin-1"))
     with pytest.raises(ValueError, match=r"m\.yaml: not UTF-8 text"):
         load_ros_map(tmp_path / "m.yaml")
+
+
+# ------------------------------------------------------------------ input paths that do not exist
+RECORDED_PROTOCOL = """
+name = "t"
+base_seed = 0
+timeout = 10.0
+planners = ["reference"]
+
+[[cells]]
+label = "a"
+scenario = "recorded"
+task = "navigation"
+episodes = 1
+params = { recording = "nope.txt" }
+"""
+
+
+@pytest.mark.parametrize(
+    ("argv", "option"),
+    [
+        (["train", "--steps", "64", "--demonstrations", "nope.npz"], "--demonstrations"),  # it said "invalid"
+        (["ship", "nope", "--name", "x"], "RUN"),  # it said "hold no finished training"
+        (["render", "--from", "nope", "--key", "a|b|0"], "--from"),  # it said "no results store there"
+        (["benchmark", "--protocol", "nope.toml"], "--protocol"),  # it said "no such file"
+        (["benchmark", "--protocol", "recorded.toml"], "--protocol"),  # it said "[Errno 2] No such file or directory"
+    ],
+)
+def test_an_input_path_that_does_not_exist_is_said_to_be_not_found(argv, option, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "recorded.toml").write_text(RECORDED_PROTOCOL)
+    message = cli_error(capsys, argv)
+    assert message.split(" error: ")[1].startswith(f"argument {option}: ") and "nope" in message, message
+    assert "' not found; allowed: " in message or "'] not found; allowed: " in message, message
