@@ -20,19 +20,14 @@ Per step, after ``episode.step(...)``,
   paper, off by default) sizes ``d_safe`` by how little the state gives way to
   the robot in the ``aware`` crowd (:func:`zone_factors`) instead of the
   authors' state factors, which give talking-and-walking people (who barely
-  yield and cause most collisions) a smaller zone than walking ones. A quick
-  trial (``benchmarks/results/agents_v8/README.md`` § 11) found no gain: the
-  policy alone 0.67 against 0.72 with the paper's zones, with the check
-  0.80 against 0.81, on the same 240 validation episodes.
+  yield and cause most collisions) a smaller zone than walking ones (what a
+  trial gave: ``docs/results.md``).
   ``contact_weight`` (beyond the paper, 0 by default) adds to the term, per
   person (the VIP aside) whose disc would touch the robot's within
   ``contact_horizon`` seconds if both kept their velocities,
   ``−contact_weight × (1 − t / contact_horizon)``, ``t`` that time (0 when
   they touch): it prices standing in someone's way before they are near,
-  which distance alone does not. Four quick trials (weights 0.05–0.5,
-  horizons 2 and 4 s; ``benchmarks/results/agents_v8/README.md`` § 12) were
-  level with the control: the policy alone 0.67–0.75 against 0.72, and 0.27–0.28
-  against 0.26 in a crowd that never makes way.
+  which distance alone does not (its trials: ``docs/results.md``).
 * ``progress``: the paper's ``r_d`` towards the task's current goal (the
   subgoal): ``+0.018 · exp(1 − t)`` (``t = step / max_steps``) when the
   robot got closer and the task condition holds, −0.03 when the distance is
@@ -48,12 +43,9 @@ Per step, after ``episode.step(...)``,
   actions are the slow turns ``left`` and ``right`` (they steer *and* gain
   every step) — the zig-zag the first agents learned. Paid per metre, the
   progress of an episode is fixed by the distance, and the fastest drive
-  earns it soonest. Trials (``benchmarks/results/``): per metre gained but
-  per step lost (the code's −0.136) froze within 100 k steps — random
-  exploration cost more than turning on the spot; per metre both ways at the
-  same rate (a potential-based shaping) taught driving in small circles,
-  which gains as much as it loses and never collides; losses dearer than
-  gains make circling cost.
+  earns it soonest. Losses dearer than gains: at the same rate both ways (a
+  potential-based shaping) driving in small circles gains as much as it
+  loses and never collides (the trials: ``docs/results.md``).
 
 * ``smooth`` (beyond the paper): ``−smooth_w · |Δw| / w_max − smooth_v ·
   |Δv| / v_max − smooth_flip · [w turned from one side to the other]`` for
@@ -61,12 +53,10 @@ Per step, after ``episode.step(...)``,
   ``v_max`` the robot's limits). The paper's six actions stay; an agent that
   flips between left and right (Δw = 1 rad/s every step) pays ``0.05 × 1 /
   2.84 ≈ 0.018`` per flip through ``smooth_w``, plus ``smooth_flip``.
-  ``smooth_w = smooth_v = smooth_flip = 0`` is the paper's reward. Trials
-  (``benchmarks/results/train_trials_2026-12-15``): at ``smooth_w = 0.05``
-  the agents flipped on every step all the same (with either progress
-  reward); at 0.15, every change of command cost so much that the policy
-  froze on one action (circling) within 100 k steps. The flip term prices
-  the zig-zag alone: holding a turn, or going from a turn to straight, costs
+  ``smooth_w = smooth_v = smooth_flip = 0`` is the paper's reward. A price on
+  every change of command strong enough to stop the flipping freezes the
+  policy on one action (``docs/results.md``); the flip term prices the
+  zig-zag alone: holding a turn, or going from a turn to straight, costs
   nothing more.
 
 Task conditions of the positive progress reward (paper Sec. III-D):
