@@ -87,11 +87,10 @@ STAGES = (
 )
 """The default curriculum: more and more varied pedestrians who do not all make way, walls from the second
 stage on (a new generated indoor floor every indoor episode), ending at the benchmark's conditions or harder
-(its indoor cell has 15 pedestrians, the last stage 20). Walls come with few people first: a ladder that went
-from 4 people in the open room to 10 on indoor floors in one stage stalled there (rolling success 0.45 against
-the 0.8 needed; ``benchmarks/results/train_trials_2026-12-15``). The smoothness terms of the reward come in
-from the third stage: priced from the start, every change of command made exploring dear enough that the
-policy froze on one action within 200 k steps (same record)."""
+(its indoor cell has 15 pedestrians, the last stage 20). Walls come with few people first: a ladder that adds
+both at once stalls there. The smoothness terms of the reward come in from the third stage: priced from the
+start, every change of command makes exploring dear enough that the policy freezes on one action (the trials:
+``docs/results.md``)."""
 
 
 _NO_SMOOTHING = {"smooth_w": 0.0, "smooth_v": 0.0, "smooth_flip": 0.0}
@@ -176,9 +175,9 @@ HELD_OUT = (
 )
 """The conditions a run is evaluated (during training) and validated (before it ships) on: the cells of the
 agents' benchmark, ``eval/protocols/agents.toml`` (a test keeps them equal), on seeds of their own. The last
-curriculum stage's mix (runners on indoor floors among 20 people) was tried first: there every planner,
-the MPC included, scored 0.22–0.42 and no selection could tell a good run from the trivial reference planner
-(``benchmarks/results/agents_v5``); on these cells the MPC leads the reference by 15–20 points."""
+curriculum stage's mix (runners on indoor floors among 20 people) is too hard for every planner, the MPC
+included, for a selection to tell a good run from the trivial reference planner; on these cells a good
+planner leads it (``docs/results.md``)."""
 
 
 def held_out(tasks: tuple[str, ...] = TASKS) -> tuple[Condition, ...]:
