@@ -484,7 +484,10 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
         "--workers", type=option_type(int, integer(ge=1, le=1024)), default=1, help="processes to run the episodes on"
     )
     p.add_argument(
-        "--out", type=Path, required=True, help="the demonstrations file to write (.npz; its folder is made), checked first"
+        "--out",
+        type=Path,
+        required=True,
+        help="the demonstrations file to write (.npz), checked first; its folder is made",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=partial(_demonstrate, parser=p))

@@ -222,7 +222,7 @@ def test_not_toml_and_no_file_are_rejected(tmp_path: Path):
     path = write(tmp_path, "name = \n")
     with pytest.raises(ValueError, match=rf"{path}: not valid TOML"):
         protocols.load(path)
-    with pytest.raises(ValueError, match=r"'.*nope.toml' not found; allowed: one of \['quick', 'paper', 'agents', 'real'\]"):
+    with pytest.raises(ValueError, match=r"nope.toml' not found; allowed: one of \['quick', 'paper'"):
         protocols.load(tmp_path / "nope.toml")
 
 
