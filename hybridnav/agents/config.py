@@ -36,9 +36,8 @@ DEMONSTRATION_TEACHER = "ompl+mpc"
 DEMONSTRATION_NOISE = 0.2
 """Share of the demonstrations' steps on which a random action is executed instead of the teacher's (its
 label stays the teacher's). Without it the clone copies its last command: the observation holds the last
-turn rate and the teacher's actions come in runs, so "repeat the last turn" fits 97 % of the labels; the
-clone of noiseless demonstrations drove straight with the goal behind it and turned whenever its last
-command had (measured 2026-12-17, hybridnav.agents.imitation). Executed noise puts a label that differs
+turn rate and the teacher's actions come in runs, so "repeat the last turn" fits nearly every label
+(docs/results.md). Executed noise puts a label that differs
 from the last command in a fifth of the steps, and shows the teacher recovering (DART, Laskey et al. 2017)."""
 
 MAX_ENVS = 1024
@@ -157,8 +156,7 @@ class TrainConfig:
         check=integer(ge=0),
         doc="beyond the paper: stage k starts after k × this many steps at the latest, whatever the rolling "
         "success, and the fall-back goes no lower (0: success alone decides), so that a run trains on the last "
-        "stage's conditions; at 0.65 alone two runs spent 2.2 of 3 M steps on the third stage (with the floor they "
-        "train on the last from 2 M steps on and validate no better: benchmarks/results/agents_v5)",
+        "stage's conditions (docs/results.md)",
     )
     window: int = setting(200, unit="episodes", check=integer(ge=1), doc="episodes in the rolling success rate")
     eval_every: int = setting(
@@ -168,7 +166,7 @@ class TrainConfig:
         60,
         check=integer(ge=1),
         doc="held-out episodes per evaluation, split over the held-out conditions (hybridnav.agents.train.HELD_OUT; "
-        "30 every 100 k steps picked early 'best' weights that validated 0.1-0.3 lower: selection on noise)",
+        "fewer, more often, select on noise: docs/results.md)",
     )
     waypoints: bool = setting(
         True,
@@ -196,7 +194,7 @@ class TrainConfig:
         check=integer(ge=0),
         doc="beyond the paper: after cloning, this many steps of PPO in which only the value function learns (the "
         "policy's parameters frozen), so that the clone's first policy updates follow a trained critic "
-        "(benchmarks/results/agents_v6)",
+        "(docs/results.md)",
     )
     imitation_weight: float = setting(
         0.0,
