@@ -141,6 +141,7 @@ def _one_robot(p: ScenarioParams) -> bool:
             "not 'fitted' where world.social_force is set otherwise (the fitted model is its own social force)",
             _one_social_force,
         ),
+        Rule("span", "(start, end) with start < end", lambda p: p.span[0] < p.span[1]),
     ],
     derive=_robot_world,
 )
@@ -255,6 +256,12 @@ class ScenarioParams:
         check=number(gt=0),
         doc='``"recorded"`` only: the length of the recording\'s window an episode replays (the seed picks the '
         "recorded sample it starts at); after it ends the scene is empty",
+    )
+    span: tuple[float, float] = setting(
+        (0.0, 1.0),
+        check=pair(number(ge=0, le=1)),
+        doc='``"recorded"`` only: the part of the recording the window lies in, as fractions of its duration '
+        "(``(0, 0.6)``: its first 60 %); splits a recording into parts for training and for testing",
     )
 
 
@@ -687,11 +694,14 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
     rng = np.random.Generator(np.random.PCG64(placement_seq))
     name = p.recording if p.recording is not None else recordings.RECORDINGS[rng.integers(len(recordings.RECORDINGS))]
     rec = recordings.load(name) if name in recordings.RECORDINGS else recordings.read(name)
-    window = min(p.window, rec.duration)
-    # The window starts at a recorded sample, so that the recording's own samples are steps of the replay. The
-    # following task draws windows until one has a VIP (a person walking far enough without leaving).
+    # The window lies in the span and starts at a recorded sample, so that the recording's own samples are steps
+    # of the replay. The following task draws windows until one has a VIP (a person walking far enough without
+    # leaving).
+    begin, end = p.span[0] * rec.duration, p.span[1] * rec.duration
+    lowest = math.ceil(begin / rec.sample_period - 1e-9)  # the span's first sample
+    window = min(p.window, end - lowest * rec.sample_period)
     for _ in range(_VIP_WINDOWS if p.task == "following" else 1):
-        first = int(rng.integers(0, int((rec.duration - window) // rec.sample_period) + 1))
+        first = lowest + int(rng.integers(0, max(int((end - window) // rec.sample_period) - lowest, 0) + 1))
         replay = rec.sample(first * rec.sample_period, window, p.world.dt)
         if p.task != "following" or (chosen := _recorded_vip(replay, p, rng)) is not None:
             break

@@ -21,12 +21,16 @@ __all__ = [
     "MAX_ENVS",
     "MAX_ROLLOUT_BYTES",
     "NETWORKS",
+    "TRAINING_WORLDS",
     "VALIDATION_EPISODES",
     "TrainConfig",
 ]
 
 NETWORKS = ("sarl", "mlp")
 """The agents' network kinds (:func:`hybridnav.agents.policy.policy_kwargs`)."""
+TRAINING_WORLDS = ("paper", "real")
+"""The worlds a run trains in (``hybridnav.agents.train.WORLDS``): the paper's (people at 0.3 m/s, the 0.22 m/s
+robot) or people as they really move (the fitted crowd and recorded replays, the robot at walking pace)."""
 VALIDATION_EPISODES = 180
 """Episodes on which a run's ``best`` and ``final`` weights are validated before one ships (``hybridnav ship``):
 30 per held-out condition (``hybridnav.agents.train.HELD_OUT``), about ±0.07 on a rate near 0.6."""
@@ -85,6 +89,13 @@ class TrainConfig:
     seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
     n_envs: int = setting(16, check=integer(ge=1, le=MAX_ENVS), doc="sub-environments of the batched env")
     workers: int = setting(1, check=integer(ge=1), doc="processes the batched env is split over (1: in this process)")
+    world: str = setting(
+        "paper",
+        check=one_of(TRAINING_WORLDS),
+        doc="the world trained in and judged on: its curriculum, held-out conditions and robot "
+        "(hybridnav.agents.train.WORLDS: 'paper', the paper's; 'real', the fitted crowd and recorded replays with "
+        "the robot at walking pace)",
+    )
     scenarios: tuple[str, ...] = setting(
         (),
         check=names(scenarios.SCENARIOS),

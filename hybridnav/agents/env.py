@@ -34,6 +34,7 @@ from hybridnav.agents.reward import TERMS, Reward, RewardConfig, outcome_code, r
 from hybridnav.episode import MAX_TIME, Episode
 from hybridnav.sim.batch import Stacks
 from hybridnav.sim.lidar import cast_rays_batch
+from hybridnav.sim.robot import RobotConfig
 from hybridnav.sim.world import crowd_step_batch, kernel_list
 from hybridnav.tasks import TASKS
 
@@ -45,6 +46,7 @@ __all__ = [
     "NEAREST_ACTIONS",
     "CrowdEnv",
     "EnvBatch",
+    "action_table",
     "serve_batch",
 ]
 
@@ -63,7 +65,21 @@ DISCRETE_ACTIONS = np.array(
 )
 """``(v [m/s], w [rad/s])`` of each discrete action; row ``i`` is action ``i`` (see :data:`ACTION_NAMES`)."""
 DISCRETE_ACTIONS.flags.writeable = False
-_COMMANDS = tuple((float(v), float(w)) for v, w in DISCRETE_ACTIONS)  # the same, for a fast lookup per step
+TABLE_SPEED = float(DISCRETE_ACTIONS[:, 0].max())
+"""[m/s] the table's top speed: the paper robot's ``v_max``."""
+
+
+def action_table(robot: RobotConfig) -> np.ndarray:
+    """The ``(v [m/s], w [rad/s])`` of each discrete action on ``robot`` (read-only): the paper's table with its
+    speeds scaled by ``robot.v_max / 0.22``, its turn rates as they are, both within the robot's bounds. The
+    paper's robot gets :data:`DISCRETE_ACTIONS` itself."""
+    v, w = DISCRETE_ACTIONS[:, 0] * (robot.v_max / TABLE_SPEED), DISCRETE_ACTIONS[:, 1]
+    if np.array_equal(v, DISCRETE_ACTIONS[:, 0]) and np.abs(w).max() <= robot.w_max:
+        return DISCRETE_ACTIONS
+    table = np.column_stack([np.clip(v, robot.v_min, robot.v_max), np.clip(w, -robot.w_max, robot.w_max)])
+    table.flags.writeable = False
+    return table
+
 
 _CHANGE = np.abs(DISCRETE_ACTIONS[:, None, :] - DISCRETE_ACTIONS[None, :, :]) / np.ptp(DISCRETE_ACTIONS, axis=0)
 NEAREST_ACTIONS = -_CHANGE.sum(axis=2)
@@ -112,7 +128,7 @@ class CrowdEnv(gym.Env):
     ## Action Space
 
     ``actions="discrete"`` (default): ``Discrete(6)``, the paper's actions
-    (:data:`DISCRETE_ACTIONS`), ``(v [m/s], w [rad/s])``:
+    (:data:`DISCRETE_ACTIONS`), ``(v [m/s], w [rad/s])``, on the paper's robot:
 
     ===  ============  ======  ======
     0    forward       0.22     0.0
@@ -122,6 +138,10 @@ class CrowdEnv(gym.Env):
     4    strong left   0.0      1.0
     5    strong right  0.0     -1.0
     ===  ============  ======  ======
+
+    On another robot (``scenario_params={"robot": "walking"}``) their speeds are scaled by its ``v_max / 0.22``
+    and their turn rates kept (:func:`action_table`; the env's :attr:`actions`), as
+    :class:`~hybridnav.agents.policy.SDRLPlanner` scales them.
 
     ``actions="continuous"``: ``Box([v_min, -w_max], [v_max, w_max])`` from
     the robot's :class:`~hybridnav.sim.robot.RobotConfig` (defaults
@@ -184,7 +204,8 @@ class CrowdEnv(gym.Env):
     * ``render_mode``: ``None`` or ``"rgb_array"`` (a matplotlib drawing of the
       world, see :mod:`hybridnav.sim.render`).
     * ``maps``: map names every episode draws one of (``("open", "indoor")``:
-      the open room or a generated floor), instead of ``scenario_params["map"]``.
+      the open room or a generated floor), instead of ``scenario_params["map"]``; a ``recorded`` episode's map
+      is its recording's scene.
     * ``waypoints``: beyond the paper: the observation's goal is the next
       waypoint of a route to the task's subgoal where walls hide it, and the
       progress reward is towards it (:class:`~hybridnav.agents.observation.ObservationEncoder`).
@@ -265,6 +286,9 @@ class CrowdEnv(gym.Env):
         self.scenario_params = params
         self.render_mode = render_mode
         self.robot_config = world.robot
+        #: The ``(v, w)`` of each discrete action on this robot (:func:`action_table`).
+        self.actions = action_table(world.robot)
+        self._commands = tuple((float(v), float(w)) for v, w in self.actions)  # the same, for a fast lookup
         #: The observation encoder and the reward (reset with every episode).
         self.encoder = ObservationEncoder(
             variant=observation, history=history, lidar_range=world.lidar.range_max, waypoints=waypoints
@@ -279,7 +303,7 @@ class CrowdEnv(gym.Env):
             dtype=np.float32,
         )
         if actions == "discrete":
-            self.action_space: spaces.Space = spaces.Discrete(len(DISCRETE_ACTIONS))
+            self.action_space: spaces.Space = spaces.Discrete(len(self.actions))
         else:
             rc = self.robot_config
             self.action_space = spaces.Box(
@@ -327,7 +351,11 @@ class CrowdEnv(gym.Env):
             name = options.get("scenario", name)
             task = options.get("task", task)
             sc_seed = int(options.get("scenario_seed", sc_seed))
-            params = self.scenario_params if the_map is None else {**self.scenario_params, "map": the_map}
+            params = (
+                self.scenario_params
+                if the_map is None or name == "recorded"
+                else {**self.scenario_params, "map": the_map}
+            )
             sc = scenarios.make(name, sc_seed, task=task, **params)
             episode = Episode(sc, self.max_time)
             if not episode.done or "scenario_seed" in options:
@@ -392,13 +420,13 @@ class CrowdEnv(gym.Env):
                 a.shape != (1,)
                 or a.dtype.kind not in "iuf"
                 or not float(a[0]).is_integer()
-                or not 0 <= a[0] < len(_COMMANDS)
+                or not 0 <= a[0] < len(self._commands)
             ):
                 raise ValueError(
-                    f"CrowdEnv action {action!r} is invalid; allowed: an integer 0..{len(_COMMANDS) - 1} "
+                    f"CrowdEnv action {action!r} is invalid; allowed: an integer 0..{len(self._commands) - 1} "
                     f"(a non-integral value is refused, never rounded)"
                 )
-            return _COMMANDS[int(a[0])]
+            return self._commands[int(a[0])]
         try:
             a = np.asarray(action, dtype=float).reshape(-1)
         except (TypeError, ValueError):
@@ -413,8 +441,9 @@ class CrowdEnv(gym.Env):
         if self.lookahead is None:
             return command, False
         proposed = int(np.asarray(action).reshape(-1)[0])
-        chosen = self.lookahead.choose(NEAREST_ACTIONS[proposed], self.running().observe(), DISCRETE_ACTIONS)
-        return _COMMANDS[chosen], chosen != proposed
+        obs = self.running().observe()
+        chosen = self.lookahead.choose(NEAREST_ACTIONS[proposed], obs, self.actions, self.robot_config)
+        return self._commands[chosen], chosen != proposed
 
     def render(self) -> np.ndarray | None:
         """An RGB image ``(H, W, 3)`` uint8 of the world now (``render_mode="rgb_array"``), else ``None``."""

@@ -7,13 +7,15 @@ holds a non-finite value is refused, naming it), and ``<name>.json``, its metada
 network settings, training run, evaluation numbers). :class:`SDRLPlanner`
 runs such an agent behind the :class:`~hybridnav.interface.Planner` interface.
 
-The shipped agents were trained on the paper's robot (0.22 m/s). On another
-robot (``EpisodeInfo.robot``, e.g. the ``"walking"`` profile at 1.2 m/s) their
-actions are *scaled*, not clipped (:func:`action_table`): each action's speed
-is multiplied by ``v_max / 0.22`` (the table's top speed is the paper robot's
-``v_max``), its turn rate is kept as trained (within ``±w_max``), and the
-policy sees its own speed divided by the same factor, in the units it was
-trained in; the people, the lidar and the goal it sees as they are. Where the
+An agent runs on the robot of the episode (``EpisodeInfo.robot``, e.g. the
+``"walking"`` profile at 1.2 m/s, or the paper's at 0.22 m/s) with the actions
+of that robot (:func:`~hybridnav.agents.env.action_table`: the paper's table,
+its speeds scaled by ``v_max / 0.22``, its turn rates kept within ``±w_max``),
+as it was trained (:class:`~hybridnav.agents.env.CrowdEnv` does the same). On a
+robot faster or slower than the one it was trained on (its metadata's
+``robot_v_max``, absent meaning the paper's 0.22 m/s) the policy sees its own
+speed divided by the ratio of the two ``v_max``, in the units it was trained
+in; the people, the lidar and the goal it sees as they are. Where the
 robot's accelerations are limited, the world ramps the table's steps (counted
 as clipped) and the lookahead predicts that ramp.
 """
@@ -34,7 +36,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybridnav.agents.config import NETWORKS
-from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.env import DISCRETE_ACTIONS, TABLE_SPEED, action_table
 from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.network import SARLExtractor
 from hybridnav.agents.observation import HISTORY, VARIANTS, ObservationEncoder
@@ -45,7 +47,6 @@ from hybridnav.sim.robot import RobotConfig
 __all__ = [
     "WEIGHTS_DIR",
     "SDRLPlanner",
-    "action_table",
     "load_policy",
     "make_policy",
     "save_policy",
@@ -55,19 +56,6 @@ __all__ = [
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 """Where the shipped agents live."""
 _METADATA_BYTES = 10_000_000  # [bytes] the largest agent metadata file read (a shipped one is 20 KB)
-_TABLE_SPEED = float(DISCRETE_ACTIONS[:, 0].max())  # [m/s] the table's top speed: the paper robot's v_max
-
-
-def action_table(robot: RobotConfig) -> np.ndarray:
-    """The ``(v [m/s], w [rad/s])`` of each discrete action on ``robot`` (read-only): the trained table's speeds
-    scaled by ``robot.v_max / 0.22``, its turn rates as trained, both within the robot's bounds. The paper's
-    robot gets :data:`~hybridnav.agents.env.DISCRETE_ACTIONS` itself."""
-    v, w = DISCRETE_ACTIONS[:, 0] * (robot.v_max / _TABLE_SPEED), DISCRETE_ACTIONS[:, 1]
-    if np.array_equal(v, DISCRETE_ACTIONS[:, 0]) and np.abs(w).max() <= robot.w_max:
-        return DISCRETE_ACTIONS
-    table = np.column_stack([np.clip(v, robot.v_min, robot.v_max), np.clip(w, -robot.w_max, robot.w_max)])
-    table.flags.writeable = False
-    return table
 
 
 def policy_kwargs(network: str) -> dict[str, Any]:
@@ -174,9 +162,11 @@ class SDRLPlanner:
         agent: a shipped agent's name (``sdrl-complete``, ``sdrl-safe``,
             ``sdrl-nosafe``, ``sdrl-raw``) or the path of a ``.pt``/``.json`` pair.
         deterministic: take the most likely action (else sample).
-        policy, variant, history, waypoints, action_repeat: a live policy instead of a file (training's
-            evaluation); ``waypoints``: its observation's (:class:`~hybridnav.agents.observation.ObservationEncoder`;
-            an agent file says in its metadata, absent meaning no); ``action_repeat``: the policy decides on
+        policy, variant, history, waypoints, action_repeat, robot_v_max: a live policy instead of a file
+            (training's evaluation); ``robot_v_max`` [m/s]: the top speed of the robot it was trained on (an agent
+            file says in its metadata, absent meaning the paper robot's 0.22 m/s); ``waypoints``: its
+            observation's (:class:`~hybridnav.agents.observation.ObservationEncoder`; an agent file says in its
+            metadata, absent meaning no); ``action_repeat``: the policy decides on
             the steps ``0, k, 2k, ...`` of the episode (``obs.step``) and holds its command in between, as in training
             (:class:`~hybridnav.agents.env.CrowdEnv`; an agent file says, absent meaning 1). Every call's
             observation is encoded, held or not, as the env encodes every world step.
@@ -194,6 +184,7 @@ class SDRLPlanner:
     history: int = 1
     waypoints: bool = False
     action_repeat: int = 1
+    robot_v_max: float = TABLE_SPEED
     lookahead: float | Mapping[str, Any] = 6.0
 
     def __post_init__(self) -> None:
@@ -205,10 +196,14 @@ class SDRLPlanner:
             self.variant, self.history = self.metadata["variant"], self.metadata["history"]
             self.waypoints = bool(self.metadata.get("waypoints", False))
             self.action_repeat = int(self.metadata.get("action_repeat", 1))
+            self.robot_v_max = float(self.metadata.get("robot_v_max", TABLE_SPEED))
         elif self.variant is None:
             raise ValueError("SDRLPlanner: a live policy needs its observation variant")
         if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
             raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
+        v_max = self.robot_v_max
+        if isinstance(v_max, bool) or not isinstance(v_max, int | float) or not (math.isfinite(v_max) and v_max > 0):
+            raise ValueError(f"SDRLPlanner robot_v_max={v_max!r} is invalid; allowed: a speed > 0 [m/s]")
         look = self.lookahead
         people = self.variant != "raw"
         if isinstance(look, Mapping):
@@ -226,17 +221,17 @@ class SDRLPlanner:
         self._held = Command(0.0, 0.0)
         self._limits = RobotConfig()
         self._actions = DISCRETE_ACTIONS
-        self._speed_scale = 1.0  # the robot's v_max over the table's (the paper robot's)
+        self._speed_scale = 1.0  # the robot's v_max over the trained robot's
 
     def reset(self, info: EpisodeInfo) -> None:
         self.encoder.reset(info)
         self._limits = info.robot
         self._actions = action_table(info.robot)
-        self._speed_scale = info.robot.v_max / _TABLE_SPEED
+        self._speed_scale = info.robot.v_max / self.robot_v_max
 
     def act(self, obs: Observation) -> Command:
         seen = obs
-        if self._actions is not DISCRETE_ACTIONS:  # the policy sees its own speed in the table's units
+        if self._speed_scale != 1.0:  # the policy sees its own speed in the units of the robot it was trained on
             v, w = obs.robot_velocity
             seen = dataclasses.replace(obs, robot_velocity=np.array([v / self._speed_scale, w]))
         x = torch.as_tensor(self.encoder.encode(seen)).unsqueeze(0)

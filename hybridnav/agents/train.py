@@ -44,13 +44,17 @@ __all__ = [
     "AGENT_NAME",
     "CANDIDATES",
     "HELD_OUT",
+    "REAL_HELD_OUT",
+    "REAL_STAGES",
     "RESUMABLE",
     "RUN_FILES",
     "STAGES",
+    "WORLDS",
     "Condition",
     "CurriculumCallback",
     "Stage",
     "TrainConfig",
+    "World",
     "check_agent_name",
     "check_resume",
     "choice",
@@ -61,16 +65,18 @@ __all__ = [
     "median_run",
     "next_stage",
     "ship",
+    "stage_params",
     "stage_reward",
     "stage_scenarios",
     "train",
     "validate",
+    "validation_conditions",
 ]
 
 
 @dataclass(frozen=True)
 class Stage:
-    """A curriculum stage: which scenarios, on which maps, with how many pedestrians (the default aware crowd)."""
+    """A curriculum stage: which scenarios, on which maps, with how many pedestrians (the world's crowd)."""
 
     scenarios: tuple[str, ...]
     n_pedestrians: int
@@ -112,6 +118,11 @@ def stage_scenarios(config: TrainConfig, stage: Stage) -> tuple[str, ...]:
     return config.scenarios or stage.scenarios
 
 
+def stage_params(config: TrainConfig, stage: Stage) -> dict[str, Any]:
+    """The scenario parameters of ``stage``'s episodes in ``config``'s run: its crowd size and the world's."""
+    return {**WORLDS[config.world].params, "n_pedestrians": stage.n_pedestrians}
+
+
 def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
     env = CrowdVecEnv(
         config.n_envs,
@@ -124,7 +135,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         action_repeat=config.action_repeat,
         max_time=config.max_time,
         reward_config=stage_reward(config, stage),
-        scenario_params={"n_pedestrians": stage.n_pedestrians},
+        scenario_params=stage_params(config, stage),
         maps=stage.maps,
         waypoints=config.waypoints,
         lookahead=config.lookahead,
@@ -180,9 +191,68 @@ included, for a selection to tell a good run from the trivial reference planner;
 planner leads it (``docs/results.md``)."""
 
 
-def held_out(tasks: tuple[str, ...] = TASKS) -> tuple[Condition, ...]:
-    """The :data:`HELD_OUT` conditions of ``tasks`` (a run trained on some tasks is evaluated on those)."""
-    return tuple(c for c in HELD_OUT if c.task in tasks)
+REAL_TRAINING_SPAN = (0.0, 0.6)
+"""The part of each recording (fractions of its duration, ``ScenarioParams.span``) the ``real`` world trains on."""
+REAL_VALIDATION_SPAN = (0.6, 0.8)
+"""The part its evaluations during training and its validation replay: people and windows training never saw."""
+REAL_TEST_SPAN = (0.8, 1.0)
+"""The part left for the benchmark of the agents trained there (``eval/protocols/agents-real.toml``)."""
+REAL_WINDOW = 30.0  # [s] the held-out recorded windows (the validation and test parts are short)
+
+_FITTED = {"crowd_model": "fitted", "group_size": (2, 4), "standing_share": 0.25, "robot": "walking"}
+_REPLAYED = {"crowd_model": "fitted", "robot": "walking", "span": REAL_VALIDATION_SPAN, "window": REAL_WINDOW}
+
+REAL_STAGES = (
+    Stage(("random",), 4, smooth=False),
+    Stage(("random", "crowd"), 10, ("open", "indoor"), smooth=False),
+    Stage(("crowd", "recorded"), 15, ("open", "indoor")),
+    Stage(("crowd", "recorded"), 20, ("open", "indoor")),
+)
+"""The ``real`` world's curriculum: the fitted crowd (:mod:`hybridnav.sim.fitted`) in the open room, then on
+generated indoor floors too, then among recorded people (reactive replays of the shipped recordings' first
+60 %, :data:`REAL_TRAINING_SPAN`; a recorded episode's map is its scene). The station map is left for testing."""
+
+REAL_HELD_OUT = (
+    Condition("recorded", "recorded", "navigation", {**_REPLAYED, "replay": "reactive"}),
+    Condition("recorded-exact", "recorded", "navigation", {**_REPLAYED, "replay": "exact"}),
+    Condition("fitted-open", "crowd", "navigation", {**_FITTED, "n_pedestrians": 20}),
+    Condition("fitted-indoor", "crowd", "navigation", {**_FITTED, "map": "indoor", "n_pedestrians": 15}),
+    Condition("guiding-recorded", "recorded", "guiding", {**_REPLAYED, "replay": "reactive"}),
+    Condition("following-recorded", "recorded", "following", {**_REPLAYED, "replay": "reactive"}),
+)
+"""The ``real`` world's held-out conditions: recorded people of the validation part of each recording
+(:data:`REAL_VALIDATION_SPAN`), and the fitted crowd on seeds of their own."""
+
+
+@dataclass(frozen=True)
+class World:
+    """What a run trains in (``TrainConfig.world``): its curriculum, the conditions it is evaluated and validated
+    on, and the scenario parameters of all its training episodes."""
+
+    stages: tuple[Stage, ...]
+    conditions: tuple[Condition, ...]
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def robot_v_max(self) -> float:
+        """[m/s] the top speed of the robot its episodes run."""
+        return scenarios.ScenarioParams(**self.params).world.robot.v_max
+
+
+WORLDS = {
+    "paper": World(STAGES, HELD_OUT),
+    "real": World(
+        REAL_STAGES, REAL_HELD_OUT, {**_FITTED, "replay": "reactive", "span": REAL_TRAINING_SPAN, "window": 60.0}
+    ),
+}
+"""The worlds of :data:`~hybridnav.agents.config.TRAINING_WORLDS`: the paper's (its people at 0.3 m/s, the
+0.22 m/s robot) and people as they really move (the fitted crowd and recorded replays, the walking robot)."""
+
+
+def held_out(tasks: tuple[str, ...] = TASKS, world: str = "paper") -> tuple[Condition, ...]:
+    """The held-out conditions of ``world`` (:data:`HELD_OUT` for the paper's) of ``tasks`` (a run trained on
+    some tasks is evaluated on those)."""
+    return tuple(c for c in WORLDS[world].conditions if c.task in tasks)
 
 
 def episode_outcomes(
@@ -240,7 +310,7 @@ class CurriculumCallback(BaseCallback):
         self.stage = stage
         s = self.stages[stage]
         self.training_env.set_attr("scenarios", stage_scenarios(self.config, s))
-        self.training_env.set_attr("scenario_params", {"n_pedestrians": s.n_pedestrians})
+        self.training_env.set_attr("scenario_params", stage_params(self.config, s))
         self.training_env.set_attr("maps", s.maps)
         self.training_env.set_attr("reward_config", stage_reward(self.config, s))
         self.outcomes.clear()
@@ -297,11 +367,13 @@ class CurriculumCallback(BaseCallback):
             history=self.config.history,
             waypoints=self.config.waypoints,
             action_repeat=self.config.action_repeat,
+            robot_v_max=WORLDS[self.config.world].robot_v_max,
             lookahead=checked(self.config.lookahead),
         )
         self.model.policy.set_training_mode(False)
         # Always the same held-out conditions, whatever the stage: one learning curve over the whole run.
-        scores = evaluate(planner, self.config.eval_episodes, conditions=held_out(self.config.tasks))
+        conditions = held_out(self.config.tasks, self.config.world)
+        scores = evaluate(planner, self.config.eval_episodes, conditions=conditions)
         row = {
             "steps": self.num_timesteps,
             "wall_s": round(time.time() - self.started, 1),
@@ -326,6 +398,8 @@ class CurriculumCallback(BaseCallback):
             "history": self.config.history,
             "waypoints": self.config.waypoints,
             "action_repeat": self.config.action_repeat,
+            "world": self.config.world,
+            "robot_v_max": WORLDS[self.config.world].robot_v_max,
             "network": self.config.network,
             "steps": self.num_timesteps,
             "wall_time_s": round(time.time() - self.started, 1),
@@ -391,10 +465,10 @@ def train(
     out: str | Path,
     resume: bool = True,
     progress: bool = True,
-    stages: tuple[Stage, ...] = STAGES,
+    stages: tuple[Stage, ...] | None = None,
 ) -> Path:
     """Train one agent into ``out`` (``best.pt/.json``, ``final.pt/.json``, logs, learning curve) through the
-    curriculum ``stages`` (:data:`STAGES` unless given).
+    curriculum ``stages`` (its world's, :data:`WORLDS`, unless given).
 
     A run continues from ``out/checkpoint.zip`` if it exists and ``resume`` is set, with the run's own settings:
     a ``config`` that differs in anything but :data:`RESUMABLE` is refused (:func:`check_resume`), as is a
@@ -427,6 +501,7 @@ def train(
     # One thread: on 2 cores, intra-op threads fight the env stepping and make
     # single-observation evaluation ~10x slower; the networks are small.
     torch.set_num_threads(1)
+    stages = stages or WORLDS[config.world].stages
     callback = CurriculumCallback(config, out, stages)
     env = make_env(config, stages[0])
     if resuming:
@@ -587,11 +662,17 @@ def read_run_json(path: Path) -> dict:
     return data
 
 
+def validation_conditions(config: Mapping[str, Any]) -> tuple[Condition, ...]:
+    """The held-out conditions a run is validated on (:func:`validate`, and the reference planner's score that
+    :func:`ship` compares with), from the run's ``config`` as its ``final.json`` records it."""
+    return held_out(tuple(config.get("tasks", TASKS)), config.get("world", "paper"))
+
+
 def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, dict[str, float]]:
-    """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the :data:`HELD_OUT`
-    conditions of the run's tasks, seeds from :data:`VALIDATION_SEED_OFFSET`), kept in ``run/validation.json``
-    so that a rerun reads them (while the episode count, the conditions and the candidates' step counts are the
-    same: a resumed run is validated anew)."""
+    """A run's ``best`` and ``final`` weights on ``episodes`` validation episodes (the held-out conditions of
+    the run's world and tasks, :func:`held_out`, seeds from :data:`VALIDATION_SEED_OFFSET`), kept in
+    ``run/validation.json`` so that a rerun reads them (while the episode count, the conditions and the
+    candidates' step counts are the same: a resumed run is validated anew)."""
     run = Path(run)
     cache = run / "validation.json"
     metadata = {c: read_run_json(run / f"{c}.json") for c in CANDIDATES}
@@ -602,7 +683,7 @@ def validate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, 
             )
     steps = {c: meta["steps"] for c, meta in metadata.items()}
     config = metadata["final"].get("config", {})
-    conditions = held_out(tuple(config.get("tasks", TASKS)))
+    conditions = validation_conditions(config)
     labels = [c.label for c in conditions]
     try:
         stored = read_run_json(cache) if cache.exists() else {}
@@ -638,7 +719,11 @@ def median_run(validation: dict[str, float]) -> str:
 
 
 def ship(
-    runs: str | Path | list[str | Path], name: str, episodes: int = VALIDATION_EPISODES, weights_dir: Path | None = None
+    runs: str | Path | list[str | Path],
+    name: str,
+    episodes: int = VALIDATION_EPISODES,
+    weights_dir: Path | None = None,
+    force: bool = False,
 ) -> dict:
     """Copy the median of ``runs`` (one agent's trainings over seeds) into the package as ``weights_dir/name``.
 
@@ -647,9 +732,14 @@ def ship(
     episodes (:func:`validate`); the better one (:func:`choice`) is the run's
     score, and the run whose score is the median of the runs' ships
     (:func:`median_run`): not the luckiest seed. The validation numbers of
-    every run and the choice go into the metadata.
+    every run and the choice go into the metadata, with the reference
+    planner's on the same episodes (``reference_validation``). A median that
+    validates at 0, or below the reference planner, is refused with
+    ``ValueError`` unless ``force``; forced, the metadata says why in
+    ``shipped_despite``.
     """
     from hybridnav.agents.policy import WEIGHTS_DIR, load_policy
+    from hybridnav.planners import ReferencePlanner
 
     check_agent_name(name)
     paths = [Path(r) for r in (runs if isinstance(runs, list) else [runs])]
@@ -663,6 +753,16 @@ def ship(
     scores = {name: validate(r, episodes) for name, r in by_name.items()}
     picked = {run: choice(s) for run, s in scores.items()}
     median = median_run({run: scores[run][picked[run]]["success"] for run in scores})
+    conditions = validation_conditions(read_run_json(by_name[median] / "final.json").get("config", {}))
+    reference = evaluate(ReferencePlanner(), episodes, seed0=VALIDATION_SEED_OFFSET, conditions=conditions)
+    success, floor = scores[median][picked[median]]["success"], reference["success"]
+    short = "at zero" if success <= 0 else "below the reference planner" if success < floor else ""
+    if short and not force:
+        raise ValueError(
+            f"ship: the median run {median}/{picked[median]} validates {success:.3f} on {episodes} validation "
+            f"episodes, {short} (it validates {floor:.3f} on the same episodes); allowed: a median above zero and "
+            "not below the reference planner, or force=True (`hybridnav ship --force`) to ship it anyway"
+        )
     policy, meta = load_policy(by_name[median] / picked[median])
     meta |= {
         "name": name,
@@ -670,6 +770,7 @@ def ship(
         "validation": scores[median],
         "validation_episodes": episodes,
         "seeds": {run: {"shipped_candidate": picked[run], **scores[run][picked[run]]} for run in scores},
-    }
+        "reference_validation": reference,
+    } | ({"shipped_despite": f"validates {success:.3f}, {short} ({floor:.3f})"} if short else {})
     save_policy(policy, (weights_dir or WEIGHTS_DIR) / name, meta)
     return meta

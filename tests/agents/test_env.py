@@ -341,3 +341,20 @@ def test_waypoints_change_nothing_in_the_open_room_and_lead_around_walls_indoors
             if terminated or truncated:
                 break
     assert hidden > 0
+
+
+def test_the_walking_robot_gets_the_scaled_table():
+    from hybridnav.agents.env import action_table
+    from hybridnav.sim.robot import ROBOT_PROFILES
+
+    env = CrowdEnv(scenario="recorded", scenario_params={"robot": "walking"}, maps=("open", "indoor"), lookahead=True)
+    assert np.array_equal(env.actions, action_table(ROBOT_PROFILES["walking"]))
+    assert env.actions[0].tolist() == [1.2, 0.0] and env.actions[4].tolist() == [0.0, 1.0]
+    env.reset(seed=0)
+    assert env.episode.world.map.name.startswith("recorded")  # a recorded episode's map is its scene
+    assert env.command(0) == (1.2, 0.0) and env.command(2) == pytest.approx((0.15 * 1.2 / 0.22, 0.5))
+    for _ in range(5):
+        env.step(0)
+    v = env.episode.observe().robot_velocity[0]
+    assert 0.0 < v <= 0.5 + 1e-9  # 5 steps at 1 m/s² from standing: the ramp, not the table's 1.2 m/s
+    assert CrowdEnv().actions is DISCRETE_ACTIONS

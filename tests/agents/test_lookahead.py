@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from hybridnav import run_episode, scenarios
-from hybridnav.agents.env import ACTION_NAMES, DISCRETE_ACTIONS
+from hybridnav.agents.env import ACTION_NAMES, DISCRETE_ACTIONS, action_table
 from hybridnav.agents.lookahead import Lookahead, first_contacts, static_points
 from hybridnav.agents.observation import N_BEAMS
-from hybridnav.agents.policy import SDRLPlanner, action_table
+from hybridnav.agents.policy import SDRLPlanner
 from hybridnav.episode import Episode
 from hybridnav.sim.robot import ROBOT_PROFILES, Robot, RobotConfig
 from tests.agents.test_observation import humans, observation

@@ -433,3 +433,34 @@ def test_a_damaged_checkpoint_is_refused_naming_it(tiny_run: Path, tmp_path: Pat
     (run / "checkpoint.zip").write_bytes(data[: len(data) // 2])
     with pytest.raises(ValueError, match=r"checkpoint\.zip .*cannot be resumed.*--force"):
         train(dataclasses.replace(TINY, steps=768), run, progress=False)
+
+
+def test_a_run_in_the_real_world_trains_among_recorded_and_fitted_people_deterministically(tmp_path: Path):
+    """``world="real"``: the walking robot's actions, the fitted crowd and recorded replays through the
+    curriculum, evaluated on the held-out part of the recordings; the same seed gives the same weights."""
+    config = TrainConfig(
+        world="real", steps=256, n_envs=2, n_steps=64, batch_size=64, eval_every=256, eval_episodes=6,
+        stage_steps=64, max_time=30.0,
+    )  # fmt: skip
+    runs = [train(config, tmp_path / f"run{k}", resume=False, progress=False) for k in range(2)]
+    first, second = (torch.load(run / "final.pt", weights_only=True) for run in runs)
+    assert all(torch.equal(first[name], second[name]) for name in first)
+    meta = json.loads((runs[0] / "final.json").read_text())
+    assert (meta["world"], meta["robot_v_max"], meta["stage"]) == ("real", 1.2, len(training.REAL_STAGES) - 1)
+    rates = {key for key in meta["eval"] if key.startswith("success")}
+    assert rates == {"success", *(f"success_{c.label}" for c in training.REAL_HELD_OUT)}
+    # The last stage mixes the fitted crowd with recorded people; the run's planner drives the walking robot at
+    # the speeds it was trained with (no rescaling) and a paper robot at 0.22/1.2 of them.
+    assert set(training.REAL_STAGES[-1].scenarios) == {"crowd", "recorded"}
+    planner = SDRLPlanner(runs[0] / "final", lookahead=0)
+    held = held_out(TASKS, "real")[0].make(training.VALIDATION_SEED_OFFSET)
+    result = run_episode(held, planner, max_time=10.0)
+    assert result.outcome in OUTCOMES and result.outcome != "error"
+    assert planner._speed_scale == 1.0 and planner._actions[:, 0].max() == pytest.approx(1.2)
+    planner.reset(Episode(scenarios.make("random", seed=1), 5.0).info)
+    assert planner._speed_scale == pytest.approx(0.22 / 1.2) and planner._actions[:, 0].max() == pytest.approx(0.22)
+    # Resumable with the run's own settings; the paper world's settings are refused for it.
+    train(dataclasses.replace(config, steps=384), runs[0], progress=False)
+    assert json.loads((runs[0] / "final.json").read_text())["steps"] >= 384
+    with pytest.raises(ValueError, match="world"):
+        train(dataclasses.replace(config, world="paper", steps=512), runs[0], progress=False)

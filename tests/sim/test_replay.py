@@ -147,3 +147,20 @@ def test_following_a_recorded_person(recording):
         w = sc.build_world()
         w.step(0.0, 0.0)
         np.testing.assert_allclose(w.peds.pos[j], r.pos[1, j])  # the task's VIP walks its track
+
+
+def test_a_span_keeps_the_windows_inside_its_part_of_the_recording():
+    rec = load("students001")
+    for span in ((0.0, 0.6), (0.6, 0.8), (0.8, 1.0)):
+        for seed in range(6):
+            r = scenarios.make("recorded", seed=seed, recording="students001", span=span, window=30.0).replay
+            first, last = r.start, r.start + (r.steps - 1) * r.dt
+            assert span[0] * rec.duration - 1e-9 <= first and last <= span[1] * rec.duration + rec.sample_period
+    # The whole recording (the default) draws the windows it drew before spans existed.
+    assert [scenarios.make("recorded", seed=s, recording="students001").replay.start for s in range(3)] == [
+        pytest.approx(94.0),
+        pytest.approx(1.6),
+        pytest.approx(28.8),
+    ]
+    with pytest.raises(ValueError, match="span"):
+        scenarios.make("recorded", recording="students001", span=(0.5, 0.5))
