@@ -652,15 +652,22 @@ def _renumber(group: np.ndarray) -> np.ndarray:
 
 
 def rotation(
-    episodes: int, seed0: int, names: tuple[str, ...], tasks: tuple[str, ...], map_names: tuple[str, ...] = ("open",)
+    episodes: int,
+    seed0: int,
+    names: tuple[str, ...],
+    tasks: tuple[str, ...],
+    map_names: tuple[str, ...] = ("open",),
+    params: Mapping[str, Any] | None = None,
 ) -> Iterator[Scenario]:
-    """``episodes`` scenarios of seeds ``seed0, seed0 + 1, ...``: episode ``k`` runs task ``k mod len(tasks)``
-    on the next (scenario, map) pair in turn, so that every combination gets its share (the agents' held-out
-    evaluations and their teacher's demonstrations draw their episodes so)."""
-    conditions = [(name, the_map) for name in names for the_map in map_names]
+    """``episodes`` scenarios of seeds ``seed0, seed0 + 1, ...`` with the parameters ``params``: episode ``k``
+    runs task ``k mod len(tasks)`` on the next (scenario, map) pair in turn, so that every combination gets its
+    share (the agents' teacher's demonstrations draw their episodes so); a ``recorded`` scenario's map is its
+    recording's scene, one pair."""
+    conditions = [(name, m) for name in names for m in ((None,) if name == "recorded" else map_names)]
     for k in range(episodes):
         name, the_map = conditions[(k // len(tasks)) % len(conditions)]
-        yield make(name, seed=seed0 + k, task=tasks[k % len(tasks)], map=the_map)
+        where = {} if the_map is None else {"map": the_map}
+        yield make(name, seed=seed0 + k, task=tasks[k % len(tasks)], **{**(params or {}), **where})
 
 
 # ------------------------------------------------------------------ recorded people

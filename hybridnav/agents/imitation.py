@@ -17,12 +17,14 @@ serves all four agents. :func:`clone` fits a policy's action head to them by cro
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
 from dataclasses import dataclass
 from functools import partial
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -30,7 +32,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybridnav import scenarios
 from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER
-from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.env import DISCRETE_ACTIONS, action_table
 from hybridnav.agents.observation import INVALID, ObservationEncoder
 from hybridnav.episode import run_episode
 from hybridnav.interface import Command, EpisodeInfo, Observation
@@ -42,13 +44,12 @@ __all__ = ["DEMONSTRATION_SEED_OFFSET", "Demonstrations", "Rehearsal", "clone", 
 DEMONSTRATION_SEED_OFFSET = 1_200_000
 """First scenario seed of the demonstrations (held-out evaluation: from 1,000,000; validation: from 1,100,000)."""
 
-_SCALE = np.abs(DISCRETE_ACTIONS).max(axis=0)  # the discrete actions' largest |v| [m/s] and |w| [rad/s]
 
-
-def nearest_action(v: float, w: float) -> int:
-    """The row of :data:`~hybridnav.agents.env.DISCRETE_ACTIONS` nearest to ``(v, w)`` (each axis scaled
-    by the actions' largest magnitude on it)."""
-    d = (((DISCRETE_ACTIONS - (v, w)) / _SCALE) ** 2).sum(axis=1)
+def nearest_action(v: float, w: float, actions: np.ndarray = DISCRETE_ACTIONS) -> int:
+    """The row of ``actions`` (the robot's :func:`~hybridnav.agents.env.action_table`; the paper robot's
+    :data:`~hybridnav.agents.env.DISCRETE_ACTIONS`) nearest to ``(v, w)`` (each axis scaled by the actions'
+    largest magnitude on it)."""
+    d = (((actions - (v, w)) / np.abs(actions).max(axis=0)) ** 2).sum(axis=1)
     return int(np.argmin(d))
 
 
@@ -102,10 +103,12 @@ class _Recorder:
         self.encoder = ObservationEncoder("complete", waypoints=waypoints)
         self.observations: list[np.ndarray] = []
         self.actions: list[int] = []
+        self.table = DISCRETE_ACTIONS
 
     def reset(self, info: EpisodeInfo) -> None:
         self.teacher.reset(info)
         self.encoder.reset(info)
+        self.table = action_table(info.robot)
 
     def act(self, obs: Observation) -> Command:
         x = self.encoder.encode(obs).astype(np.float32)
@@ -113,12 +116,12 @@ class _Recorder:
         v, w = float(command.v), float(command.w)
         if not (math.isfinite(v) and math.isfinite(w)):  # the episode ends as "error", as in the benchmark
             return Command(v, w)
-        action = nearest_action(v, w)
+        action = nearest_action(v, w, self.table)
         self.observations.append(x)
         self.actions.append(action)
         if self.rng.random() < self.noise:
-            action = int(self.rng.integers(len(DISCRETE_ACTIONS)))
-        v, w = DISCRETE_ACTIONS[action]
+            action = int(self.rng.integers(len(self.table)))
+        v, w = self.table[action]
         return Command(float(v), float(w))
 
 
@@ -150,14 +153,16 @@ def demonstrate(
     noise: float = DEMONSTRATION_NOISE,
     workers: int = 1,
     progress: bool = False,
+    params: Mapping[str, Any] | None = None,
 ) -> Demonstrations:
     """The discretised ``teacher``'s steps on ``episodes`` episodes of :func:`~hybridnav.scenarios.rotation`
-    from seed ``seed0`` (a new teacher planner per episode), a random action executed instead of the teacher's
+    from seed ``seed0`` with the scenario parameters ``params`` (a training world's: its robot, its crowd; a new
+    teacher planner per episode), a random action executed instead of the teacher's
     on a share ``noise`` of the steps (the label stays the teacher's), over ``workers`` processes; the result
     does not depend on their number. A teacher that raises, returns a non-finite command or cannot be made
     ends its episode with outcome ``error``, as in the benchmark (its steps before are kept; the reasons are
     :attr:`Demonstrations.failures`)."""
-    runs = list(scenarios.rotation(episodes, seed0, scenario_names, tasks, map_names))
+    runs = list(scenarios.rotation(episodes, seed0, scenario_names, tasks, map_names, params))
     work = partial(_episode, teacher=teacher, waypoints=waypoints, noise=noise)
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) if workers > 1 else nullcontext() as pool:
         results = pool.map(work, runs) if pool is not None else map(work, runs)

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from hybridnav import cli, run_episode, scenarios
-from hybridnav.agents.env import DISCRETE_ACTIONS
+from hybridnav.agents.env import DISCRETE_ACTIONS, action_table
 from hybridnav.agents.imitation import DEMONSTRATION_SEED_OFFSET, Demonstrations, clone, demonstrate, nearest_action
 from hybridnav.agents.observation import VARIANTS, ObservationEncoder, index_table
 from hybridnav.agents.policy import load_policy
@@ -74,13 +74,15 @@ class _Replay:
     def __init__(self, actions: np.ndarray) -> None:
         self.actions, self.seen = iter(actions), []
         self.encoder = ObservationEncoder("complete", waypoints=True)
+        self.table = DISCRETE_ACTIONS
 
     def reset(self, info) -> None:
         self.encoder.reset(info)
+        self.table = action_table(info.robot)
 
     def act(self, obs):
         self.seen.append(self.encoder.encode(obs).astype(np.float32))
-        v, w = DISCRETE_ACTIONS[next(self.actions)]
+        v, w = self.table[next(self.actions)]
         return Command(float(v), float(w))
 
 
@@ -202,3 +204,25 @@ def test_the_demonstrate_command_names_an_unknown_teacher_or_map(tmp_path: Path,
         cli.main(["demonstrate", "--maps", "open,atlantis", "--out", str(tmp_path / "d.npz")])
     assert "--maps='open,atlantis' is invalid: map: unknown map 'atlantis'" in capsys.readouterr().err
     assert not (tmp_path / "d.npz").exists()
+
+
+def test_demonstrations_in_the_real_world_label_the_walking_robots_actions():
+    from hybridnav.agents.train import WORLDS
+    from hybridnav.sim.robot import ROBOT_PROFILES
+
+    table = action_table(ROBOT_PROFILES["walking"])
+    assert [nearest_action(v, w, table) for v, w in table] == list(range(len(table)))
+    assert nearest_action(1.0, 0.1, table) == 0 and nearest_action(0.2, 0.0, table) == 1
+    assert nearest_action(0.2, 0.1) == 0  # the same command is forward for the paper's robot
+    world = WORLDS["real"]
+    runs = list(scenarios.rotation(9, 0, world.stages[-1].scenarios, TASKS, ("open", "indoor"), world.params))
+    maps = [sc.map.name.split()[0] for sc in runs]
+    assert maps == ["open"] * 3 + ["indoor"] * 3 + ["recorded"] * 3  # a recording is one pair: its scene
+    assert all(sc.params.robot == "walking" for sc in runs)
+    d = demonstrate(2, ("recorded",), ("open",), teacher="reference", params=world.params, noise=0.0)
+    replay = _Replay(d.actions)
+    first = next(scenarios.rotation(1, DEMONSTRATION_SEED_OFFSET, ("recorded",), TASKS, ("open",), world.params))
+    result = run_episode(first, replay)
+    assert result.outcome == d.outcomes[0] and np.array_equal(
+        np.array(replay.seen), d.observations_complete[: result.steps]
+    )
