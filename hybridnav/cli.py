@@ -417,9 +417,10 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
     except Exception as e:  # whatever a planner's constructor raises (a corrupt weights file, ...)
         parser.error(f"--teacher={args.teacher!r} is invalid: {e if isinstance(e, ValueError) else repr(e)}")
     from hybridnav.agents.imitation import demonstrate
-    from hybridnav.agents.train import STAGES
+    from hybridnav.agents.train import WORLDS
 
-    final = STAGES[-1]
+    world = WORLDS[args.world]
+    final = world.stages[-1]
     maps = args.maps or final.maps
     for name in maps:
         try:
@@ -435,6 +436,7 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         noise=args.noise,
         workers=args.workers,
         progress=not args.no_progress,
+        params=world.params,
     )
     demonstrations.save(args.out)
     outcomes = Counter(demonstrations.outcomes)
@@ -453,7 +455,7 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 
 
 def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
-    from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER  # no torch
+    from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER, TRAINING_WORLDS  # no torch
 
     p = add_parser(
         subparsers,
@@ -478,7 +480,14 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
         type=comma_names,
         default=(),
         metavar="A,B,...",
-        help="maps the episodes rotate over (default: the last stage's)",
+        help="maps the episodes rotate over (default: the last stage's; a recorded scenario's map is its scene)",
+    )
+    p.add_argument(
+        "--world",
+        choices=TRAINING_WORLDS,
+        default="paper",
+        help="the training world whose last curriculum stage the episodes are of, with its robot and crowd "
+        "(`hybridnav train --world`)",
     )
     p.add_argument(
         "--workers", type=option_type(int, integer(ge=1, le=1024)), default=1, help="processes to run the episodes on"
