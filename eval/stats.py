@@ -14,17 +14,20 @@ from typing import Any
 
 import numpy as np
 from scipy import stats as sps
+from scipy.special import gammaln
 
 from hybridnav.tasks import OUTCOMES
 
 __all__ = [
     "DEFAULT_METRICS",
     "bootstrap_mean",
+    "fisher_min_difference",
     "fisher_success",
     "group_rows",
     "holm",
     "mcnemar_exact",
     "pairwise_success",
+    "success_tests",
     "summarize",
     "wilson",
 ]
@@ -88,6 +91,29 @@ def fisher_success(successes_a: int, n_a: int, successes_b: int, n_b: int) -> tu
     return float(result.statistic), float(result.pvalue)
 
 
+def fisher_min_difference(n_a: int, n_b: int, alpha: float = 0.05) -> float:
+    """The smallest difference of success rates, ``|k_a / n_a - k_b / n_b|``, that a two-sided Fisher exact test
+    (:func:`fisher_success`) finds significant, ``p < alpha``, with ``n_a`` and ``n_b`` episodes; nan where no
+    outcome at those sizes is (one or two episodes a side at ``alpha = 0.05``).
+
+    Every table of the two sizes is tested: under fixed margins (``K`` successes in all) the first row's count is
+    hypergeometric, and a table's p-value is the probability of the tables no likelier than it, as scipy's
+    ``fisher_exact`` computes it.
+    """
+    if n_a < 1 or n_b < 1:
+        raise ValueError(f"fisher_min_difference: n_a and n_b must be >= 1, got {n_a} and {n_b}")
+    best = math.inf
+    for total in range(n_a + n_b + 1):
+        k_a = np.arange(max(0, total - n_b), min(n_a, total) + 1)
+        pmf = np.exp(_log_choose(n_a, k_a) + _log_choose(n_b, total - k_a) - _log_choose(n_a + n_b, total))
+        ordered = np.sort(pmf)
+        p = np.cumsum(ordered)[np.searchsorted(ordered, pmf * (1 + 1e-7), side="right") - 1]
+        difference = np.abs(k_a / n_a - (total - k_a) / n_b)[p < alpha * (1 - 1e-9)]  # p = alpha is not below it
+        if difference.size:
+            best = min(best, float(difference.min()))
+    return best if math.isfinite(best) else math.nan
+
+
 def mcnemar_exact(only_a: int, only_b: int) -> float:
     """Two-sided exact McNemar p-value of paired outcomes from the discordant pairs: ``only_a`` episodes that only
     A succeeded in, ``only_b`` only B (a binomial test at 1/2; 1 without discordant pairs)."""
@@ -148,22 +174,23 @@ def summarize(
     return out
 
 
-def pairwise_success(rows: Iterable[Mapping[str, Any]], cell: str) -> list[dict[str, Any]]:
-    """Fisher exact tests of success between every pair of planners in ``cell``, with Holm-adjusted p-values.
+def success_tests(rows: Iterable[Mapping[str, Any]], pairs: Iterable[tuple[Any, str, str]]) -> list[dict[str, Any]]:
+    """Fisher exact tests of success for the ``(cell, a, b)`` pairs (planners ``a`` and ``b`` in ``cell``),
+    Holm-adjusted over all of them; a pair with a planner the cell did not run is left out.
 
-    Each dict: ``cell``, ``a``, ``b`` (planners, first-seen order),
-    ``success_a``, ``n_a``, ``success_b``, ``n_b``, ``odds_ratio``, ``p``,
-    ``p_holm`` (adjusted over the pairs of this cell).
+    Each dict: ``cell``, ``a``, ``b``, ``success_a``, ``n_a``, ``success_b``, ``n_b``, ``odds_ratio``, ``p``,
+    ``p_holm``, in the order of ``pairs``.
     """
-    counts: dict[str, list[int]] = {}
+    counts: dict[tuple[Any, str], list[int]] = {}
     for row in rows:
-        if row.get("cell") == cell:
-            c = counts.setdefault(row["planner"], [0, 0])
-            c[0] += row.get("outcome") == "success"
-            c[1] += 1
+        c = counts.setdefault((row.get("cell"), row["planner"]), [0, 0])
+        c[0] += row.get("outcome") == "success"
+        c[1] += 1
     out = []
-    for a, b in itertools.combinations(counts, 2):
-        (sa, na), (sb, nb) = counts[a], counts[b]
+    for cell, a, b in pairs:
+        if (cell, a) not in counts or (cell, b) not in counts:
+            continue
+        (sa, na), (sb, nb) = counts[(cell, a)], counts[(cell, b)]
         odds, p = fisher_success(sa, na, sb, nb)
         out.append(
             {"cell": cell, "a": a, "b": b, "success_a": sa, "n_a": na, "success_b": sb, "n_b": nb}
@@ -172,6 +199,18 @@ def pairwise_success(rows: Iterable[Mapping[str, Any]], cell: str) -> list[dict[
     for test, adjusted in zip(out, holm([t["p"] for t in out]), strict=True):
         test["p_holm"] = adjusted
     return out
+
+
+def pairwise_success(rows: Iterable[Mapping[str, Any]], cell: str) -> list[dict[str, Any]]:
+    """:func:`success_tests` of every pair of planners in ``cell`` (first-seen order), Holm over the cell's pairs."""
+    rows = [row for row in rows if row.get("cell") == cell]
+    planners = dict.fromkeys(row["planner"] for row in rows)
+    return success_tests(rows, [(cell, a, b) for a, b in itertools.combinations(planners, 2)])
+
+
+def _log_choose(n: int, k: np.ndarray | int) -> np.ndarray:
+    """``log(n choose k)``, elementwise."""
+    return gammaln(n + 1) - gammaln(np.asarray(k) + 1) - gammaln(n - np.asarray(k) + 1)
 
 
 def _float(value: Any) -> float:

@@ -42,8 +42,13 @@ def test_benchmark_quick_reference(tmp_path: Path, capsys: pytest.CaptureFixture
     rows = check_outputs(out, len(expected))
     assert sorted(r["key"] for r in rows) == sorted(expected)
     assert {r["cell"] for r in rows} == {c.label for c in protocols.load("quick").cells}
-    for path in (out / FILENAME, out / "episodes.csv", out / "report.md"):
+    for path in (out / FILENAME, out / "episodes.csv", out / "report.md", out / "report-pairwise.md"):
         assert str(path) in printed
+    ending = printed.split(f"{out / 'report-pairwise.md'}\n")[1].splitlines()  # the summary comes last
+    assert ending[0].startswith("summary: success [%]")
+    cells = [c.label for c in protocols.load("quick").cells if not c.fixed]
+    assert [line.split()[0] for line in ending[2 : 2 + len(cells)]] == cells
+    assert all("– (reference alone)" in line for line in ending[2 : 2 + len(cells)])
     # The same command again: nothing left to run, the outputs are rewritten from the store.
     assert cli.main([*argv, "--no-progress"]) == 0
     assert f"{len(expected)} stored before, 0 run now" in capsys.readouterr().out
