@@ -7,17 +7,20 @@ callable and the run's metadata and writes PNGs:
   trajectories of all planners in one axes over the map, dots every 1 s, a
   cross where a robot collided; the pedestrians' paths (with their start and
   end times [s]) are those of the first planner's episode (they react to
-  the robot, so each planner's differ).
+  the robot, so each planner's differ). The title names the episode (index
+  and seed).
 * ``outcomes.png`` (Fig. 3a): one panel per cell, the outcome shares of each
   planner that cell ran (no empty slots for the others).
 * ``efficiency.png`` (Fig. 3b, c): heat-map tables (planner × cell) of the
   distance travelled and the time to goal, means over the successful episodes
-  with their count.
+  with their count; one colour scale per metric, its colour bar naming the
+  metric and that lower is better.
 * ``vip_<cell>.png`` (Fig. 4): per guiding/following cell, one example
   episode per planner (the lowest episode index all planners ran, so the
   same scenario): robot and VIP paths, their distance over time (4 m reach;
   guiding's 3.1 m keep distance, following's 4.5 m band) and their speeds
-  over time (|Δposition| / Δt), the task start marked.
+  over time (|Δposition| / Δt), the task start marked; the title names the
+  episode, one legend below the panels names the planners and their outcomes.
 
 Figures are ``matplotlib.figure.Figure`` objects with an Agg canvas: no
 global backend is selected.
@@ -36,7 +39,9 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from eval.metrics import VIP_BAND, task_phase
@@ -63,6 +68,8 @@ _PLOTTED_OUTCOMES = ("success", "collision", "timeout", "vip_lost")
 _MARK_EVERY = 1.0  # [s] time marks along the robot's path (the paper: every 100 ms)
 _DPI = 110
 _CONFIG = TaskConfig()
+_EFFICIENCY = (("path_length", "distance travelled [m]"), ("time_to_goal", "time to goal [s]"))
+"""The efficiency figure's metrics (means over successes) and their labels; lower is better for both."""
 
 
 def planner_colors(planners: Sequence[str]) -> dict[str, str]:
@@ -146,6 +153,16 @@ def _episode_order(episode: Any) -> tuple[int, float, str]:
         return 1, 0.0, str(episode)
 
 
+def _episode_names(rows: Sequence[Row]) -> tuple[str, list[str]]:
+    """How a figure of one episode per planner names them: ``(title, suffixes)``. One episode shared by all
+    (the same scenario) goes into the title, ``"episode 0, seed 123"``, and the suffixes are empty; else each
+    planner's goes into its legend entry (``", episode 3"``) and the title says so."""
+    episodes = [(r.get("episode"), r.get("seed")) for r in rows]
+    if len(set(episodes)) == 1:
+        return f"episode {episodes[0][0]}, seed {episodes[0][1]}", ["" for _ in rows]
+    return "each planner's first episode", [f", episode {e}, seed {seed}" for e, seed in episodes]
+
+
 def _draw_map(ax: Axes, row: Row) -> None:
     """The map of a stored episode (a generated floor is rebuilt from the episode's seed)."""
     try:
@@ -193,10 +210,12 @@ def _trajectories_figure(cell: Any, group: Sequence[Row], trajectory: Trajectory
         ax.annotate(f"{t0[0]:.0f}", path[0], fontsize=5, color="0.3", zorder=4)
         ax.annotate(f"{t0[-1]:.0f}", path[-1], fontsize=5, color="0.3", zorder=4)
         ax.plot(*path[-1], "o", ms=2, color="0.45", zorder=3)
-    for planner, (row, traj) in examples.items():
+    episode, suffixes = _episode_names([row for row, _ in examples.values()])
+    for (planner, (row, traj)), suffix in zip(examples.items(), suffixes, strict=True):
         xy, t = np.asarray(traj["robot"])[:, :2], np.asarray(traj["t"])
         c = colors[planner]
-        ax.plot(*xy.T, color=c, lw=1.4, zorder=5, label=f"{planner} ({row.get('outcome')}, {t[-1] - t[0]:.1f} s)")
+        label = f"{planner} ({row.get('outcome')}, {t[-1] - t[0]:.1f} s{suffix})"
+        ax.plot(*xy.T, color=c, lw=1.4, zorder=5, label=label)
         marks = np.flatnonzero(np.diff(np.floor((t - t[0]) / _MARK_EVERY + 1e-9), prepend=-1) > 0)
         ax.plot(*xy[marks].T, "o", ms=2.2, color=c, zorder=6)
         if row.get("outcome") == "collision":
@@ -205,7 +224,11 @@ def _trajectories_figure(cell: Any, group: Sequence[Row], trajectory: Trajectory
     goal = np.asarray(peds_traj["goal"])[:2]
     ax.plot(*start, "s", ms=8, color="k", mfc="w", zorder=8, label="start")
     ax.plot(*goal, "*", ms=13, color="gold", mec="k", zorder=8, label="goal")
-    ax.set_title(f"{cell}: trajectories (dots every {_MARK_EVERY:g} s; pedestrians: start/end time [s])", fontsize=9)
+    ax.set_title(
+        f"{cell}, {episode}: trajectories\n(dots every {_MARK_EVERY:g} s; pedestrians: start/end time [s], "
+        "those of the first planner's episode)",
+        fontsize=9,
+    )
     ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return fig
 
@@ -253,54 +276,65 @@ def _efficiency_figure(rows: Sequence[Row], title: str) -> Figure | None:
     }
     cells = list(dict.fromkeys(r["cell"] for r in rows))
     planners = list(dict.fromkeys(r["planner"] for r in rows))
-    fig = _figure(2.5 + 1.0 * len(cells), 2 * (1.1 + 0.4 * len(planners)) + 0.4)
-    axes = fig.subplots(2, 1)
-    for ax, metric, label in zip(
-        axes, ("path_length", "time_to_goal"), ("distance travelled [m]", "time to goal [s]"), strict=True
-    ):
+    fig = _figure(3.5 + 1.0 * len(cells), 2 * (1.1 + 0.4 * len(planners)) + 0.4)
+    cmap = colormaps["viridis_r"].with_extremes(bad="0.92")
+    for ax, (metric, label) in zip(fig.subplots(2, 1), _EFFICIENCY, strict=True):
         values = np.array([[summary.get((p, c), {}).get(metric, np.nan) for c in cells] for p in planners])
-        ax.imshow(np.ma.masked_invalid(values), cmap=colormaps["viridis_r"].with_extremes(bad="0.92"), aspect="auto")
         finite = values[np.isfinite(values)]
-        middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
+        norm = Normalize(finite.min(), finite.max()) if finite.size else Normalize(0.0, 1.0)
+        image = ax.imshow(np.ma.masked_invalid(values), cmap=cmap, norm=norm, aspect="auto")
         for i, p in enumerate(planners):
             for j, c in enumerate(cells):
                 v = values[i, j]
                 n = summary.get((p, c), {}).get("n", 0)
                 text = "–" if not np.isfinite(v) else f"{v:.1f} (n={n})"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7, color="w" if v > middle else "k")
+                ax.text(j, i, text, ha="center", va="center", fontsize=7, color="w" if norm(v) > 0.5 else "k")
         ax.set_xticks(range(len(cells)), [str(c) for c in cells], fontsize=8)
         ax.set_yticks(range(len(planners)), planners, fontsize=8)
-        ax.set_title(label, fontsize=9)
-    fig.suptitle(f"{title} successful episodes: mean per planner and cell (n successes)".strip(), fontsize=10)
+        ax.set_title(f"{label}, lower is better", fontsize=9)
+        bar = fig.colorbar(image, ax=ax, shrink=0.9, pad=0.01)
+        bar.set_label(f"{label}\nlower is better", fontsize=8)
+        bar.ax.tick_params(labelsize=7)
+    fig.suptitle(
+        f"{title} successful episodes: mean per planner and cell (n successes), one colour scale per metric".strip(),
+        fontsize=10,
+    )
     return fig
 
 
 # ------------------------------------------------------------------ Fig. 4
 def _vip_figure(cell: Any, group: Sequence[Row], trajectory: TrajectoryFn, colors: dict) -> Figure | None:
-    """One example episode per planner: robot and VIP paths, distance and speeds over time, task start marked."""
+    """One example episode per planner: robot and VIP paths, distance and speeds over time, task start marked.
+
+    The title names the episode; the planners (colour, outcome) are one legend below the panels, the line
+    styles and thresholds small legends in their panels.
+    """
     examples = {p: (r, _load(trajectory, r["key"])) for p, r in _examples(group).items()}
     examples = {p: (r, t) for p, (r, t) in examples.items() if t is not None and "vip" in t}
     if not examples:
         return None
-    fig = _figure(13.0, 4.2)
+    fig = _figure(13.0, 4.6)
     ax_path, ax_dist, ax_speed = fig.subplots(1, 3, width_ratios=(1.1, 1, 1))
     _draw_map(ax_path, next(iter(examples.values()))[0])
-    for planner, (row, traj) in examples.items():
+    episode, suffixes = _episode_names([row for row, _ in examples.values()])
+    planner_handles = []
+    for (planner, (row, traj)), suffix in zip(examples.items(), suffixes, strict=True):
         c = colors[planner]
         t = np.asarray(traj["t"])
         xy, vip = np.asarray(traj["robot"])[:, :2], np.asarray(traj["vip"])
         phase = task_phase(traj)
-        ax_path.plot(*xy.T, color=c, lw=1.3, label=f"{planner} ({row.get('outcome')})")
+        ax_path.plot(*xy.T, color=c, lw=1.3)
         ax_path.plot(*vip.T, color=c, lw=1.0, ls="--")
         ax_path.plot(*vip[0], "o", color=c, mec="k", ms=5)
         ax_path.plot(*np.asarray(traj["goal"])[:2], "*", ms=12, color="gold", mec="k")
-        ax_dist.plot(t, np.hypot(*(vip - xy).T), color=c, lw=1.1, label=planner)
-        ax_speed.plot(t, _speed(xy, t), color=c, lw=1.0, label=f"{planner} robot")
-        ax_speed.plot(t, _speed(vip, t), color=c, lw=0.8, ls="--", label=f"{planner} VIP")
+        ax_dist.plot(t, np.hypot(*(vip - xy).T), color=c, lw=1.1)
+        ax_speed.plot(t, _speed(xy, t), color=c, lw=1.0)
+        ax_speed.plot(t, _speed(vip, t), color=c, lw=0.8, ls="--")
         if phase is not None:
             for ax in (ax_dist, ax_speed):
                 ax.axvline(t[phase.start], color=c, lw=0.8, ls=":")
             ax_path.plot(*xy[phase.start], "D", color=c, mec="k", ms=5)
+        planner_handles.append(Line2D([], [], color=c, lw=2, label=f"{planner} ({row.get('outcome')}{suffix})"))
     task = next(iter(examples.values()))[0].get("task")
     if task == "guiding":
         ax_dist.axhline(_CONFIG.keep_distance, color="0.3", lw=0.8, ls="-.", label=f"{_CONFIG.keep_distance:g} m keep")
@@ -308,17 +342,20 @@ def _vip_figure(cell: Any, group: Sequence[Row], trajectory: TrajectoryFn, color
     hi = VIP_BAND.get(task, (0.0, _CONFIG.start_distance))[1]
     if hi != _CONFIG.start_distance:
         ax_dist.axhline(hi, color="0.3", lw=0.8, ls=":", label=f"{hi:g} m band")
-    ax_path.set_title(f"{cell}: robot (solid), VIP (dashed, ● start), ◆ task start", fontsize=8)
+    ax_path.set_title("paths: robot (solid), VIP (dashed, ● start), ◆ task start, ★ goal", fontsize=8)
     ax_dist.set(xlabel="t [s]", ylabel="robot–VIP distance [m]")
     ax_speed.set(xlabel="t [s]", ylabel="speed [m/s]")
     ax_dist.set_title("distance over time (dotted: task start)", fontsize=8)
-    ax_speed.set_title("speeds over time (solid robot, dashed VIP)", fontsize=8)
+    ax_speed.set_title("speeds over time (dotted: task start)", fontsize=8)
     for ax in (ax_dist, ax_speed):
         ax.xaxis.label.set_fontsize(8)
         ax.yaxis.label.set_fontsize(8)
         ax.tick_params(labelsize=7)
         ax.set_ylim(bottom=0)
-    ax_path.legend(fontsize=6, loc="best")
-    ax_dist.legend(fontsize=6, loc="best")
-    ax_speed.legend(fontsize=5, loc="best", ncols=max(1, math.ceil(len(examples) / 4)))
+    ax_dist.legend(fontsize=6, loc="upper right")
+    styles = [Line2D([], [], color="k", lw=1.0, label="robot"), Line2D([], [], color="k", lw=0.8, ls="--", label="VIP")]
+    ax_speed.legend(handles=styles, fontsize=6, loc="upper right")
+    fig.legend(handles=planner_handles, loc="outside lower center", ncols=min(len(planner_handles), 5), fontsize=7)
+    named = str(cell) if str(cell) == task else f"{cell} ({task})"
+    fig.suptitle(f"{named}, {episode}: one episode per planner", fontsize=10)
     return fig

@@ -187,3 +187,37 @@ def test_report_shows_who_moved_into_whom_at_collisions(tmp_path):
     header = "| cell | planner | collisions | robot drove in | agent walked in | into a standing robot | unknown |"
     assert header in text
     assert "| c | p | 3 | 1 | 2 | 1 | 0 |" in text
+
+
+def test_figures_name_their_episode_scale_and_direction(store):
+    """Issue 33: colour bars with the metric and its direction, one scale per metric, the episode named, a legend
+    that fits."""
+    from eval import plots
+
+    base = {"task": "navigation", "fixed": False, "outcome": "success"}
+    means = {("a", "near"): (10.0, 20.0), ("b", "near"): (12.0, 24.0), ("a", "far"): (50.0, 90.0)}
+    rows = [base | {"planner": p, "cell": c, "path_length": d, "time_to_goal": t} for (p, c), (d, t) in means.items()]
+    rows += [base | {"planner": "b", "cell": "far", "outcome": "timeout"}]
+    fig = plots._efficiency_figure(rows, "unit")
+    bars = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    assert [ax.get_ylabel() for ax in bars] == [
+        "distance travelled [m]\nlower is better",
+        "time to goal [s]\nlower is better",
+    ]
+    for ax, bar, (lo, hi) in zip(fig.axes[:2], bars, ((10.0, 50.0), (20.0, 90.0)), strict=True):
+        (image,) = ax.get_images()  # one scale over every cell of the metric
+        assert (image.norm.vmin, image.norm.vmax) == (lo, hi) and image.colorbar.ax is bar
+
+    rows, trajectory, _ = store
+    colors = plots.planner_colors(["reference", "still"])
+    guiding = [r for r in rows if r["cell"] == "guiding"]
+    vip = plots._vip_figure("guiding", guiding, trajectory, colors)
+    assert vip.get_suptitle() == "guiding, episode 0, seed 1: one episode per planner"
+    (planners,) = vip.legends
+    outcomes = {r["planner"]: r["outcome"] for r in guiding}
+    assert [t.get_text() for t in planners.get_texts()] == [f"{p} ({o})" for p, o in outcomes.items()]
+    assert max(len(ax.get_legend().get_texts()) for ax in vip.axes if ax.get_legend()) <= 3
+
+    fixed = [r for r in rows if r["cell"] == "random-fixed"]
+    traj = plots._trajectories_figure("random-fixed", fixed, trajectory, colors)
+    assert traj.axes[0].get_title().startswith("random-fixed, episode 0, seed 0: trajectories")
