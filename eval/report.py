@@ -391,10 +391,12 @@ def _comparison_lines(s: Mapping[str, Any]) -> list[str]:
     return [*lines, *table([*_TEST_HEADER, "comparison"], body), ""]
 
 
-def _pairwise_appendix(rows: Sequence[Row], name: str) -> str:
-    """``report-pairwise.md``: Fisher's test of every pair of planners per cell, Holm within the cell."""
+def _pairwise_appendix(rows: Sequence[Row], meta: Mapping[str, Any], name: str) -> str:
+    """``report-pairwise.md``: Fisher's test of every pair of planners per cell (the protocol's order), Holm within
+    the cell."""
     quantitative = [r for r in rows if not r.get("fixed")]
-    tests = [t for cell in dict.fromkeys(r["cell"] for r in quantitative) for t in pairwise_success(quantitative, cell)]
+    cells = [c["label"] for c in _cells(rows, meta) if not c.get("fixed")]
+    tests = [t for cell in cells for t in pairwise_success(quantitative, cell)]
     lines = [f"# hybridnav benchmark: {name}, every pair of planners", ""]
     lines += [
         "Success of every pair of planners in each cell with random start and goal: two-sided Fisher exact tests,",
@@ -513,7 +515,7 @@ def _paper_lines(rows: Sequence[Row], protocol: Mapping[str, Any]) -> list[str]:
     widths = [hi - lo for lo, hi in (wilson(k, n) for k in range(n + 1))]
     text = f"*Compatible*: the paper's figure lies in our 95 % interval. With {n} episodes a planner that interval "
     text += f"is {100 * min(widths):.0f} to {100 * max(widths):.0f} points wide (narrowest at 0 or {n} successes), "
-    text += "so only a figure that far from ours is called incompatible."
+    text += "and the wider it is, the less a *yes* says."
     return [*lines, "", text, ""]
 
 
@@ -568,7 +570,7 @@ def write_report(
     used = dict.fromkeys(NAV_METRICS + (VIP_METRICS if any(t != "navigation" for t in tasks) else ()))
     lines += ["## Metric definitions", "", *(f"- `{m}`: {METRICS[m]}" for m in used), ""]
     lines += ["## How to reproduce", "", "```", reproduce_command(meta, out), "```", ""]
-    (out / PAIRWISE).write_text(_pairwise_appendix(rows, name), encoding="utf-8")
+    (out / PAIRWISE).write_text(_pairwise_appendix(rows, meta, name), encoding="utf-8")
     path = out / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
