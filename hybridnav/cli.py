@@ -522,13 +522,16 @@ def _ship(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         except ValueError as e:
             parser.error(f"argument --weights-dir: {e}")
     try:
-        meta = ship(list(args.runs), args.name, episodes=args.episodes, weights_dir=args.weights_dir)
-    except ValueError as e:  # a damaged run file, runs of one folder name or of several variants
+        meta = ship(list(args.runs), args.name, episodes=args.episodes, weights_dir=args.weights_dir, force=args.force)
+    except ValueError as e:  # a damaged run file, runs of one folder name or of several variants, a weak median
         parser.error(str(e))
     for run, score in meta["seeds"].items():
         print(f"{run}: {score['shipped_candidate']} validates {score['success']:.3f}")
+    print(f"the reference planner validates {meta['reference_validation']['success']:.3f} on the same episodes")
     target = args.weights_dir or "the package's weights folder"
     print(f"shipped {meta['shipped_from']} (the median) as {args.name} into {target}")
+    if "shipped_despite" in meta:
+        print(f"warning: shipped with --force although it {meta['shipped_despite']}", file=sys.stderr)
     return 0
 
 
@@ -541,7 +544,8 @@ def _add_ship(subparsers: argparse._SubParsersAction) -> None:
         help="install the median of an agent's trainings over seeds as a named agent",
         description="Validate each run's best and final weights on fresh episodes (kept in the run's "
         "validation.json), take each run's better one, and install the run whose score is the median of the "
-        "runs' as <name>.pt/.json (hybridnav.agents.train.ship).",
+        "runs' as <name>.pt/.json (hybridnav.agents.train.ship); a median at zero or below the reference "
+        "planner on the same episodes is refused unless --force.",
     )
     p.add_argument("runs", nargs="+", metavar="RUN", help="`hybridnav train` run folders of one agent, one per seed")
     p.add_argument("--name", required=True, help="the agent's name, e.g. sdrl-complete")
@@ -550,6 +554,12 @@ def _add_ship(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--weights-dir", type=Path, default=None, help="where to install (default: the package's shipped weights)"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="ship a median that validates at zero or below the reference planner on the same episodes "
+        "(refused without it)",
     )
     p.set_defaults(handler=partial(_ship, parser=p))
 
