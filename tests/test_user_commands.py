@@ -396,25 +396,42 @@ def test_a_misspelled_setting_lists_the_valid_ones(make: str, valid: str):
 
 # ------------------------------------------------------------------ the README
 @pytest.mark.parametrize("index", range(len(readme_blocks("python"))))
-def test_readme_python_snippets_run(index: int, tmp_path: Path):
+def test_readme_python_snippets_run_and_print_what_they_say(index: int, tmp_path: Path):
+    """Each snippet runs; a line commented ``# prints: X`` prints a line starting with X (in the snippet's order)."""
     code = textwrap.dedent(readme_blocks("python")[index])
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
+    claimed = re.findall(r"# prints: (\S+)", code)
+    printed = [line.split()[0] for line in done.stdout.splitlines() if line.strip()]
+    if claimed:
+        assert printed[-len(claimed) :] == claimed, (claimed, done.stdout)
 
 
-def readme_commands() -> list[str]:
-    """The `hybridnav ...` lines of the README's bash blocks (the setup block's commands are the test run itself)."""
-    lines = [line.split("  #")[0].strip() for block in readme_blocks("bash") for line in block.splitlines()]
-    return [line for line in lines if line.startswith("hybridnav ")]
+def readme_commands() -> list[tuple[str, str]]:
+    """The `hybridnav ...` lines of the README's bash blocks (the setup block's commands are the test run itself),
+    each with its comment (``# success``: the outcome it claims; other comments are notes)."""
+    lines = [[*line.split("  #", 1), ""] for block in readme_blocks("bash") for line in block.splitlines()]
+    return [(line.strip(), claim.strip()) for line, claim, *_ in lines if line.startswith("hybridnav ")]
+
+
+def readme_planner_module() -> str:
+    """``my_planners.py`` as the README says to save it: its planner snippet's class ``Straight``, with the imports."""
+    snippet = next(block for block in readme_blocks("python") if "class Straight" in block)
+    return snippet.split("\nregister_planner(")[0] + "\n"
 
 
 def test_readme_commands_work_verbatim(tmp_path: Path):
-    """Every `hybridnav` command of the README, in order, in a fresh folder (they build on each other)."""
+    """Every `hybridnav` command of the README, in order, in a fresh folder (they build on each other) that holds
+    the README's ``my_planners.py``; a command commented ``# success`` prints that outcome."""
     commands = readme_commands()
     assert len(commands) >= 4
-    for command in commands:
+    assert any("my_planners:Straight" in command for command, _ in commands)
+    (tmp_path / "my_planners.py").write_text(readme_planner_module())
+    for command, claim in commands:
         done = shell(command, cwd=tmp_path)
         assert done.returncode == 0, f"{command}\n{done.stderr[-3000:]}"
+        if claim == "success":  # render's summary: '... on <map>: <steps> (<time>), <outcome> (<why>); ...'
+            assert f"), {claim} (" in done.stdout, (command, done.stdout[-500:])
     every = [row for row in (ROOT / "README.md").read_text().splitlines() if row.startswith("| `hybridnav ")]
     for row in every:  # the command table: each subcommand's options exist
         words = shlex.split(row.split("`")[1].replace("\\|", "|"))

@@ -1,0 +1,166 @@
+"""The README's facts: its length, its Concepts, its results table (recomputed from the stored counts, the same
+table in docs/results.md, every count checked against the stored record it names), and the library files'
+docstrings (no dated measurements, no citation of a records folder: they point to docs/results.md)."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+RESULTS = ROOT / "docs" / "results.md"
+HELD_OUT = ROOT / "benchmarks" / "results" / "held_out.json"
+LIBRARY = ("hybridnav", "eval", "baselines")
+
+CONCEPTS = (
+    "protocol",
+    "cell",
+    "planner",
+    "task",
+    "held-out episodes",
+    "reference planner",
+    "the agents' check",
+    "subgoal",
+    "VIP",
+    "episode",
+    "run",
+    "aware crowd",
+    "oblivious crowd",
+    "indoor floor",
+    "success",
+)
+"""The terms the README's Concepts section defines, each as ``**term**`` at the start of a bullet."""
+
+
+def readme() -> str:
+    return README.read_text(encoding="utf-8")
+
+
+def section(text: str, title: str) -> str:
+    """The body of the ``## title`` section of a markdown text."""
+    match = re.search(rf"^## {re.escape(title)}\n(.*?)(?=^## |\Z)", text, flags=re.S | re.M)
+    assert match, f"no section '## {title}'"
+    return match[1]
+
+
+def test_the_readme_is_short():
+    assert len(readme().splitlines()) <= 250
+
+
+def test_each_concept_is_defined_in_the_concepts_section():
+    concepts = section(readme(), "Concepts")
+    defined = re.findall(r"^- \*\*(.+?)\*\*", concepts, flags=re.M)
+    assert sorted(defined) == sorted(CONCEPTS), set(defined) ^ set(CONCEPTS)
+
+
+def test_the_reference_planner_has_one_name():
+    """'The floor' named the reference planner while indoor floors are buildings: the lower bound is its name."""
+    for path in (README, ROOT / "benchmarks" / "README.md", *sorted((ROOT / "docs").glob("*.md"))):
+        text = path.read_text(encoding="utf-8")
+        assert not re.search(r"\bthe floor\b", text, flags=re.I), path
+    assert "lower bound" in section(readme(), "Concepts")
+
+
+def percent(successes: int, episodes: int) -> str:
+    return f"{100 * successes / episodes:.1f}".removesuffix(".0") + " %"
+
+
+def results_table() -> str:
+    """The results table, computed from benchmarks/results/held_out.json (README.md and docs/results.md show it)."""
+    held_out = json.loads(HELD_OUT.read_text(encoding="utf-8"))
+    cells = list(held_out["cells"])
+    rows: dict[str, dict[str, tuple[int, int]]] = {}
+    for r in held_out["records"]:
+        rows.setdefault(r["row"], {})[r["cell"]] = (r["successes"], r["episodes"])
+    lines = ["| success, held-out | " + " | ".join(cells) + " |", "|---" * (len(cells) + 1) + "|"]
+    fewer = []
+    for row, counts in rows.items():
+        shown = []
+        for cell in cells:
+            behind_ompl = counts.get(f"{cell}, OMPL's path")
+            shown.append(percent(*counts[cell]) + (f" (`ompl+` {percent(*behind_ompl)})" if behind_ompl else ""))
+        lines.append(f"| {row} | " + " | ".join(shown) + " |")
+        assert all(n == counts[c.split(",")[0]][1] for c, (_, n) in counts.items()), row  # OMPL's path: the same n
+        short = [c for c in cells if counts[c][1] != 200]
+        assert all(counts[c][1] == 100 for c in short), row
+        fewer += [f"{row.split(' (')[0]}: 100 (each cell's first) in {', '.join(short)}"] if short else []
+    lines += ["", "200 episodes per planner and cell" + "".join(f"; {x}" for x in fewer) + "."]
+    return "\n".join(lines)
+
+
+def test_the_readme_and_docs_results_show_the_table_computed_from_the_stored_counts():
+    table = results_table()
+    assert table in readme(), "README.md's results table differs from benchmarks/results/held_out.json"
+    assert table in RESULTS.read_text(encoding="utf-8"), "docs/results.md's table differs from held_out.json"
+
+
+def ablation_counts(path: Path) -> dict[tuple[str, str], tuple[int, int]]:
+    """``(cell, planner) -> (successes, episodes)`` of an ``eval.ablation`` report's first table."""
+    found = re.findall(r"^\| ([\w-]+) \| ([\w+-]+) \| [\w+-]+: (\d+)/(\d+) =", path.read_text(), flags=re.M)
+    return {(cell, planner): (int(s), int(n)) for cell, planner, s, n in found}
+
+
+def stored_count(record: dict, sources: dict) -> tuple[int, int]:
+    """A held_out.json record's count as its stored record gives it."""
+    path = ROOT / sources[record["source"]]["record"]
+    kind = record["source"]
+    if kind in ("lookahead", "targets"):
+        return ablation_counts(path)[(record["protocol_cell"], record["label"])]
+    if kind == "lookahead-turn":  # scripts/paired.py's table: success B is the label's
+        for line in path.read_text().splitlines():
+            c = [x.strip() for x in line.strip().strip("|").split("|")]
+            if len(c) == 10 and c[1] == record["label"] and c[2] == record["protocol_cell"]:
+                return int(c[5].split()[0]), int(c[3])
+    if kind == "following_wait":
+        lines = [json.loads(x) for x in path.read_text().splitlines()]
+        (line,) = [
+            x
+            for x in lines
+            if x.get("seeds") == "held-out" and x["vip_wait_margin"] == 0.2 and x["planner"] == record["label"]
+            and (x.get("settings") or {}) == record["settings"]
+        ]  # fmt: skip
+        return round(line["success"] * line["episodes"]), line["episodes"]
+    if kind == "mpc-cells":  # section 7's table: the MPC column, out of the first 100 episodes
+        for line in path.read_text().splitlines():
+            c = [x.strip() for x in line.strip().strip("|").split("|")]
+            if len(c) == 6 and c[0].split(" (")[0] == record["protocol_cell"]:
+                return int(re.search(r"\d+", c[4])[0]), 100
+    if kind == "agents-ompl-turn":
+        text = " ".join(path.read_text().split())
+        found = re.search(rf"`{re.escape(record['label'])}` [\d.]+ % \((\d+) of (\d+) indoors", text)
+        return int(found[1]), int(found[2])
+    raise AssertionError(f"{record}: not found in {path}")
+
+
+def test_every_count_of_the_table_is_its_stored_record():
+    held_out = json.loads(HELD_OUT.read_text(encoding="utf-8"))
+    for record in held_out["records"]:
+        assert stored_count(record, held_out["sources"]) == (record["successes"], record["episodes"]), record
+
+
+def library_files() -> list[Path]:
+    done = subprocess.run(["git", "-C", str(ROOT), "ls-files", *LIBRARY], capture_output=True, text=True, check=False)
+    if done.returncode != 0:  # not a git checkout: every text file there
+        return [p for f in LIBRARY for p in (ROOT / f).rglob("*") if p.suffix in (".py", ".md", ".toml")]
+    return [ROOT / f for f in done.stdout.splitlines() if f.endswith((".py", ".md", ".toml"))]
+
+
+def test_no_library_file_cites_a_records_folder():
+    """Records live in docs/results.md (and the commits it names), not in the library's text."""
+    citing = [str(p.relative_to(ROOT)) for p in library_files() if "benchmarks/results" in p.read_text("utf-8")]
+    assert not citing
+
+
+def test_no_library_source_carries_a_dated_measurement():
+    """Docstrings and --help say what the code does; when something was measured is docs/results.md's."""
+    dated = [
+        f"{p.relative_to(ROOT)}: {m[0]}"
+        for p in library_files()
+        if p.suffix == ".py"
+        for m in [re.search(r"20\d\d-\d\d-\d\d", p.read_text("utf-8"))]
+        if m
+    ]
+    assert not dated
