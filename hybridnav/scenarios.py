@@ -707,10 +707,13 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
     begin, end = p.span[0] * rec.duration, p.span[1] * rec.duration
     lowest = math.ceil(begin / rec.sample_period - 1e-9)  # the span's first sample
     window = min(p.window, end - lowest * rec.sample_period)
+    xmin, ymin, xmax, ymax = rec.bounds
+    m = _SCENE_MARGIN
+    bounds = (xmin - m, ymin - m, xmax + m, ymax + m)
     for _ in range(_VIP_WINDOWS if p.task == "following" else 1):
         first = lowest + int(rng.integers(0, max(int((end - window) // rec.sample_period) - lowest, 0) + 1))
         replay = rec.sample(first * rec.sample_period, window, p.world.dt)
-        if p.task != "following" or (chosen := _recorded_vip(replay, p, rng)) is not None:
+        if p.task != "following" or (chosen := _recorded_vip(replay, p, rng, bounds)) is not None:
             break
     else:
         raise ValueError(
@@ -718,14 +721,8 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
             f"{p.min_goal_distance:g} m or more without leaving, for the following task's VIP "
             "(ScenarioParams.min_goal_distance, window)"
         )
-    xmin, ymin, xmax, ymax = rec.bounds
-    m = _SCENE_MARGIN
-    box = np.array([[xmin - m, ymin - m], [xmax + m, ymin - m], [xmax + m, ymax + m], [xmin - m, ymax + m]])
-    the_map = maps.Map(
-        name=f"recorded {rec.name}",
-        bounds=(xmin - m, ymin - m, xmax + m, ymax + m),
-        segments=maps.polygon_segments(box),
-    )
+    box = np.array([[bounds[0], bounds[1]], [bounds[2], bounds[1]], [bounds[2], bounds[3]], [bounds[0], bounds[3]]])
+    the_map = maps.Map(name=f"recorded {rec.name}", bounds=bounds, segments=maps.polygon_segments(box))
     n = replay.people
     pos0 = np.where(replay.present[0][:, None], replay.pos[0], parking(the_map.bounds, n))
     speeds = np.nan_to_num(np.nanmean(np.linalg.norm(replay.vel, axis=2), axis=0))
@@ -747,7 +744,7 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
 
 
 def _recorded_vip(
-    replay: recordings.Replay, p: ScenarioParams, rng: np.random.Generator
+    replay: recordings.Replay, p: ScenarioParams, rng: np.random.Generator, bounds: tuple[float, ...]
 ) -> tuple[int, np.ndarray, np.ndarray] | None:
     """The following task's VIP among the recorded people, the robot's start behind them, and the goal (``None``:
     nobody in the window will do).
@@ -755,7 +752,7 @@ def _recorded_vip(
     The VIP is in the scene from the window's start without a break for ``_VIP_TIME`` or more and ends at
     least ``p.min_goal_distance`` from where they began (picked at random among those); the goal is their position
     a second before they leave or the window ends; the robot starts 1.5 to 3 m behind them, facing their way,
-    clear of everyone.
+    clear of everyone and inside the scene's walls ``bounds`` ``(xmin, ymin, xmax, ymax)``.
     """
     steps, dt = replay.steps, replay.dt
     present = replay.present
@@ -766,6 +763,7 @@ def _recorded_vip(
     candidates = np.flatnonzero(present[0] & (gone * dt >= min(_VIP_TIME, (steps - 1) * dt)) & walked_far)
     robot_r = p.world.robot.radius
     others = replay.pos[0][present[0]]
+    inside = np.array(bounds[:2]) + robot_r + 0.1, np.array(bounds[2:]) - robot_r - 0.1
     for j in rng.permutation(candidates):
         heading = replay.pos[min(round(1.0 / dt), last[j]), j] - replay.pos[0, j]
         if np.linalg.norm(heading) < 1e-6:
@@ -773,7 +771,8 @@ def _recorded_vip(
         u = heading / np.linalg.norm(heading)
         for behind in (1.5, 2.0, 2.5, 3.0):
             spot = replay.pos[0, j] - behind * u
-            if np.min(np.linalg.norm(others - spot, axis=1)) >= robot_r + 0.5:
+            clear = np.min(np.linalg.norm(others - spot, axis=1)) >= robot_r + 0.5
+            if clear and (inside[0] <= spot).all() and (spot <= inside[1]).all():
                 start = np.array([spot[0], spot[1], math.atan2(u[1], u[0])])
                 return int(j), start, replay.pos[last[j], j].copy()
     return None

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hybridnav import scenarios
+from hybridnav.episode import Episode
 from hybridnav.sim.pedestrians import BODY_RADIUS, PedType
 from hybridnav.sim.recordings import load
 
@@ -147,6 +148,16 @@ def test_following_a_recorded_person(recording):
         w = sc.build_world()
         w.step(0.0, 0.0)
         np.testing.assert_allclose(w.peds.pos[j], r.pos[1, j])  # the task's VIP walks its track
+
+
+def test_the_follower_starts_inside_the_scene():
+    """A VIP who enters at the scene's edge leaves no room behind them: the robot's start is inside the walls
+    (biwi_hotel's seeds 21, 22, 25 and students003's 17 once started it in a wall)."""
+    for recording, seeds in (("biwi_hotel", (21, 22, 25)), ("students003", (17,))):
+        for seed in seeds:
+            sc = scenarios.make("recorded", seed=seed, recording=recording, task="following", robot="walking")
+            episode = Episode(sc, 60.0)
+            assert not episode.done, (recording, seed, episode.reason)
 
 
 def test_a_span_keeps_the_windows_inside_its_part_of_the_recording():
