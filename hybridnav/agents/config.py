@@ -149,7 +149,8 @@ class TrainConfig:
         doc="RewardConfig overrides: the code's away penalty, since the paper's (-0.014) pays less than standing "
         "still; progress paid per metre (1.5/m gained: about the paper's per-step reward at full speed; 3/m lost), "
         "since the paper's per-step reward pays creeping; a left/right flip costs 0.05 more (smooth_flip), so that "
-        "it costs more than the 0.02 either turn gains (hybridnav.agents.reward; the trials behind each: docs/results.md)",
+        "it costs more than the 0.02 either turn gains (hybridnav.agents.reward; the trials behind each: "
+        "docs/results.md)",
     )
     advance: float = setting(
         0.65,

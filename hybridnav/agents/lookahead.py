@@ -1,7 +1,8 @@
 """The lookahead: which of an agent's actions keep the robot out of contact over the next seconds.
 
 Beyond the paper. The trained policies react to the present observation, and most of their collisions were
-people walking into a robot that (nearly) stood (``docs/results.md``). The lookahead checks each of the agent's actions against where people will be:
+people walking into a robot that (nearly) stood (``docs/results.md``). The lookahead checks each of the
+agent's actions against where people will be:
 
 * **Candidates.** Each action is held for :attr:`Lookahead.hold` seconds, then any action (the same set)
   for the rest of the :attr:`Lookahead.horizon`: ``A × A`` command sequences, rolled out with the robot's
