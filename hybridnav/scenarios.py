@@ -672,8 +672,11 @@ def rotation(
 
 # ------------------------------------------------------------------ recorded people
 _SCENE_MARGIN = 1.0  # [m] the scene's walls stand this far beyond where anyone was recorded
-_VIP_WINDOWS = 50  # windows the following task tries for a VIP
+_VIP_WINDOWS = 200  # windows the following task tries for a VIP
 _VIP_TIME = 5.0  # [s] the least time the following task's VIP walks in the scene
+_FOLLOW_DISTANCE = 1.5  # [m] the follower of a recorded VIP is told to wait within this (TaskConfig.follow_distance)
+_VIP_PACE = 1.1  # a recorded VIP walks on average at most this times the robot's top speed
+_CLEAR_TIME = 2.0  # [s] nobody's recorded track comes near the follower's start in the window's first seconds
 
 
 def _recorded(seed: int, p: ScenarioParams) -> Scenario:
@@ -689,7 +692,8 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
       at the start; the guiding task's VIP is one more, simulated, person standing near the robot's start.
     - following: the VIP is a recorded person who walks on through the window (:func:`_recorded_vip`); the
       robot starts behind them, and the goal is where they are a second before they leave (or the window
-      ends). The task's route is the VIP's own track: ``subgoal_distance`` 0, ``vip_goal_radius`` 1 m.
+      ends). The task's route is the VIP's own track: ``subgoal_distance`` 0, ``vip_goal_radius`` 1 m; the VIP does
+      not wait, so the robot follows closer (``follow_distance`` 1.5 m) and the VIP walks no faster than it can.
     """
     for field, value, allowed in (("map", p.map, "open"), ("fixed", p.fixed, False)):
         if value != allowed:
@@ -718,7 +722,8 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
     else:
         raise ValueError(
             f"recording {rec.name!r}: in {_VIP_WINDOWS} windows of {window:g} s nobody walks "
-            f"{p.min_goal_distance:g} m or more without leaving, for the following task's VIP "
+            f"{p.min_goal_distance:g} m or more without leaving, no faster than {_VIP_PACE:g} × the "
+            f"robot's {p.world.robot.v_max:g} m/s on average, for the following task's VIP "
             "(ScenarioParams.min_goal_distance, window)"
         )
     box = np.array([[bounds[0], bounds[1]], [bounds[2], bounds[1]], [bounds[2], bounds[3]], [bounds[0], bounds[3]]])
@@ -732,7 +737,9 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
     if p.task == "following":
         vip, start, goal = chosen
         peds.state[vip] = VIP_REQUEST_STATE[p.task]
-        tc = dataclasses.replace(p.task_config, subgoal_distance=(0.0, 0.0), vip_goal_radius=1.0)
+        tc = dataclasses.replace(
+            p.task_config, subgoal_distance=(0.0, 0.0), vip_goal_radius=1.0, follow_distance=_FOLLOW_DISTANCE
+        )
         p = dataclasses.replace(p, task_config=tc)
     else:
         walked = rec.walked()
@@ -749,10 +756,13 @@ def _recorded_vip(
     """The following task's VIP among the recorded people, the robot's start behind them, and the goal (``None``:
     nobody in the window will do).
 
-    The VIP is in the scene from the window's start without a break for ``_VIP_TIME`` or more and ends at
-    least ``p.min_goal_distance`` from where they began (picked at random among those); the goal is their position
+    The VIP is in the scene from the window's start without a break for ``_VIP_TIME`` or more, walks on average
+    no faster than ``_VIP_PACE`` × the robot's top speed (a recorded VIP does not wait for its follower) and
+    ends at least
+    ``p.min_goal_distance`` from where they began (picked at random among those); the goal is their position
     a second before they leave or the window ends; the robot starts 1.5 to 3 m behind them, facing their way,
-    clear of everyone and inside the scene's walls ``bounds`` ``(xmin, ymin, xmax, ymax)``.
+    inside the scene's walls ``bounds`` ``(xmin, ymin, xmax, ymax)`` and clear of everyone's recorded track
+    over the window's first ``_CLEAR_TIME`` (an exact replay's people walk into a robot they cannot see).
     """
     steps, dt = replay.steps, replay.dt
     present = replay.present
@@ -760,9 +770,14 @@ def _recorded_vip(
     last = np.maximum(gone - 1 - round(1.0 / dt), 0)
     idx = np.arange(replay.people)
     walked_far = np.linalg.norm(replay.pos[last, idx] - replay.pos[0, idx], axis=1) >= p.min_goal_distance
-    candidates = np.flatnonzero(present[0] & (gone * dt >= min(_VIP_TIME, (steps - 1) * dt)) & walked_far)
+    speed = np.linalg.norm(np.nan_to_num(replay.vel), axis=2)
+    steps_in = np.arange(steps)[:, None] <= last[None, :]
+    pace = _VIP_PACE * p.world.robot.v_max
+    keeps_pace = (speed * steps_in).sum(axis=0) <= pace * np.maximum(steps_in.sum(axis=0), 1)
+    lasts = gone * dt >= min(_VIP_TIME, (steps - 1) * dt)
+    candidates = np.flatnonzero(present[0] & lasts & walked_far & keeps_pace)
     robot_r = p.world.robot.radius
-    others = replay.pos[0][present[0]]
+    early = replay.pos[: round(_CLEAR_TIME / dt) + 1][present[: round(_CLEAR_TIME / dt) + 1]]  # (x, y) of everyone
     inside = np.array(bounds[:2]) + robot_r + 0.1, np.array(bounds[2:]) - robot_r - 0.1
     for j in rng.permutation(candidates):
         heading = replay.pos[min(round(1.0 / dt), last[j]), j] - replay.pos[0, j]
@@ -771,7 +786,7 @@ def _recorded_vip(
         u = heading / np.linalg.norm(heading)
         for behind in (1.5, 2.0, 2.5, 3.0):
             spot = replay.pos[0, j] - behind * u
-            clear = np.min(np.linalg.norm(others - spot, axis=1)) >= robot_r + 0.5
+            clear = np.min(np.linalg.norm(early - spot, axis=1)) >= robot_r + 0.5
             if clear and (inside[0] <= spot).all() and (spot <= inside[1]).all():
                 start = np.array([spot[0], spot[1], math.atan2(u[1], u[0])])
                 return int(j), start, replay.pos[last[j], j].copy()

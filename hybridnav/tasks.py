@@ -54,7 +54,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from hybridnav.settings import Rule, boolean, checked_init, number, pair, setting
+from hybridnav.settings import Rule, boolean, checked_init, number, optional, pair, setting
 from hybridnav.sim.pedestrians import SocialState
 from hybridnav.sim.world import World
 
@@ -148,6 +148,14 @@ class TaskConfig:
         unit="m",
         check=number(ge=0),
         doc="following: ρ may exceed ``start_distance`` by this when the VIP arrives",
+    )
+    follow_distance: float | None = setting(
+        None,
+        unit="m",
+        check=optional(number(gt=0)),
+        doc="following: the robot is told to wait (its subgoal is where it stands) within this of the VIP; "
+        "``None``: ``start_distance`` (the paper's). A recorded VIP walks on without waiting, so its follower "
+        "keeps closer (``scenarios``: 1.5 m)",
     )
 
 
@@ -328,7 +336,8 @@ class FollowingTask(Task):
         if state == SocialState.CLEARING_GOAL:
             return TaskFlag.CLEARING_GOAL, self.goal
         flag = TaskFlag.REQUESTING_FOLLOWER if state == SocialState.REQUESTING_FOLLOWER else TaskFlag.GUIDE_TO_GOAL
-        if self.vip_distance(world) <= self.config.start_distance:
+        c = self.config
+        if self.vip_distance(world) <= (c.start_distance if c.follow_distance is None else c.follow_distance):
             return flag, world.robot.position  # wait
         return flag, world.peds.pos[self.vip].copy()
 

@@ -3,7 +3,9 @@ a reactive person steps around a standing robot and returns to its track."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -139,15 +141,25 @@ def test_without_a_recording_the_seed_picks_a_shipped_one():
 def test_following_a_recorded_person(recording):
     """The VIP is a recorded person walking on; the robot starts behind them; the goal is where they go."""
     for seed in range(3):
-        sc = scenarios.make("recorded", seed=seed, recording=recording, task="following", replay="exact")
+        sc = scenarios.make(
+            "recorded", seed=seed, recording=recording, task="following", replay="exact", robot="walking"
+        )
         r, j = sc.replay, sc.vip
         assert j < r.people and r.present[0, j]
+        # A VIP the robot can keep up with (they do not wait for it), followed from closer than the paper's 4 m.
+        moving = np.linalg.norm(np.nan_to_num(r.vel[:, j]), axis=1)[r.present[:, j]]
+        assert moving.mean() <= 1.1 * 1.2 and sc.params.task_config.follow_distance == 1.5
         assert 1.5 - 1e-9 <= math.dist(sc.start[:2], r.pos[0, j]) <= 3.0 + 1e-9
         assert math.dist(r.pos[0, j], sc.goal) >= sc.params.min_goal_distance
         assert sc.params.task_config.subgoal_distance == (0.0, 0.0)
         w = sc.build_world()
         w.step(0.0, 0.0)
         np.testing.assert_allclose(w.peds.pos[j], r.pos[1, j])  # the task's VIP walks its track
+
+
+def test_nobody_fits_a_follower_too_slow_for_recorded_people():
+    with pytest.raises(ValueError, match=re.escape("no faster than 1.1 × the robot's 0.22 m/s")):
+        scenarios.make("recorded", seed=0, recording="biwi_hotel", task="following")
 
 
 def test_the_follower_starts_inside_the_scene():
@@ -175,3 +187,17 @@ def test_a_span_keeps_the_windows_inside_its_part_of_the_recording():
     ]
     with pytest.raises(ValueError, match="span"):
         scenarios.make("recorded", recording="students001", span=(0.5, 0.5))
+
+
+def test_the_follower_of_a_recorded_vip_closes_in_where_the_papers_would_wait():
+    sc = scenarios.make("recorded", seed=4, recording="biwi_eth", task="following", robot="walking")
+    paper = dataclasses.replace(sc, params=dataclasses.replace(
+        sc.params, task_config=dataclasses.replace(sc.params.task_config, follow_distance=None)
+    ))  # fmt: skip
+    for scenario, follows in ((sc, True), (paper, False)):
+        episode = Episode(scenario, 60.0)
+        episode.step(0.0, 0.0)
+        world = episode.world
+        assert 1.5 < np.linalg.norm(world.peds.pos[sc.vip] - world.robot.position) < 4.0
+        target = world.peds.pos[sc.vip] if follows else world.robot.position
+        np.testing.assert_allclose(episode.subgoal, target)
