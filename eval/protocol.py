@@ -66,7 +66,17 @@ import numpy as np
 from eval.metrics import METRICS
 from hybridnav import scenarios
 from hybridnav.planners import Planner, available_planners, composition, make_planner
-from hybridnav.settings import shown
+from hybridnav.settings import (
+    Check,
+    Setting,
+    SettingError,
+    check_names,
+    integer,
+    invalid,
+    number,
+    one_of,
+    validate,
+)
 from hybridnav.sim.rosmap import map_digest
 from hybridnav.tasks import TASKS
 
@@ -106,27 +116,6 @@ MAX_CELLS = 1_000
 MAX_FILE_BYTES = 10_000_000
 """[bytes] the largest protocol file :func:`load` reads (the paper's is 5 KB)."""
 
-_TOP_KEYS = {
-    "name": "the protocol's name (text)",
-    "description": "free text (optional)",
-    "base_seed": "an integer >= 0",
-    "timeout": f"an episode's time limit in seconds, {TIMEOUT_RANGE[0]:g}..{TIMEOUT_RANGE[1]:g}",
-    "planners": "a non-empty list of planner names or { name = ..., label = ..., <settings> } tables",
-    "metrics": '"all" or a list of metric names',
-    "cells": "an array of [[cells]] tables",
-}
-_CELL_KEYS = {
-    "label": "a unique name (letters, digits, '_', '-', '.')",
-    "scenario": "a scenario name",
-    "task": "a task name",
-    "episodes": f"an integer in 1..{MAX_EPISODES}",
-    "fixed": "true or false",
-    "params": "a table of scenario parameters",
-    "planners": "a non-empty list of planner names, labels or tables (optional)",
-    "description": "free text (optional)",
-}
-_REQUIRED_TOP = ("name", "base_seed", "timeout", "planners", "cells")
-_REQUIRED_CELL = ("label", "scenario", "task", "episodes")
 # Scenario parameters a protocol may set: the plain fields of ScenarioParams. ``task`` and ``fixed`` are cell
 # keys; ``world`` and ``task_config`` are configuration objects, not plain values.
 _PARAM_KEYS = tuple(
@@ -138,6 +127,63 @@ _LABEL = re.compile(r"^[A-Za-z0-9_.-]+$")
 _PLANNER_LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
 _PLANNER_TABLE = "{ name = <planner name>, label = <its label>, <setting> = <value>, ... }"
 _LIST = f"comma-separated planner names and tables {_PLANNER_TABLE}"
+
+
+def _named(allowed: str, pattern: re.Pattern[str]) -> Check:
+    return Check(allowed, lambda value: isinstance(value, str) and bool(pattern.match(value)))
+
+
+_TEXT = Check("a string", lambda value: isinstance(value, str))
+_PLANNERS = Check(
+    f"a non-empty list of planner names or tables {_PLANNER_TABLE}",
+    lambda value: isinstance(value, list) and bool(value) and all(isinstance(v, (str, Mapping)) for v in value),
+)
+_TOP_KEYS = {
+    "name": Setting("the protocol's name", check=_named("letters, digits, '_', '-', '.'", _LABEL)),
+    "description": Setting("free text (optional)", check=_TEXT),
+    "base_seed": Setting("the root of every episode's seed", check=integer(ge=0)),
+    "timeout": Setting(
+        "an episode's time limit (simulated)", unit="s", check=number(ge=TIMEOUT_RANGE[0], le=TIMEOUT_RANGE[1])
+    ),
+    "planners": Setting("the cells' planners, unless a cell lists its own", check=_PLANNERS),
+    "metrics": Setting(
+        "the metric columns to store (optional; default all)",
+        check=Check(
+            f'"all" or a list of names from {list(METRICS)}',
+            lambda value: value == "all" or (isinstance(value, list) and all(isinstance(m, str) for m in value)),
+        ),
+    ),
+    "cells": Setting(
+        "the matrix's cells",
+        check=Check(
+            "a non-empty array of [[cells]] tables",
+            lambda value: isinstance(value, list) and bool(value) and all(isinstance(c, Mapping) for c in value),
+        ),
+    ),
+}
+"""A protocol's keys: what each is and allows (:class:`~hybridnav.settings.Setting`), as a configuration's fields."""
+_CELL_KEYS = {
+    "label": Setting(
+        "the cell's unique name",
+        check=_named("letters, digits, '_', '-', '.' (it is part of the episode keys)", _LABEL),
+    ),
+    "scenario": Setting("the scenario", check=one_of(scenarios.SCENARIOS)),
+    "task": Setting("the task", check=one_of(TASKS)),
+    "episodes": Setting("episodes per planner", check=integer(ge=1, le=MAX_EPISODES)),
+    "fixed": Setting(
+        "the map's fixed start and goal (optional)",
+        check=Check("true or false", lambda value: isinstance(value, bool)),
+    ),
+    "params": Setting(
+        "the scenario's parameters (optional)",
+        check=Check(f"a table with keys from {list(_PARAM_KEYS)}", lambda value: isinstance(value, Mapping)),
+    ),
+    "planners": Setting("this cell's planners instead of the protocol's (optional)", check=_PLANNERS),
+    "description": Setting("free text (optional)", check=_TEXT),
+}
+"""A cell's keys, as :data:`_TOP_KEYS`."""
+_REQUIRED_TOP = ("name", "base_seed", "timeout", "planners", "cells")
+_REQUIRED_CELL = ("label", "scenario", "task", "episodes")
 
 
 @dataclass(frozen=True)
@@ -398,120 +444,90 @@ MAX_DEPTH = 16
 """The deepest a protocol's tables and arrays may nest (a cell's parameters and a planner's settings need 3)."""
 
 
+_PLAIN = Check(
+    "a string, a number, a boolean, an array or a table (a protocol holds no dates or times)",
+    lambda value: isinstance(value, (str, bool, int, float, list, Mapping)),
+)
+
+
 def _plain(value: Any, key: str, where: str, depth: int = 0) -> None:
     """Refuse what a protocol never holds: a TOML date or time (no setting takes one), nesting beyond
     :data:`MAX_DEPTH`; ``key`` names the place (``cells[0].params.map``)."""
     if depth > MAX_DEPTH:
-        raise ValueError(f"{where}: key {key!r} is nested more than {MAX_DEPTH} tables or arrays deep; allowed: less")
+        raise SettingError(f"{where}: {key} is nested more than {MAX_DEPTH} tables or arrays deep; allowed: less")
+    validate(f"{where}: {key}", value, _PLAIN)
     if isinstance(value, Mapping):
         for k, v in value.items():
             _plain(v, f"{key}.{k}" if key else str(k), where, depth + 1)
     elif isinstance(value, list):
         for i, v in enumerate(value):
             _plain(v, f"{key}[{i}]", where, depth + 1)
-    elif not isinstance(value, (str, bool, int, float)):
-        raise ValueError(
-            f"{where}: key {key!r} = {str(value)[:40]!r} ({type(value).__name__}) is invalid; allowed: a string, a "
-            "number, a boolean, an array or a table (a protocol holds no dates or times)"
-        )
+
+
+def _keys(table: Mapping[str, Any], keys: Mapping[str, Setting], required: Sequence[str], place: str) -> None:
+    """Refuse a key of ``table`` that ``keys`` does not declare (listing those) and a ``required`` one missing;
+    ``place`` names the table (``"<file>:"``, ``"<file>: cells[0]:"``)."""
+    check_names(place, table, keys, kind="key")
+    for key in required:
+        if key not in table:
+            raise SettingError(f"{place} key {key!r} is missing; allowed: {keys[key].check.allowed}")
+
+
+def _value(table: Mapping[str, Any], keys: Mapping[str, Setting], key: str, place: str, default: Any = None) -> Any:
+    """``table[key]`` (``default`` where it is absent), refused unless its :class:`~hybridnav.settings.Setting`
+    in ``keys`` allows it: ``<place> <key>=<value> is invalid; allowed: ...``, the settings' one style."""
+    setting = keys[key]
+    return validate(f"{place} {key}", table.get(key, default), setting.check, setting.unit)
 
 
 def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | None = None) -> Protocol:
     """Validate protocol data (a parsed TOML document) into a :class:`Protocol`.
 
     ``source`` is kept as the protocol's ``path``; ``where`` (default
-    ``source``) names the file in error messages.
+    ``source``) names the file in error messages. Each key's value is checked by its
+    :class:`~hybridnav.settings.Setting` (:data:`_TOP_KEYS`, :data:`_CELL_KEYS`) and refused as every setting
+    is: ``<file>: <key>=<value> is invalid; allowed: ...`` (:class:`~hybridnav.settings.SettingError`).
     """
     where = where or source
-
-    def bad(key: str, value: Any, allowed: Any) -> ValueError:
-        return ValueError(f"{where}: key {key!r} = {shown(value)} is invalid; allowed: {allowed}")
-
-    def check_keys(table: Mapping[str, Any], allowed: Mapping[str, str] | Sequence[str], prefix: str) -> None:
-        for key in table:
-            if key not in allowed:
-                raise ValueError(f"{where}: key {prefix + key!r} is unknown; allowed: {sorted(allowed)}")
-
-    def require(table: Mapping[str, Any], keys: Sequence[str], prefix: str) -> None:
-        for key in keys:
-            if key not in table:
-                raise ValueError(f"{where}: key {prefix + key!r} is missing; it must be set")
-
-    def integer(key: str, value: Any, low: int, high: int | None = None) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < low or (high is not None and value > high):
-            raise bad(key, value, f"an integer >= {low}" if high is None else f"an integer in {low}..{high}")
-        return value
-
-    def text(key: str, value: Any) -> str:
-        if not isinstance(value, str):
-            raise bad(key, value, "a string")
-        return value
-
     known: dict[str, PlannerDef] = {}  # every planner label of the file so far → its definition
 
     if not isinstance(data, Mapping):
-        raise ValueError(f"{where}: a protocol must be a table of keys; allowed keys: {sorted(_TOP_KEYS)}")
+        raise SettingError(f"{where}: a protocol must be a table of keys; allowed keys: {sorted(_TOP_KEYS)}")
     _plain(data, "", where)
-    check_keys(data, _TOP_KEYS, "")
-    require(data, _REQUIRED_TOP, "")
-    name = text("name", data["name"])
-    if not _LABEL.match(name):
-        raise bad("name", name, "letters, digits, '_', '-', '.'")
-    base_seed = integer("base_seed", data["base_seed"], 0)
-    timeout = data["timeout"]
-    if (
-        isinstance(timeout, bool)
-        or not isinstance(timeout, (int, float))
-        or not TIMEOUT_RANGE[0] <= timeout <= TIMEOUT_RANGE[1]
-    ):
-        raise bad(
-            "timeout", timeout, f"a time limit in seconds, {TIMEOUT_RANGE[0]:g} <= timeout <= {TIMEOUT_RANGE[1]:g}"
-        )
+    top = f"{where}:"
+    _keys(data, _TOP_KEYS, _REQUIRED_TOP, top)
+    name = _value(data, _TOP_KEYS, "name", top)
+    base_seed = _value(data, _TOP_KEYS, "base_seed", top)
+    timeout = _value(data, _TOP_KEYS, "timeout", top)
     planners = planner_defs(data["planners"], "planners", known, where)
-    metrics_value = data.get("metrics", "all")
+    metrics_value = _value(data, _TOP_KEYS, "metrics", top, "all")
     if metrics_value == "all":
         metrics = tuple(METRICS)
-    elif isinstance(metrics_value, list) and all(isinstance(m, str) for m in metrics_value):
-        for i, m in enumerate(metrics_value):
-            if m not in METRICS:
-                raise bad(f"metrics[{i}]", m, f'"all" or names from {list(METRICS)}')
-        if len(set(metrics_value)) != len(metrics_value):
-            raise bad("metrics", metrics_value, "each metric once")
-        metrics = tuple(metrics_value)
     else:
-        raise bad("metrics", metrics_value, f'"all" or a list of names from {list(METRICS)}')
-    raw_cells = data["cells"]
-    if not isinstance(raw_cells, list) or not raw_cells or not all(isinstance(c, Mapping) for c in raw_cells):
-        raise bad("cells", raw_cells, "a non-empty array of [[cells]] tables")
+        for i, m in enumerate(metrics_value):
+            validate(f"{top} metrics[{i}]", m, one_of(METRICS))
+        if len(set(metrics_value)) != len(metrics_value):
+            raise invalid(f"{top} metrics", metrics_value, "each metric once")
+        metrics = tuple(metrics_value)
+    raw_cells = _value(data, _TOP_KEYS, "cells", top)
     if len(raw_cells) > MAX_CELLS:
-        raise ValueError(f"{where}: key 'cells' has {len(raw_cells)} cells; allowed: at most {MAX_CELLS}")
+        raise SettingError(f"{where}: key 'cells' has {len(raw_cells)} cells; allowed: at most {MAX_CELLS}")
     cells: list[Cell] = []
     for i, raw in enumerate(raw_cells):
-        at = f"cells[{i}]."
-        check_keys(raw, _CELL_KEYS, at)
-        require(raw, _REQUIRED_CELL, at)
-        label = text(at + "label", raw["label"])
-        if not _LABEL.match(label):
-            raise bad(at + "label", label, "letters, digits, '_', '-', '.' (it is part of the episode keys)")
+        _keys(raw, _CELL_KEYS, _REQUIRED_CELL, f"{top} cells[{i}]:")
+        label = _value(raw, _CELL_KEYS, "label", f"{top} cells[{i}]:")
         if any(c.label == label for c in cells):
-            raise bad(at + "label", label, f"a label not used by another cell (used: {[c.label for c in cells]})")
-        at = f"cells[{i}] ({label}): "
-        scenario = raw["scenario"]
-        if scenario not in scenarios.SCENARIOS:
-            raise bad(at + "scenario", scenario, list(scenarios.SCENARIOS))
-        task = raw["task"]
-        if task not in TASKS:
-            raise bad(at + "task", task, list(TASKS))
-        episodes = integer(at + "episodes", raw["episodes"], 1, MAX_EPISODES)
-        fixed = raw.get("fixed", False)
-        if not isinstance(fixed, bool):
-            raise bad(at + "fixed", fixed, "true or false")
-        params = raw.get("params", {})
-        if not isinstance(params, Mapping):
-            raise bad(at + "params", params, f"a table with keys from {list(_PARAM_KEYS)}")
-        check_keys(params, _PARAM_KEYS, at + "params.")
-        cell_planners = planner_defs(raw["planners"], at + "planners", known, where) if "planners" in raw else None
-        description = text(at + "description", raw.get("description", ""))
+            used = [c.label for c in cells]
+            raise invalid(f"{top} cells[{i}]: label", label, f"a label not used by another cell (used: {used})")
+        at = f"{top} cells[{i}] ({label}):"
+        scenario, task = _value(raw, _CELL_KEYS, "scenario", at), _value(raw, _CELL_KEYS, "task", at)
+        episodes = _value(raw, _CELL_KEYS, "episodes", at)
+        fixed = _value(raw, _CELL_KEYS, "fixed", at, False)
+        params = _value(raw, _CELL_KEYS, "params", at, {})
+        check_names(f"{at} params:", params, _PARAM_KEYS, kind="key")
+        key = f"cells[{i}] ({label}): planners"
+        cell_planners = planner_defs(raw["planners"], key, known, where) if "planners" in raw else None
+        description = _value(raw, _CELL_KEYS, "description", at, "")
         params = copy.deepcopy(dict(params))
         map_path = params.get("map")
         if isinstance(map_path, str) and map_path.endswith((".yaml", ".yml")) and Path(where).is_file():
@@ -522,11 +538,11 @@ def parse(data: Mapping[str, Any], *, source: str = "<protocol>", where: str | N
             scenarios.make(scenario, seed=episode_seed(base_seed, label, 0), **cell.scenario_kwargs())
         except FileNotFoundError as err:  # a ROS map's or a recording's file
             found = f"{err.filename!r} not found; allowed: the path of an existing file" if err.filename else str(err)
-            raise ValueError(f"{where}: key {at + 'params'!r}: {found}") from None
+            raise SettingError(f"{at} params: {found}") from None
         except (ValueError, TypeError) as err:
-            raise ValueError(f"{where}: key {at + 'params'!r}: {err}") from None
+            raise SettingError(f"{at} params: {err}") from None
         cells.append(cell)
-    description = text("description", data.get("description", ""))
+    description = _value(data, _TOP_KEYS, "description", top, "")
     configured = tuple(d for d in known.values() if d.to_data() != d.label)
     return Protocol(name, base_seed, float(timeout), planners, metrics, tuple(cells), source, description, configured)
 
@@ -536,47 +552,42 @@ def planner_defs(value: Any, key: str, known: dict[str, PlannerDef], where: str 
 
     A table ``{ name = ..., label = ..., <settings> }`` (:class:`PlannerDef`) is added to ``known``
     (label → definition), which also resolves plain labels; a label defined twice must be the same
-    planner. ``key`` and ``where`` (the file) name the place in error messages.
+    planner. ``key`` and ``where`` (the file) name the place in error messages (``<where>: <key>[1].label=...``).
     """
-
-    def bad(at: str, got: Any, allowed: Any) -> ValueError:
-        return ValueError(f"{where}: key {at!r} = {shown(got)} is invalid; allowed: {allowed}")
-
-    if not isinstance(value, list) or not value or not all(isinstance(v, (str, Mapping)) for v in value):
-        raise bad(key, value, f"a non-empty list of planner names or tables {_PLANNER_TABLE}")
+    validate(f"{where}: {key}", value, _PLANNERS)
     labels = []
     for i, entry in enumerate(value):
-        at = f"{key}[{i}]"
+        at = f"{where}: {key}[{i}]"
         if isinstance(entry, str):
             if entry not in known:
                 try:
                     validate_planner_name(entry)
                 except ValueError as err:
-                    raise ValueError(f"{where}: key {at!r}: {err}") from None
+                    raise SettingError(f"{at}: {err}") from None
             labels.append(entry)
             continue
         settings = dict(entry)
         name, label = settings.pop("name", None), settings.pop("label", None)
         if not isinstance(name, str):
-            raise bad(f"{at}.name", name, "a planner name (every planner table needs one)")
+            raise invalid(f"{at}.name", name, "a planner name (every planner table needs one)")
         try:
             validate_planner_name(name)
         except ValueError as err:
-            raise bad(f"{at}.name", name, str(err).partition("allowed: ")[2] or str(err)) from None
+            raise invalid(f"{at}.name", name, str(err).partition("allowed: ")[2] or str(err)) from None
         if label is None and settings:
-            raise bad(f"{at}.label", label, f"a label for planner {name!r} with settings {sorted(settings)}")
+            raise invalid(f"{at}.label", label, f"a label for planner {name!r} with settings {sorted(settings)}")
         label = name if label is None else label
         if not isinstance(label, str) or not _PLANNER_LABEL.match(label):
-            raise bad(f"{at}.label", label, "letters, digits, '_', '.', '+', '-' (it is part of the episode keys)")
+            raise invalid(f"{at}.label", label, "letters, digits, '_', '.', '+', '-' (it is part of the episode keys)")
         if (label != name or settings) and _is_planner_name(label):
-            raise bad(f"{at}.label", label, f"a label that is not the name of a planner (e.g. '{name}-1')")
+            raise invalid(f"{at}.label", label, f"a label that is not the name of a planner (e.g. '{name}-1')")
         definition = PlannerDef(label, name, settings)
         if known.get(label, definition) != definition:
-            raise bad(at, entry, f"one definition of label {label!r}: it is already {known[label].to_data()!r}")
+            raise invalid(at, entry, f"one definition of label {label!r}: it is already {known[label].to_data()!r}")
         known[label] = definition
         labels.append(label)
     if len(set(labels)) != len(labels):
-        raise bad(key, value, "each planner once")
+        raise invalid(f"{where}: {key}", value, "each planner once")
     return tuple(labels)
 
 

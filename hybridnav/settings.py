@@ -47,6 +47,7 @@ __all__ = [
     "config",
     "instance",
     "integer",
+    "invalid",
     "markdown",
     "names",
     "number",
@@ -319,12 +320,20 @@ def shown(value: Any) -> str:
         return f"<{type(value).__name__}>"
 
 
-def check_names(owner: str, given: Iterable[str], allowed: Iterable[str]) -> None:
-    """Raise :class:`SettingError` for the first of ``given`` that is not in ``allowed``, listing ``allowed``."""
+def check_names(owner: str, given: Iterable[str], allowed: Iterable[str], kind: str = "setting") -> None:
+    """Raise :class:`SettingError` for the first of ``given`` that is not in ``allowed``, listing ``allowed``:
+    ``<owner> <kind> '<name>' is unknown; allowed: [...]`` (``kind``: what the names are, a protocol's "key")."""
     valid = sorted(allowed)
     for name in given:
         if name not in valid:
-            raise SettingError(f"{owner} setting {name!r} is unknown; allowed: {valid}")
+            raise SettingError(f"{owner} {kind} {name!r} is unknown; allowed: {valid}")
+
+
+def invalid(where: str, value: Any, allowed: str, unit: str | None = None) -> SettingError:
+    """The error of a value refused at ``where``, in the one style of every setting: ``<where>=<value> is
+    invalid; allowed: <allowed> [<unit>]`` (the value shortened, :func:`shown`). :func:`validate` raises it for a
+    :class:`Check`; a refusal that no single value's check decides (a label used twice) raises it directly."""
+    return SettingError(f"{where}={shown(value)} is invalid; allowed: {allowed}{_unit(unit)}")
 
 
 def validate(where: str, value: Any, check: Check, unit: str | None = None) -> Any:
@@ -338,8 +347,8 @@ def validate(where: str, value: Any, check: Check, unit: str | None = None) -> A
     items = _items(value, len(check.labels)) if check.items is not None else None
     if items is not None:
         label, item = next((lb, v) for lb, v in zip(check.labels, items, strict=True) if not check.items.accepts(v))
-        raise SettingError(f"{where}[{label}]={shown(item)} is invalid; allowed: {check.items.allowed}{_unit(unit)}")
-    raise SettingError(f"{where}={shown(value)} is invalid; allowed: {check.allowed}{_unit(unit)}")
+        raise invalid(f"{where}[{label}]", item, check.items.allowed, unit)
+    raise invalid(where, value, check.allowed, unit)
 
 
 def _check(obj: Any, cls: type, declared: Mapping[str, Setting], rules: Sequence[Rule]) -> None:
@@ -355,10 +364,7 @@ def _check(obj: Any, cls: type, declared: Mapping[str, Setting], rules: Sequence
             others = [n for n in fields if n != r.field and re.search(rf"\b{n}\b", r.allowed)]
             given = ", ".join(f"{n}={shown(getattr(obj, n))}" for n in others)
             value = getattr(obj, r.field)
-            raise SettingError(
-                f"{cls.__name__}.{r.field}={shown(value)} is invalid; allowed: {r.allowed}"
-                + (f" ({given})" if given else "")
-            )
+            raise invalid(f"{cls.__name__}.{r.field}", value, r.allowed + (f" ({given})" if given else ""))
 
 
 def checked_init(

@@ -171,7 +171,7 @@ def test_a_huge_episode_count_is_refused_and_specs_are_made_lazily(tmp_path: Pat
         "cells": [{"label": "a", "scenario": "random", "task": "navigation", "episodes": 10**12}],
     }
     with pytest.raises(
-        ValueError, match=r"'cells\[0\] \(a\): episodes' = 1000000000000 is invalid; allowed: an integer in 1\.\.100000"
+        ValueError, match=r"cells\[0\] \(a\): episodes=1000000000000 is invalid; allowed: an integer in 1\.\.100000"
     ):
         protocols.parse(data)
     data["cells"][0]["episodes"] = protocols.MAX_EPISODES

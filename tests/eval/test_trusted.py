@@ -209,7 +209,10 @@ def test_bad_protocol_files_are_named_errors(tmp_path: Path):
     dated.write_text(
         good.replace("planners = [", 'planners = [{ name = "reference", label = "r", when = 1979-05-27 }, ', 1)
     )
-    with pytest.raises(ValueError, match=r"dated\.toml: key 'planners\[0\]\.when' = '1979-05-27' \(date\) is invalid"):
+    with pytest.raises(
+        ValueError,
+        match=r"dated\.toml: planners\[0\]\.when=datetime\.date\(1979, 5, 27\) is invalid; allowed: .* no dates",
+    ):
         protocols.load(dated)
     latin = tmp_path / "latin.toml"
     latin.write_bytes(good.encode() + "\n# caf\xe9\n".encode("latin-1"))
