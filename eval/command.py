@@ -142,9 +142,10 @@ def add_benchmark(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--planners",
         default=None,
-        help="comma-separated planners to run: names (`hybridnav planners`), labels of the protocol, or TOML tables "
-        'with settings, \'{ name = "mpc", label = "mpc-h12", horizon = 12 }\' (default: every planner of the '
-        "protocol that can be made here)",
+        help="comma-separated planners to run: names (`hybridnav planners`, 'my_planners:MyPlanner', "
+        "'ompl+my_planners:MyPlanner'), labels of the protocol, or TOML tables with settings, "
+        '\'{ name = "mpc", label = "mpc-h12", horizon = 12 }\'; a planner of the protocol runs in the cells that list '
+        "it, one that no cell lists in every cell (default: every planner of the protocol that can be made here)",
     )
     p.add_argument(
         "--episodes", type=int_at_least(1), default=None, help="at most N episodes per cell (default: the protocol's)"

@@ -18,7 +18,8 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
     task = "navigation"             # hybridnav.tasks.TASKS
     episodes = 500                  # integer in 1..MAX_EPISODES
     fixed = false                   # the map's fixed start and goal (qualitative figures)
-    planners = ["ompl+mpc"]         # optional: this cell's planners instead of the protocol's (names, labels, tables)
+    planners = ["ompl+mpc"]         # optional: this cell's planners instead of the protocol's (names, labels, tables);
+    # a planner selected that no cell lists (select(planners=...), --planners) runs in this cell too
     description = "..."             # optional
     [cells.params]                  # passed to hybridnav.scenarios.make (map, n_pedestrians, speed, ...)
     n_pedestrians = 20
@@ -37,8 +38,8 @@ an error listing the valid ones). A label defined once may be used by name
 elsewhere in the file. Settings are part of :attr:`Protocol.hash`.
 
 :func:`load` reads and validates a file (or a built-in protocol by name) and
-raises ``ValueError`` naming the file, the key and the allowed values for
-anything wrong, before anything runs. :func:`select` turns a protocol into
+raises ``ValueError`` (a :class:`~hybridnav.settings.SettingError`, in the settings' one style) naming the
+file, the key and the allowed values for anything wrong, before anything runs. :func:`select` turns a protocol into
 its deterministic sequence of :class:`EpisodeSpec`, generated lazily
 (:func:`expand`: the same as a list). An episode's seed depends only on
 ``(base_seed, cell label, episode index)`` (:func:`episode_seed`), never on
