@@ -83,7 +83,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -93,7 +93,7 @@ from baselines.tracking import Tracker, TrackSet
 from hybridnav.interface import Command, EpisodeInfo, Observation
 from hybridnav.sim.robot import RobotConfig, unicycle_step, wrap_angle
 
-__all__ = ["MPCPlanner", "casadi_step"]
+__all__ = ["MPCPlanner", "Reference", "casadi_step"]
 
 # hpipm's interior-point iterations per QP: a real-time QP that needs more (a hard, barely convex one) costs
 # 15-30 ms at 100; its iterate after 20 is still checked for collisions before it drives the robot.
@@ -118,6 +118,14 @@ def casadi_step(dt: float | None = None) -> ca.Function:
     if dt is not None:
         return ca.Function("unicycle_step", [x, u], [nxt], ["x", "u"], ["x_next"])
     return ca.Function("unicycle_step", [x, u, h], [nxt], ["x", "u", "dt"], ["x_next"])
+
+
+class Reference(NamedTuple):
+    """A command the MPC's first ``MPCConfig.reference_steps`` are pulled towards: ``weight`` × the squared error
+    of each axis over the robot's limit on it, beside the cost's other terms (the keep-out constraints stay)."""
+
+    command: Command
+    weight: float
 
 
 class _NLP:
@@ -158,6 +166,7 @@ class _NLP:
         ped = ca.SX.sym("ped", 3, k * n)  # per (step, disc): centre x, y and keep-out radius
         wall = ca.SX.sym("wall", 3, m)  # per half-plane: normal x, y and offset (n·p >= offset)
         circle = ca.SX.sym("circle", 3, nc)  # per pillar: centre x, y and keep-out radius
+        ref = ca.SX.sym("ref", 4)  # a reference command (v, w) and each axis' weight (0: none; MPCPlanner.reference)
 
         eps = c.goal_smoothing
         cost = 0
@@ -191,9 +200,11 @@ class _NLP:
             facing = 1 - (dx * ca.cos(xi[2]) + dy * ca.sin(xi[2])) / smooth
             cost += c.w_goal * dist + w_heading * facing + c.w_turn * ui[1] ** 2
             cost += c.w_dv * (ui[0] - zi[3]) ** 2 + c.w_dw * (ui[1] - zi[4]) ** 2
+            if i < c.reference_steps:
+                cost += ref[2] * (ui[0] - ref[0]) ** 2 + ref[3] * (ui[1] - ref[1]) ** 2
         cost += c.w_terminal * dist
         w = ca.vertcat(*[v for i in range(n) for v in (z[i], u[i])], z[n])
-        p = ca.vertcat(target, h, w_heading, ca.vec(ped), ca.vec(wall), ca.vec(circle))
+        p = ca.vertcat(target, h, w_heading, ca.vec(ped), ca.vec(wall), ca.vec(circle), ref)
         self.n_w, self.n_p = w.shape[0], p.shape[0]
         self.n_stage = self.NX + self.nu  # variables per stage (z_k, u_k)
         self.n_g_step = self.NX + self.n_soft + self.n_ramp  # constraints per step: dynamics, soft ones, changes
@@ -306,6 +317,8 @@ class MPCPlanner:
             (``""``, ``"solver"``, ``"budget"``, ``"collision"``),
             ``slack_max`` and ``n_tracks``.
         tracker: the pedestrian tracker.
+        reference: a command the next :meth:`act`'s first ``reference_steps`` are pulled towards, and how hard
+            (:class:`Reference`), set by a planner that proposes commands (``baselines.hybrid``); ``None``: no pull.
     """
 
     def __init__(self, config: MPCConfig | None = None, **settings: Any):
@@ -318,6 +331,7 @@ class MPCPlanner:
         self._static_range = self.config.static_range
         self._pedestrian_range = self.config.pedestrian_range
         self.stats: list[dict[str, Any]] = []
+        self.reference: Reference | None = None
         self.tracker = Tracker(self.config.tracker)
         self._info: EpisodeInfo | None = None
         self._limits = RobotConfig()
@@ -352,6 +366,14 @@ class MPCPlanner:
         self._segments = np.asarray(info.map.segments, dtype=float).reshape(-1, 4)
         self._pillars = np.asarray(info.map.circles, dtype=float).reshape(-1, 3)
 
+    def _referenced(self) -> np.ndarray:
+        """The NLP's reference parameters: :attr:`reference`'s command and each axis' weight (its weight over the
+        robot's limit on the axis, squared); zero weights while there is none."""
+        if self.reference is None:
+            return np.zeros(4)
+        command, weight, lim = self.reference.command, self.reference.weight, self._limits
+        return np.array([command.v, command.w, weight / max(lim.v_max, 1e-3) ** 2, weight / max(lim.w_max, 1e-3) ** 2])
+
     @property
     def fallback_count(self) -> int:
         """Fallback commands given in the current episode."""
@@ -373,7 +395,9 @@ class MPCPlanner:
         target = x0[:2].copy() if math.dist(sub, x0[:2]) <= c.wait_tolerance else sub
         u_prev = np.asarray(obs.robot_velocity, dtype=float)
         w_heading = c.w_heading * min(1.0, math.dist(target, x0[:2]) / c.heading_fade)
-        p = np.concatenate([target, [self._dt, w_heading], discs.ravel("F"), walls.ravel("F"), circles.ravel("F")])
+        p = np.concatenate(
+            [target, [self._dt, w_heading], discs.ravel("F"), walls.ravel("F"), circles.ravel("F"), self._referenced()]
+        )
         lbx, ubx = self._bounds(x0, u_prev)
         args = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": self._lbg, "ubg": self._ubg}
         plan = self._plan

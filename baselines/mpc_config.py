@@ -109,6 +109,13 @@ class MPCConfig:
         0.9, check=number(gt=0, le=1), doc="the slack weights at step k are scaled by ``slack_decay**k``"
     )
     wait_tolerance: float = _weight(0.05, "m", "a subgoal this close to the robot means wait (hold position)")
+    reference_steps: int = setting(
+        5,
+        unit="steps",
+        check=integer(ge=1),
+        doc="the first steps of the horizon whose commands a reference command pulls (:attr:`MPCPlanner.reference`, "
+        "set by a planner that proposes commands: ``baselines.hybrid``)",
+    )
     max_iter: int = setting(
         30,
         check=integer(ge=1),

@@ -1,0 +1,96 @@
+"""The hybrid's design on validation episodes: planners side by side on the agents' held-out conditions.
+
+Usage::
+
+    python benchmarks/hybrid_design.py --planners 'mpc,sdrl-complete,{ name = "sdrl+mpc", label = "w3", weight = 3 }'
+        [--world paper|real] [--episodes 60] [--out runs/hybrid_design.jsonl] [--summary]
+
+Each planner (a name or a protocol table with settings, as ``--planners`` takes them) drives the same
+episodes: episode ``k`` is condition ``k mod 6`` of the world's held-out conditions
+(:func:`hybridnav.agents.train.held_out`) with seed ``1,100,000 + k``, the seeds the agents' validation
+uses (:data:`~hybridnav.agents.train.VALIDATION_SEED_OFFSET`): neither training's nor the benchmark's, so
+a design chosen on them is tested afresh by ``eval/protocols/hybrid.toml``. One JSON line per episode is
+appended to ``--out`` (a rerun skips those there: resumable); ``--summary`` prints successes per condition
+and planner, and each planner's paired exact McNemar p against the first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+from eval import protocol as protocols
+from eval.stats import mcnemar_exact
+from hybridnav.agents.train import VALIDATION_SEED_OFFSET, held_out
+from hybridnav.episode import run_episode
+from hybridnav.planners import make_planner
+from hybridnav.tasks import TASKS
+
+
+def planner(entry: str | dict) -> tuple[str, str, dict]:
+    """``(label, name, settings)`` of a ``--planners`` entry: a name, or a table with ``name`` and ``label``."""
+    if isinstance(entry, str):
+        return entry, entry, {}
+    settings = dict(entry)
+    name = settings.pop("name")
+    return settings.pop("label", name), name, settings
+
+
+def read(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def run(args: argparse.Namespace) -> None:
+    conditions = held_out(TASKS, args.world)
+    done = {(r["planner"], r["index"]) for r in read(args.out)}
+    for k in range(args.episodes):
+        condition = conditions[k % len(conditions)]
+        for label, name, settings in args.planners:
+            if (label, k) in done:
+                continue
+            result = run_episode(condition.make(VALIDATION_SEED_OFFSET + k), make_planner(name, **settings))
+            row = {"planner": label, "index": k, "condition": condition.label, "outcome": result.outcome}
+            with args.out.open("a") as f:
+                f.write(json.dumps(row) + "\n")
+
+
+def summary(path: Path) -> None:
+    rows = read(path)
+    labels = list(dict.fromkeys(r["planner"] for r in rows))
+    wins: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
+    outcome = {(r["planner"], r["index"]): r["outcome"] == "success" for r in rows}
+    for r in rows:
+        wins[r["planner"], r["condition"]][0] += r["outcome"] == "success"
+        wins[r["planner"], r["condition"]][1] += 1
+    conditions = list(dict.fromkeys(r["condition"] for r in rows))
+    print("planner".ljust(24) + "".join(c[:14].rjust(15) for c in conditions) + "all".rjust(10) + "  McNemar p")
+    first = labels[0]
+    for label in labels:
+        cells = [wins[label, c] for c in conditions]
+        total = [sum(s for s, _ in cells), sum(n for _, n in cells)]
+        shared = [k for (p, k) in outcome if p == label and (first, k) in outcome]
+        b = sum(outcome[label, k] and not outcome[first, k] for k in shared)
+        c = sum(outcome[first, k] and not outcome[label, k] for k in shared)
+        p = f"{mcnemar_exact(b, c):.3g} (+{b}/-{c})" if label != first else ""
+        print(label.ljust(24) + "".join(f"{s}/{n}".rjust(15) for s, n in cells) + f"{total[0]}/{total[1]}".rjust(10), p)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--planners", default="mpc,sdrl-complete,sdrl+mpc", help="as hybridnav benchmark takes them")
+    parser.add_argument("--world", choices=("paper", "real"), default="paper")
+    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--out", type=Path, default=Path("runs/hybrid_design.jsonl"))
+    parser.add_argument("--summary", action="store_true", help="only print the summary of --out")
+    args = parser.parse_args()
+    if not args.summary:
+        args.planners = [planner(entry) for entry in protocols.parse_planners_text(args.planners)]
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        run(args)
+    summary(args.out)
+
+
+if __name__ == "__main__":
+    main()

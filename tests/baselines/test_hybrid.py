@@ -1,0 +1,89 @@
+"""The hybrid ``sdrl+mpc``: the agent's command as the MPC's reference, the MPC's constraints as its safety."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from baselines.hybrid import HybridPlanner
+from baselines.mpc import MPCPlanner, Reference
+from eval import protocol as protocols
+from hybridnav import run_episode, scenarios
+from hybridnav.episode import Episode
+from hybridnav.planners import Command, make_planner
+from hybridnav.settings import SettingError
+from tests.baselines.test_mpc import _Straight, gaps, head_on
+
+
+def first_command(planner: MPCPlanner, reference: Reference | None) -> Command:
+    """The MPC's first command in an empty room, the goal 5 m straight ahead."""
+    episode = Episode(scenarios.make("random", seed=1, n_pedestrians=0, start=(5.0, 10.0, 0.0), goal=(10.0, 10.0)))
+    planner.reset(episode.info)
+    planner.reference = reference
+    return planner.act(episode.observe())
+
+
+def test_a_reference_pulls_the_mpcs_first_commands_and_a_zero_weight_changes_nothing():
+    mpc = MPCPlanner()
+    alone = first_command(mpc, None)
+    assert alone.v > 0.1 and abs(alone.w) < 0.05  # straight at the goal
+    assert first_command(mpc, Reference(Command(0.0, 0.0), 0.0)) == alone  # weight 0: the same solve
+    pulled = first_command(mpc, Reference(Command(0.0, 1.0), 100.0))
+    assert pulled.w > 0.5 and pulled.v < alone.v  # towards the reference's turn on the spot
+
+
+def test_the_mpc_keeps_a_reckless_agent_off_a_walker_coming_at_it():
+    """The agent's command (here: straight ahead, whatever comes) is a wish; the MPC's keep-out constraints win."""
+    assert run_episode(head_on(0), _Straight(), max_time=30).outcome == "collision"
+    hybrid = make_planner("sdrl+mpc", weight=10.0)
+    hybrid.policy = _Straight()
+    res = run_episode(head_on(0), hybrid, max_time=70)
+    assert res.outcome == "success", res.reason
+    assert gaps(res.trajectory).min() > 0.0
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        pytest.param(lambda: head_on(1, 0.1), id="walker-in-the-path"),
+        pytest.param(lambda: scenarios.make("crowd", seed=2, map="indoor", n_pedestrians=0), id="doors"),
+        pytest.param(lambda: scenarios.make("random", seed=5, task="following", n_pedestrians=6), id="vip-stops"),
+    ],
+)
+def test_the_hybrid_is_no_worse_than_the_mpc_on_scripted_cases(case):
+    """A person stepping into the robot's path, a floor of rooms and doors, a VIP who stops and walks on (the
+    following task's VIP stands until the robot comes, and stops at its goal): where the MPC succeeds, so does
+    the hybrid of the shipped agent and the MPC."""
+    mpc = run_episode(case(), make_planner("mpc"), max_time=120)
+    hybrid = run_episode(case(), make_planner("sdrl+mpc"), max_time=120)
+    assert mpc.outcome == "success", mpc.reason  # the case is one the fallback solves
+    assert hybrid.outcome == "success", hybrid.reason
+
+
+def test_the_hybrid_takes_its_settings_and_refuses_bad_ones():
+    h = make_planner("sdrl+mpc", agent="sdrl-safe", weight=3, lookahead=6.0, local={"solver": "rti"})
+    assert isinstance(h, HybridPlanner) and h.weight == 3.0 and h.local.config.solver == "rti"
+    assert h.policy.variant == "safe" and h.policy._lookahead is not None
+    behind = make_planner("ompl+sdrl+mpc", local={"weight": 5.0})
+    assert isinstance(behind.local, HybridPlanner) and behind.local.weight == 5.0
+    with pytest.raises(SettingError, match=r"HybridPlanner.weight=-1 is invalid; allowed: .*>= 0"):
+        make_planner("sdrl+mpc", weight=-1)
+    with pytest.raises(SettingError, match=r"HybridPlanner\.local"):
+        make_planner("sdrl+reference")
+
+
+def test_a_protocol_runs_the_hybrid_with_its_settings_in_worker_processes(tmp_path: Path):
+    from eval.runner import run_protocol
+
+    toml = tmp_path / "hybrid.toml"
+    toml.write_text(
+        'name = "hybrid-check"\nbase_seed = 7\ntimeout = 20.0\n'
+        'planners = [{ name = "sdrl+mpc", label = "hybrid-w5", weight = 5 }, "mpc"]\n'
+        '[[cells]]\nlabel = "random"\nscenario = "random"\ntask = "navigation"\nepisodes = 2\n'
+        "params = { n_pedestrians = 4 }\n"
+    )
+    spec = protocols.load(toml)
+    assert [p.label for p in spec.planners] == ["hybrid-w5", "mpc"]
+    summary = run_protocol(spec, tmp_path / "run", workers=2, progress=False, log=lambda _: None)
+    assert summary.errors == 0 and summary.ran == 4
