@@ -187,7 +187,7 @@ def test_predictions_with_covariance():
 
 # ------------------------------------------------------------------ against one filterpy KalmanFilter per track
 class PerTrackTracker:
-    """The reference: the tracker as it was before it was batched (baselines/tracking.py at c77f68f).
+    """The reference: the tracker as it was before it was batched (baselines/tracking.py at 0d4d345).
 
     One filterpy ``KalmanFilter`` per track, predicted and updated one by one, with the same
     association, birth and deletion. Its rows are in the batched tracker's order.
