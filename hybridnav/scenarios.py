@@ -672,11 +672,11 @@ def rotation(
 
 # ------------------------------------------------------------------ recorded people
 _SCENE_MARGIN = 1.0  # [m] the scene's walls stand this far beyond where anyone was recorded
-_VIP_WINDOWS = 200  # windows the following task tries for a VIP
+_VIP_WINDOWS = 500  # windows the following task tries for a VIP
 _VIP_TIME = 5.0  # [s] the least time the following task's VIP walks in the scene
 _FOLLOW_DISTANCE = 1.5  # [m] the follower of a recorded VIP is told to wait within this (TaskConfig.follow_distance)
 _VIP_PACE = 1.1  # a recorded VIP walks on average at most this times the robot's top speed
-_CLEAR_TIME = 2.0  # [s] nobody's recorded track comes near the follower's start in the window's first seconds
+_CLEAR_TIME = 1.0  # [s] nobody's recorded track comes near the follower's start in the window's first seconds
 
 
 def _recorded(seed: int, p: ScenarioParams) -> Scenario:
