@@ -9,8 +9,8 @@ a global planner that hands a local planner its subgoals (e.g.
 ``"ompl+mpc"``, ``"ompl+my_planners:MyPlanner"``): the global part, a name before the first ``+``, is looked
 up as ``"<global>+"`` and called with the local planner, which is any planner name this function takes
 (a registered name, a composition, a ``"package.module:ClassName"``); ``local={...}`` gives the local
-planner its settings (``make_planner("ompl+mpc", local={"solver": "rti"}, lookahead=2.0)``: the MPC's
-solver, the global planner's lookahead). The registry imports nothing above the planner
+planner its settings (``make_planner("ompl+mpc", local={"solver": "rti"}, waypoint_distance=2.0)``: the MPC's
+solver, how far along the global planner's path its waypoint lies). The registry imports nothing above the planner
 interface: every shipped planner comes in through its entry point.
 
 A ``"package.module:Name"`` must be a class with ``reset`` and ``act``

@@ -355,14 +355,14 @@ def test_protocol_planner_tables_validate_and_keep_plain_hashes(tmp_path: Path):
 
 
 def test_planners_text_round_trip():
-    rti = {"name": "ompl+mpc", "label": "ompl+mpc-rti", "lookahead": 2.0, "local": {"solver": "rti"}}
+    rti = {"name": "ompl+mpc", "label": "ompl+mpc-rti", "waypoint_distance": 2.0, "local": {"solver": "rti"}}
     entries = ["mpc", {"name": "mpc", "label": "mpc-h12", "horizon": 12, "tracker": {"dropout": 0.1}}, "ompl+mpc", rti]
     text = protocols.planners_text(entries)
     assert protocols.parse_planners_text(text) == entries
     proto, labels = protocols.add_planners(protocols.load("quick"), protocols.parse_planners_text(text))
     assert labels == ("mpc", "mpc-h12", "ompl+mpc", "ompl+mpc-rti")
     made = proto.definition("ompl+mpc-rti").make()  # the composition's settings, and its local planner's
-    assert made.settings.lookahead == 2.0 and made.local.config.solver == "rti"
+    assert made.settings.waypoint_distance == 2.0 and made.local.config.solver == "rti"
     with pytest.raises(ValueError, match="not a TOML inline table"):
         protocols.parse_planners_text("{ name = mpc }")
 
@@ -373,8 +373,11 @@ def test_planners_text_round_trip():
     [
         ("from baselines.mpc import MPCPlanner; MPCPlanner(horizon_steps=3)", "horizon"),
         ("from baselines.mpc import MPCPlanner; MPCPlanner(tracker={'dropot': 0.1})", "dropout"),
-        ("from baselines.ompl.planner import OMPLPlanner; OMPLPlanner(lookahed=1.0)", "lookahead"),
-        ("from hybridnav.planners import make_planner; make_planner('ompl+reference', lookahed=1.0)", "lookahead"),
+        ("from baselines.ompl.planner import OMPLPlanner; OMPLPlanner(waypoint_distanse=1.0)", "waypoint_distance"),
+        (
+            "from hybridnav.planners import make_planner; make_planner('ompl+reference', waypoint_distanse=1.0)",
+            "waypoint_distance",
+        ),
         ("from hybridnav.planners import ReferencePlanner; ReferencePlanner(turn_gian=1.0)", "turn_gain"),
         ("from hybridnav.agents.policy import SDRLPlanner; SDRLPlanner(determinstic=False)", "deterministic"),
         ("from baselines.raw_drl import RawDRLPlanner; RawDRLPlanner(determinstic=False)", "deterministic"),

@@ -79,17 +79,17 @@ class _Route:
         """Path length still ahead of the robot [m]."""
         return self.line.length - self.s
 
-    def target(self, grid: ClearanceGrid, mask: np.ndarray, p: np.ndarray, lookahead: float, skip: float) -> np.ndarray:
-        """The farthest path point up to ``lookahead`` [m] ahead that ``p`` sees along ``mask`` cells.
+    def target(self, grid: ClearanceGrid, mask: np.ndarray, p: np.ndarray, distance: float, skip: float) -> np.ndarray:
+        """The farthest path point up to ``distance`` [m] ahead that ``p`` sees along ``mask`` cells.
 
         The first ``skip`` [m] of the sight line is not checked (the robot may be inside the margin).
         """
         line = self.line
-        for ahead in np.linspace(lookahead, 0.25 * lookahead, 4):
+        for ahead in np.linspace(distance, 0.25 * distance, 4):
             q = line.at(self.s + ahead)
             if grid.line_free(mask, p, q, skip=skip):
                 return q
-        return line.at(self.s + 0.25 * lookahead)
+        return line.at(self.s + 0.25 * distance)
 
 
 def _keeps(route: _Route | None, path: np.ndarray, reason: str) -> bool:
@@ -126,7 +126,7 @@ class OMPLPlanner:
     the static path is followed and the speed limit waits for the
     pedestrians. A periodic replan keeps the current path unless the new one
     is shorter. Driving: pure pursuit to the farthest visible path point
-    within ``lookahead``, turning on the spot beyond ``turn_in_place``, at
+    within ``waypoint_distance``, turning on the spot beyond ``turn_in_place``, at
     full speed unless a pedestrian is on the path within ``slow_distance``
     (stop within ``stop_distance``). No path → zero command. Speeds and turn
     rates are the robot's (``EpisodeInfo.robot``); where it brakes at a finite
@@ -156,7 +156,7 @@ class OMPLPlanner:
     def reset(self, info: EpisodeInfo) -> None:
         self._limits = info.robot
         self.paths = OMPLPathPlanner(info.map, info.robot.radius, self.settings.path, seed=info.seed)
-        # Lookahead points need a line of sight with half the margin (the robot itself may sit in the margin).
+        # Waypoints need a line of sight with half the margin (the robot itself may sit in the margin).
         self._drive_mask = self.paths.grid.free_mask(info.robot.radius + 0.5 * self.settings.path.margin)
         self.stats = dict.fromkeys(
             ("plans", "no_path", "blocked", "subgoal_moved", "strayed", "periodic", "static_fallback", "stops"), 0
@@ -243,7 +243,7 @@ class OMPLPlanner:
     def _pursue(self, route: _Route, pos: np.ndarray, theta: float, discs: np.ndarray) -> Command:
         cfg, lim = self.settings, self._limits
         assert self.paths is not None and self._drive_mask is not None
-        target = route.target(self.paths.grid, self._drive_mask, pos, cfg.lookahead, 2.0 * cfg.path.resolution)
+        target = route.target(self.paths.grid, self._drive_mask, pos, cfg.waypoint_distance, 2.0 * cfg.path.resolution)
         dx, dy = target - pos
         dist = math.hypot(dx, dy)
         if dist < 1e-6:
@@ -286,11 +286,11 @@ class OMPLGlobalPlanner:
     """``ompl+<local>``: an OMPL path on the static map whose next waypoint is the local planner's subgoal.
 
     Each step the local planner gets the observation with ``subgoal``
-    replaced by the farthest point of the path within ``lookahead`` that
+    replaced by the farthest point of the path within ``waypoint_distance`` that
     the robot sees along free space. The task's subgoal is passed on
     unchanged when the robot is to wait (it is the robot's position), when
     the straight line to it is free with the planning clearance, when the
-    rest of the path is within ``lookahead``, or while no path is found
+    rest of the path is within ``waypoint_distance``, or while no path is found
     (counted in :attr:`stats`; retried after ``retry_period``). Replans when
     the task's subgoal moved more than ``subgoal_tolerance``, when the robot
     strayed more than ``stray_distance`` from the path, and every
@@ -355,7 +355,7 @@ class OMPLGlobalPlanner:
         if route is None:
             return obs
         route.update(pos)
-        if route.line.length - route.s <= cfg.lookahead and np.hypot(*(route.line.end - sub)) < 1e-9:
+        if route.line.length - route.s <= cfg.waypoint_distance and np.hypot(*(route.line.end - sub)) < 1e-9:
             return obs
-        waypoint = route.target(grid, self.paths.mask, pos, cfg.lookahead, cfg.path.margin + grid.resolution)
+        waypoint = route.target(grid, self.paths.mask, pos, cfg.waypoint_distance, cfg.path.margin + grid.resolution)
         return dataclasses.replace(obs, subgoal=waypoint)

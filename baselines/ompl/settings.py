@@ -11,6 +11,7 @@ from ompl import geometric as og
 
 from hybridnav.settings import (
     Rule,
+    SettingError,
     boolean,
     check_names,
     checked_init,
@@ -21,12 +22,14 @@ from hybridnav.settings import (
     one_of,
     optional,
     setting,
+    shown,
     validate,
 )
 
 __all__ = [
     "ALGORITHMS",
     "MULTITHREADED",
+    "RENAMED",
     "GlobalPlannerSettings",
     "OMPLPlannerSettings",
     "PathSettings",
@@ -105,7 +108,9 @@ class OMPLPlannerSettings:
     """Settings of :class:`OMPLPlanner` (path planning in ``path``); validated at construction."""
 
     path: PathSettings = setting(default_factory=PathSettings, check=config(PathSettings), doc="how paths are planned")
-    lookahead: float = _positive(0.6, "m", "pure-pursuit lookahead distance along the path")
+    waypoint_distance: float = _positive(
+        0.6, "m", "pure pursuit steers to the path's point this far ahead (nearer where a corner hides it)"
+    )
     turn_gain: float = _positive(2.0, "1/s", "turn rate per radian of heading error when turning on the spot")
     turn_in_place: float = _positive(1.0, "rad", "heading error beyond which the robot turns on the spot")
     replan_period: float = _positive(
@@ -149,7 +154,7 @@ class GlobalPlannerSettings:
     """Settings of :class:`OMPLGlobalPlanner` (path planning in ``path``); validated at construction."""
 
     path: PathSettings = setting(default_factory=PathSettings, check=config(PathSettings), doc="how paths are planned")
-    lookahead: float = _positive(
+    waypoint_distance: float = _positive(
         1.75,
         "m",
         "the local planner's subgoal lies this far ahead along the path (nearer where a corner hides the point at "
@@ -166,8 +171,21 @@ class GlobalPlannerSettings:
     wait_tolerance: float = _positive(0.05, "m", 'a subgoal this close to the robot means "wait": passed on unchanged')
 
 
+RENAMED = {"lookahead": "waypoint_distance"}
+"""Old setting names and their new ones: ``lookahead`` names the agents' check (:mod:`hybridnav.agents.lookahead`)."""
+
+
 def build_settings(owner: str, cls: type, settings: Any, overrides: dict[str, Any]) -> Any:
-    """``settings`` (or the defaults of ``cls``) with ``overrides``; path fields may be given flat."""
+    """``settings`` (or the defaults of ``cls``) with ``overrides``; path fields may be given flat.
+
+    An old name (:data:`RENAMED`) is refused with its new one.
+    """
+    for old, new in RENAMED.items():
+        if old in overrides:
+            raise SettingError(
+                f"{owner} setting {old!r} was renamed {new!r} (the distance [m] along the path to its next "
+                f"waypoint; {old!r} names the agents' check); give {new}={shown(overrides[old])}"
+            )
     settings = validate(f"{owner}.settings", settings, optional(instance(cls)))
     if settings is None:
         settings = cls()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import re
 import time
 
 import numpy as np
@@ -57,27 +58,49 @@ def test_settings_are_validated_with_the_field_and_what_is_allowed():
         PathSettings(attempts=0)
     with pytest.raises(ValueError, match=r"slow_distance=0.3.*stop_distance"):
         OMPLPlannerSettings(stop_distance=0.4, slow_distance=0.3)
-    with pytest.raises(ValueError, match=r"lookahead=-1"):
-        GlobalPlannerSettings(lookahead=-1)
-    with pytest.raises(ValueError, match=r"'lookahed' is unknown; allowed: \[.*'lookahead'"):
-        OMPLPlanner(lookahed=1.0)
+    with pytest.raises(ValueError, match=r"waypoint_distance=-1"):
+        GlobalPlannerSettings(waypoint_distance=-1)
+    with pytest.raises(ValueError, match=r"'waypoint_distanse' is unknown; allowed: \[.*'waypoint_distance'"):
+        OMPLPlanner(waypoint_distanse=1.0)
     with pytest.raises(ValueError, match=r"local=.*a Planner"):
         OMPLGlobalPlanner(local="reference")
 
 
+def test_the_old_name_lookahead_is_refused_with_its_new_one(tmp_path):
+    """OMPL's distance along the path was ``lookahead``, the agents' check's name: in Python and in a protocol table
+    the old name is refused, on one line, naming ``waypoint_distance``."""
+    from eval import protocol as protocols
+    from eval.runner import usable_planners
+
+    renamed = r"setting 'lookahead' was renamed 'waypoint_distance' .*; give waypoint_distance=2.0"
+    for name in ("ompl", "ompl+reference"):
+        with pytest.raises(ValueError, match=renamed):
+            make_planner(name, lookahead=2.0)
+    path = tmp_path / "old.toml"
+    path.write_text(
+        'name = "old"\nbase_seed = 1\ntimeout = 5.0\n'
+        'planners = [{ name = "ompl+reference", label = "ompl-2m", lookahead = 2.0 }]\n'
+        '[[cells]]\nlabel = "a"\nscenario = "random"\ntask = "navigation"\nepisodes = 1\n'
+    )
+    with pytest.raises(
+        ValueError, match=f"^{re.escape(str(path))}: planner 'ompl-2m' of protocol 'old': OMPLGlobalPlanner {renamed}$"
+    ):
+        usable_planners(protocols.load(path), None)
+
+
 def test_flat_settings_reach_the_path_settings():
-    p = OMPLPlanner(planner="rrtstar", max_iterations=200, lookahead=0.8)
+    p = OMPLPlanner(planner="rrtstar", max_iterations=200, waypoint_distance=0.8)
     assert p.settings.path == PathSettings(planner="rrtstar", max_iterations=200)
-    assert p.settings.lookahead == 0.8
-    g = make_planner("ompl+reference", attempts=1, lookahead=1.5)
+    assert p.settings.waypoint_distance == 0.8
+    g = make_planner("ompl+reference", attempts=1, waypoint_distance=1.5)
     assert isinstance(g, OMPLGlobalPlanner) and isinstance(g.local, ReferencePlanner)
-    assert g.settings.path.attempts == 1 and g.settings.lookahead == 1.5
+    assert g.settings.path.attempts == 1 and g.settings.waypoint_distance == 1.5
     assert isinstance(make_planner("ompl"), OMPLPlanner)
 
 
 def test_local_settings_reach_the_local_planner_of_a_composition():
-    g = make_planner("ompl+reference", lookahead=1.5, local={"turn_gain": 2.5, "stop_distance": 0.4})
-    assert g.settings.lookahead == 1.5
+    g = make_planner("ompl+reference", waypoint_distance=1.5, local={"turn_gain": 2.5, "stop_distance": 0.4})
+    assert g.settings.waypoint_distance == 1.5
     assert g.local == ReferencePlanner(turn_gain=2.5, stop_distance=0.4)
     with pytest.raises(ValueError, match=r"'turn_gian' is unknown; allowed: \[.*'turn_gain'"):
         make_planner("ompl+reference", local={"turn_gian": 2.5})
@@ -289,7 +312,7 @@ def test_ompl_plus_hands_on_waypoints_and_passes_visible_subgoals_unchanged(stat
     obs = episode.observe()
     local = planner.local_observation(obs)
     assert local is not obs
-    assert np.linalg.norm(local.subgoal - obs.robot_pose[:2]) <= planner.settings.lookahead + 1e-9
+    assert np.linalg.norm(local.subgoal - obs.robot_pose[:2]) <= planner.settings.waypoint_distance + 1e-9
     np.testing.assert_array_equal(local.goal, obs.goal)
     near = dataclasses.replace(obs, subgoal=np.array([4.0, 3.0]))  # in plain sight
     assert planner.local_observation(near) is near
