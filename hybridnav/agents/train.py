@@ -483,7 +483,7 @@ def train(
     """
     if config.demonstrations and not Path(config.demonstrations).is_file():  # before anything is built
         raise ValueError(
-            f"TrainConfig.demonstrations={config.demonstrations!r} is invalid; allowed: a file written by "
+            f"TrainConfig.demonstrations: {str(config.demonstrations)!r} not found; allowed: a file written by "
             "`hybridnav demonstrate`"
         )
     out = Path(out)
