@@ -102,7 +102,11 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     meta_file, weights_file = path.with_suffix(".json"), path.with_suffix(".pt")
     for f in (meta_file, weights_file):
         if not f.exists():
-            raise FileNotFoundError(f"agent {path}: missing {f.name} (train one with `hybridnav train`)")
+            shipped = sorted(p.stem for p in WEIGHTS_DIR.glob("*.json"))
+            raise FileNotFoundError(
+                f"agent {str(path)!r} not found (no {f.name}); allowed: a shipped agent's name {shipped} or the path "
+                "of a .pt/.json pair (`hybridnav train` writes one)"
+            )
         if not f.is_file():
             raise ValueError(f"agent {path}: {f} is not a file; allowed: the agent's .pt and .json files")
     if meta_file.stat().st_size > _METADATA_BYTES:
