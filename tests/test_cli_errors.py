@@ -207,3 +207,26 @@ def test_an_input_path_that_does_not_exist_is_said_to_be_not_found(argv, option,
     message = cli_error(capsys, argv)
     assert message.split(" error: ")[1].startswith(f"argument {option}: ") and "nope" in message, message
     assert "' not found; allowed: " in message or "'] not found; allowed: " in message, message
+
+
+def test_a_missing_demonstrations_file_or_agent_given_in_python_is_not_found(tmp_path: Path):
+    """``train()`` said "invalid" for a demonstrations file that does not exist, ``load_policy`` "missing nope.json"."""
+    from hybridnav.agents.config import TrainConfig
+    from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner
+    from hybridnav.agents.train import train
+
+    allowed = "allowed: a file written by `hybridnav demonstrate`"
+    with pytest.raises(ValueError, match=rf"^TrainConfig\.demonstrations: 'nowhere\.npz' not found; {allowed}$"):
+        train(TrainConfig(steps=256, n_envs=2, demonstrations="nowhere.npz"), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+    (tmp_path / "half.json").write_text("{}")  # the pair without its weights
+    for agent, path, missing in [
+        ("nope", WEIGHTS_DIR / "nope", "nope.json"),
+        (str(tmp_path / "final"), tmp_path / "final", "final.json"),
+        (str(tmp_path / "half"), tmp_path / "half", "half.pt"),
+    ]:
+        with pytest.raises(FileNotFoundError) as info:
+            SDRLPlanner(agent=agent)
+        message = str(info.value)
+        assert message.startswith(f"agent {str(path)!r} not found (no {missing}); allowed: ") and "\n" not in message
+        assert "a shipped agent's name ['sdrl-complete', " in message and "the path of a .pt/.json pair" in message

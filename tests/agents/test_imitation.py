@@ -142,7 +142,7 @@ def test_a_run_starts_from_the_clone_and_records_it(demonstrations: Demonstratio
     assert record["steps"] == len(demonstrations.actions) and len(record["losses"]) == 2
     rows = (out / "eval.csv").read_text().splitlines()
     assert rows[1].startswith("0,")  # the clone is evaluated before PPO's first step
-    with pytest.raises(ValueError, match=r"TrainConfig\.demonstrations='nowhere\.npz' is invalid"):
+    with pytest.raises(ValueError, match=r"TrainConfig\.demonstrations: 'nowhere\.npz' not found"):
         train(TrainConfig(steps=256, n_envs=2, demonstrations="nowhere.npz"), tmp_path / "other", progress=False)
 
 
