@@ -336,6 +336,7 @@ def _pair_force(
 
 
 _ROBOT_MARGIN = 0.2  # [m] the reflex gives the robot this much room beyond touching (people: none)
+_SOLID_MARGIN = 0.02  # [m] a standing robot in view is solid to walkers with the reflex this far beyond its body
 
 
 @njit(cache=True)
@@ -566,9 +567,19 @@ def social_force_step(crowd, params, group, robot, segments, circles):
                 acc[i, 1] += group_strength * dy / d
 
     # --- integrate (semi-implicit Euler), cap speed and per-step displacement
+    # With the reflex, a standing robot in a walker's view is solid to them, as walls are: no one steps into a
+    # standing body they can see (the reflex's push and sidestep come first; this is its last resort).
+    robot_stands = reflex_time > 0.0 and params.robot_reflex and robot[2] * robot[2] + robot[3] * robot[3] < 0.0025
     for i in range(n):
         if scripted[i]:
             continue
+        solid_robot = False
+        if robot_stands:
+            rx = robot[0] - pos[i, 0]
+            ry = robot[1] - pos[i, 1]
+            rd = np.sqrt(rx * rx + ry * ry)
+            sp = np.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])  # in view of where they walk
+            solid_robot = sp < 1e-9 or rd < 1e-9 or rx * vel[i, 0] + ry * vel[i, 1] >= cos_half_fov * rd * sp
         vx = vel[i, 0] + acc[i, 0] * dt
         vy = vel[i, 1] + acc[i, 1] * dt
         sp = np.sqrt(vx * vx + vy * vy)
@@ -608,6 +619,15 @@ def social_force_step(crowd, params, group, robot, segments, circles):
                 if d < rr - 1e-12 and d > 1e-12:
                     px = circles[m, 0] + dx / d * rr
                     py = circles[m, 1] + dy / d * rr
+                    moved = True
+            if solid_robot:
+                dx = px - robot[0]
+                dy = py - robot[1]
+                d = np.sqrt(dx * dx + dy * dy)
+                rr = radius[i] + robot_radius + _SOLID_MARGIN
+                if d < rr - 1e-12 and d > 1e-12:
+                    px = robot[0] + dx / d * rr
+                    py = robot[1] + dy / d * rr
                     moved = True
             if not moved:
                 settled = True

@@ -83,3 +83,20 @@ def test_two_walkers_head_on_step_aside_in_the_fitted_crowd(behaviour):
 
     assert closest(1.0) >= 0.0  # they pass, at most brushing shoulders
     assert closest(0.0) < -0.1  # without the reflex they walk into each other
+
+
+@pytest.mark.parametrize("kind", [PedType.ADULT, PedType.SERVICEROBOT, PedType.CHILD])
+def test_a_standing_robot_in_view_is_solid_when_the_push_is_not_enough(kind):
+    """The reflex's last resort: however weak its push (here next to none; in the fitted crowd a slow service robot
+    braking on it, a child pulled on by its group), a walker who sees the standing robot does not step into it."""
+    peds = Pedestrians.create([[2.0, 10.0]], [0.3], [kind], [sorted(MOVING_STATES)[0]], goal=[[18.0, 10.0]])
+    peds.vel[0] = [0.3, 0.0]
+    force = dataclasses.replace(fitted_social_force(), reflex_time=1.0, reflex_strength=1e-3)
+    w = World(
+        maps.open_room(20, 20), (*ROBOT, math.pi / 2), peds, np.random.default_rng(0), WorldConfig(social_force=force)
+    )
+    gaps = []
+    for _ in range(300):
+        w.step(0.0, 0.0)
+        gaps.append(math.dist(w.peds.pos[0], ROBOT) - w.crowd.radius[0] - w.robot.config.radius)
+    assert min(gaps) >= 0.0 and min(gaps) < 0.1  # it came up to the robot, and stopped there
