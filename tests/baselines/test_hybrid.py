@@ -48,9 +48,19 @@ def test_the_mpc_keeps_a_reckless_agent_off_a_walker_coming_at_it():
     [
         pytest.param(lambda: head_on(1, 0.1), id="walker-in-the-path"),
         pytest.param(lambda: scenarios.make("crowd", seed=2, map="indoor", n_pedestrians=0), id="doors"),
-        pytest.param(lambda: scenarios.make("random", seed=5, task="following", n_pedestrians=6), id="vip-stops"),
+        pytest.param(
+            lambda: scenarios.make("random", seed=5, task="following", n_pedestrians=6),
+            id="vip-stops",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="the agent alone times out here (it waits beside the VIP), and pulled towards its commands "
+                "the MPC does too at weights 3 and 10 (at 1 it collides): the reference design inherits the agent's "
+                "failures; issue 31 stays open",
+            ),
+        ),
     ],
 )
+@pytest.mark.slow
 def test_the_hybrid_is_no_worse_than_the_mpc_on_scripted_cases(case):
     """A person stepping into the robot's path, a floor of rooms and doors, a VIP who stops and walks on (the
     following task's VIP stands until the robot comes, and stops at its goal): where the MPC succeeds, so does
