@@ -88,12 +88,13 @@ def test_a_protocol_runs_the_hybrid_with_its_settings_in_worker_processes(tmp_pa
 
     toml = tmp_path / "hybrid.toml"
     toml.write_text(
-        'name = "hybrid-check"\nbase_seed = 7\ntimeout = 20.0\n'
+        'name = "hybrid-check"\nbase_seed = 7\ntimeout = 8.0\n'
         'planners = [{ name = "sdrl+mpc", label = "hybrid-w5", weight = 5 }, "mpc"]\n'
         '[[cells]]\nlabel = "random"\nscenario = "random"\ntask = "navigation"\nepisodes = 2\n'
         "params = { n_pedestrians = 4 }\n"
     )
     spec = protocols.load(toml)
-    assert [p.label for p in spec.planners] == ["hybrid-w5", "mpc"]
+    assert list(spec.planners) == ["hybrid-w5", "mpc"]
+    assert [(d.label, d.name, dict(d.settings)) for d in spec.configured] == [("hybrid-w5", "sdrl+mpc", {"weight": 5})]
     summary = run_protocol(spec, tmp_path / "run", workers=2, progress=False, log=lambda _: None)
-    assert summary.errors == 0 and summary.ran == 4
+    assert summary.errors == 0 and summary.ran == 2
