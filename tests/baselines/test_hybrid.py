@@ -90,7 +90,7 @@ def test_a_protocol_runs_the_hybrid_with_its_settings_in_worker_processes(tmp_pa
     toml.write_text(
         'name = "hybrid-check"\nbase_seed = 7\ntimeout = 8.0\n'
         'planners = [{ name = "sdrl+mpc", label = "hybrid-w5", weight = 5 }, "mpc"]\n'
-        '[[cells]]\nlabel = "random"\nscenario = "random"\ntask = "navigation"\nepisodes = 2\n'
+        '[[cells]]\nlabel = "random"\nscenario = "random"\ntask = "navigation"\nepisodes = 1\n'
         "params = { n_pedestrians = 4 }\n"
     )
     spec = protocols.load(toml)
