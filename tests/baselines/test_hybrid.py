@@ -98,3 +98,17 @@ def test_a_protocol_runs_the_hybrid_with_its_settings_in_worker_processes(tmp_pa
     assert [(d.label, d.name, dict(d.settings)) for d in spec.configured] == [("hybrid-w5", "sdrl+mpc", {"weight": 5})]
     summary = run_protocol(spec, tmp_path / "run", workers=2, progress=False, log=lambda _: None)
     assert summary.errors == 0 and summary.ran == 2
+
+
+def test_the_hybrid_protocol_runs_the_agents_benchmarks_episodes():
+    """hybrid.toml: agents.toml's cells and targets.toml's oblivious one, the same seeds, with the hybrid and its
+    parts in every cell (and behind OMPL's path indoors)."""
+    folder = Path(protocols.__file__).parent / "protocols"
+    hybrid, agents, targets = (protocols.load(folder / f"{name}.toml") for name in ("hybrid", "agents", "targets"))
+    cell = {c.label: (c.scenario, c.task, dict(c.params)) for c in (*agents.cells, *targets.cells)}
+    assert {c.label for c in hybrid.cells} == {c.label for c in agents.cells} | {"random-oblivious"}
+    assert all(cell[c.label] == (c.scenario, c.task, dict(c.params)) for c in hybrid.cells)
+    assert hybrid.base_seed == agents.base_seed == targets.base_seed
+    runs = {(s.planner, s.cell) for s in protocols.select(hybrid)}
+    assert all((p, c.label) in runs for p in ("sdrl+mpc", "mpc", "sdrl-complete", "reference") for c in hybrid.cells)
+    assert ("ompl+sdrl+mpc", "indoor") in runs
