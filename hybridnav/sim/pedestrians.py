@@ -573,13 +573,6 @@ def social_force_step(crowd, params, group, robot, segments, circles):
     for i in range(n):
         if scripted[i]:
             continue
-        solid_robot = False
-        if robot_stands:
-            rx = robot[0] - pos[i, 0]
-            ry = robot[1] - pos[i, 1]
-            rd = np.sqrt(rx * rx + ry * ry)
-            sp = np.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])  # in view of where they walk
-            solid_robot = sp < 1e-9 or rd < 1e-9 or rx * vel[i, 0] + ry * vel[i, 1] >= cos_half_fov * rd * sp
         vx = vel[i, 0] + acc[i, 0] * dt
         vy = vel[i, 1] + acc[i, 1] * dt
         sp = np.sqrt(vx * vx + vy * vy)
@@ -593,6 +586,13 @@ def social_force_step(crowd, params, group, robot, segments, circles):
         oy = pos[i, 1]
         px = ox + vx * dt
         py = oy + vy * dt
+        solid_robot = False
+        if robot_stands:  # in the view of where they walk now
+            rx = robot[0] - ox
+            ry = robot[1] - oy
+            rd = np.sqrt(rx * rx + ry * ry)
+            sp = np.sqrt(vx * vx + vy * vy)
+            solid_robot = sp < 1e-9 or rd < 1e-9 or rx * vx + ry * vy >= cos_half_fov * rd * sp
         # --- project out of walls and solid circles
         settled = False
         for _ in range(params.projection_iterations + 1):
