@@ -368,6 +368,15 @@ def _reflex_side(px, py, vx, vy, r, ox, oy, ovx, ovy, other_r, margin, reflex_ti
 
 
 @njit(cache=True)
+def _in_view(ox, oy, sx, sy, tx, ty, cos_half_fov):
+    """Whether the point ``t`` lies in the view of a walker at ``o`` stepping ``s`` (where they really go, walls
+    included; no step: whichever way they face)."""
+    rx, ry = tx - ox, ty - oy
+    step, dist = math.sqrt(sx * sx + sy * sy), math.sqrt(rx * rx + ry * ry)
+    return step < 1e-12 or dist < 1e-12 or sx * rx + sy * ry >= cos_half_fov * step * dist
+
+
+@njit(cache=True)
 def _reflex(fx, fy, side, ex, ey):
     """The reflex's sidestep added to its push ``(fx, fy)``: as hard as the push, across the walking direction
     ``e``, to ``side`` (+1: right)."""
@@ -567,8 +576,8 @@ def social_force_step(crowd, params, group, robot, segments, circles):
                 acc[i, 1] += group_strength * dy / d
 
     # --- integrate (semi-implicit Euler), cap speed and per-step displacement
-    # With the reflex, a standing robot in a walker's view is solid to them, as walls are: no one steps into a
-    # standing body they can see (the reflex's push and sidestep come first; this is its last resort).
+    # With the reflex, a standing robot in view of a walker's step is solid to them, as walls are: no one steps into
+    # a standing body they can see (the reflex's push and sidestep come first; this is its last resort).
     robot_stands = reflex_time > 0.0 and params.robot_reflex and robot[2] * robot[2] + robot[3] * robot[3] < 0.0025
     for i in range(n):
         if scripted[i]:
@@ -586,13 +595,6 @@ def social_force_step(crowd, params, group, robot, segments, circles):
         oy = pos[i, 1]
         px = ox + vx * dt
         py = oy + vy * dt
-        solid_robot = False
-        if robot_stands:  # in the view of where they walk now
-            rx = robot[0] - ox
-            ry = robot[1] - oy
-            rd = np.sqrt(rx * rx + ry * ry)
-            sp = np.sqrt(vx * vx + vy * vy)
-            solid_robot = sp < 1e-9 or rd < 1e-9 or rx * vx + ry * vy >= cos_half_fov * rd * sp
         # --- project out of walls and solid circles
         settled = False
         for _ in range(params.projection_iterations + 1):
@@ -620,12 +622,13 @@ def social_force_step(crowd, params, group, robot, segments, circles):
                     px = circles[m, 0] + dx / d * rr
                     py = circles[m, 1] + dy / d * rr
                     moved = True
-            if solid_robot:
+            if robot_stands:
                 dx = px - robot[0]
                 dy = py - robot[1]
                 d = np.sqrt(dx * dx + dy * dy)
                 rr = radius[i] + robot_radius + _SOLID_MARGIN
-                if d < rr - 1e-12 and d > 1e-12:
+                seen = _in_view(ox, oy, px - ox, py - oy, robot[0], robot[1], cos_half_fov)
+                if d < rr - 1e-12 and d > 1e-12 and seen:
                     px = robot[0] + dx / d * rr
                     py = robot[1] + dy / d * rr
                     moved = True
