@@ -723,7 +723,8 @@ def _recorded(seed: int, p: ScenarioParams) -> Scenario:
         raise ValueError(
             f"recording {rec.name!r}: in {_VIP_WINDOWS} windows of {window:g} s nobody walks "
             f"{p.min_goal_distance:g} m or more without leaving, no faster than {_VIP_PACE:g} × the "
-            f"robot's {p.world.robot.v_max:g} m/s on average, for the following task's VIP "
+            f"robot's {p.world.robot.v_max:g} m/s on average (robot='walking' keeps their pace), for the following "
+            "task's VIP "
             "(ScenarioParams.min_goal_distance, window)"
         )
     box = np.array([[bounds[0], bounds[1]], [bounds[2], bounds[1]], [bounds[2], bounds[3]], [bounds[0], bounds[3]]])

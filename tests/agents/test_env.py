@@ -62,6 +62,8 @@ INFINITE_BOX = "ignore:.*observation space m..imum value is -?infinity:UserWarni
 @pytest.mark.parametrize(("scenario", "task", "observation", "actions"), CONFIGS)
 def test_every_configuration_passes_the_env_checkers(scenario, task, observation, actions):
     kwargs = dict(scenario=scenario, task=task, observation=observation, actions=actions, max_time=2.0)
+    if scenario == "recorded":  # recorded people walk at their pace: the robot that keeps it
+        kwargs["scenario_params"] = {"robot": "walking"}
     gym_check_env(CrowdEnv(**kwargs), skip_render_check=True)
     sb3_check_env(CrowdEnv(**kwargs), warn=True)
 
