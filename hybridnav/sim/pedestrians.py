@@ -627,8 +627,8 @@ def social_force_step(crowd, params, group, robot, segments, circles):
                 dy = py - robot[1]
                 d = np.sqrt(dx * dx + dy * dy)
                 rr = radius[i] + robot_radius + _SOLID_MARGIN
-                seen = _in_view(ox, oy, px - ox, py - oy, robot[0], robot[1], cos_half_fov)
-                if d < rr - 1e-12 and d > 1e-12 and seen:
+                touching = d < rr - 1e-12 and d > 1e-12
+                if touching and _in_view(ox, oy, px - ox, py - oy, robot[0], robot[1], cos_half_fov):
                     px = robot[0] + dx / d * rr
                     py = robot[1] + dy / d * rr
                     moved = True
