@@ -759,11 +759,11 @@ def _recorded_vip(
 
     The VIP is in the scene from the window's start without a break for ``_VIP_TIME`` or more, walks on average
     no faster than ``_VIP_PACE`` × the robot's top speed (a recorded VIP does not wait for its follower) and
-    ends at least
-    ``p.min_goal_distance`` from where they began (picked at random among those); the goal is their position
-    a second before they leave or the window ends; the robot starts 1.5 to 3 m behind them, facing their way,
-    inside the scene's walls ``bounds`` ``(xmin, ymin, xmax, ymax)`` and clear of everyone's recorded track
-    over the window's first ``_CLEAR_TIME`` (an exact replay's people walk into a robot they cannot see).
+    ends at least ``p.min_goal_distance`` from where they began (picked at random among those); the goal is
+    their position a second before they leave or the window ends; the robot starts 1.5 to 3 m behind them,
+    facing their way, inside the scene's walls ``bounds`` ``(xmin, ymin, xmax, ymax)`` and clear of everyone's
+    recorded track over the window's first ``_CLEAR_TIME`` (an exact replay's people walk into a robot they
+    cannot see).
     """
     steps, dt = replay.steps, replay.dt
     present = replay.present

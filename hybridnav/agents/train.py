@@ -194,9 +194,8 @@ planner leads it (``docs/results.md``)."""
 REAL_TRAINING_SPAN = (0.0, 0.6)
 """The part of each recording (fractions of its duration, ``ScenarioParams.span``) the ``real`` world trains on."""
 REAL_VALIDATION_SPAN = (0.6, 0.8)
-"""The part its evaluations during training and its validation replay: people and windows training never saw."""
-REAL_TEST_SPAN = (0.8, 1.0)
-"""The part left for the benchmark of the agents trained there (``eval/protocols/agents-real.toml``)."""
+"""The part its evaluations during training and its validation replay: people and windows training never saw.
+The last 20 % is left for testing the agents trained there."""
 REAL_WINDOW = 30.0  # [s] the held-out recorded windows (the validation and test parts are short)
 
 _FITTED = {"crowd_model": "fitted", "group_size": (2, 4), "standing_share": 0.25, "robot": "walking"}
