@@ -25,17 +25,7 @@ from eval import protocol as protocols
 from eval.stats import mcnemar_exact
 from hybridnav.agents.train import VALIDATION_SEED_OFFSET, held_out
 from hybridnav.episode import run_episode
-from hybridnav.planners import make_planner
 from hybridnav.tasks import TASKS
-
-
-def planner(entry: str | dict) -> tuple[str, str, dict]:
-    """``(label, name, settings)`` of a ``--planners`` entry: a name, or a table with ``name`` and ``label``."""
-    if isinstance(entry, str):
-        return entry, entry, {}
-    settings = dict(entry)
-    name = settings.pop("name")
-    return settings.pop("label", name), name, settings
 
 
 def read(path: Path) -> list[dict]:
@@ -47,11 +37,11 @@ def run(args: argparse.Namespace) -> None:
     done = {(r["planner"], r["index"]) for r in read(args.out)}
     for k in range(args.episodes):
         condition = conditions[k % len(conditions)]
-        for label, name, settings in args.planners:
-            if (label, k) in done:
+        for planner in args.planners:
+            if (planner.label, k) in done:
                 continue
-            result = run_episode(condition.make(VALIDATION_SEED_OFFSET + k), make_planner(name, **settings))
-            row = {"planner": label, "index": k, "condition": condition.label, "outcome": result.outcome}
+            result = run_episode(condition.make(VALIDATION_SEED_OFFSET + k), planner.make())
+            row = {"planner": planner.label, "index": k, "condition": condition.label, "outcome": result.outcome}
             with args.out.open("a") as f:
                 f.write(json.dumps(row) + "\n")
 
@@ -86,7 +76,9 @@ def main() -> None:
     parser.add_argument("--summary", action="store_true", help="only print the summary of --out")
     args = parser.parse_args()
     if not args.summary:
-        args.planners = [planner(entry) for entry in protocols.parse_planners_text(args.planners)]
+        known: dict[str, protocols.PlannerDef] = {}  # the tables' definitions, by label
+        labels = protocols.planner_defs(protocols.parse_planners_text(args.planners), "planners", known, "--planners")
+        args.planners = [known.get(label, protocols.PlannerDef(label, label)) for label in labels]
         args.out.parent.mkdir(parents=True, exist_ok=True)
         run(args)
     summary(args.out)
