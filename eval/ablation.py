@@ -8,7 +8,7 @@ answers the agents issue's questions:
 * success per cell, agent and seed, and pooled over the seeds (Wilson 95 %);
 * the planned comparisons :data:`COMPARISONS` on the pooled counts, Fisher's
   exact test, Holm-adjusted over the comparisons of a cell;
-* each agent against the floor, the trivial :data:`FLOOR` planner, when the run
+* each agent against the floor, the trivial reference planner (:data:`eval.report.REFERENCE`), when the run
   has it: the difference in points and Fisher's test, Holm over a cell's agents
   (an evaluation that cannot tell an agent from the floor says so here);
 * the safety-zone intrusion ratio per pedestrian type, pooled over the
@@ -28,12 +28,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from eval.report import table
+from eval.report import REFERENCE, table
 from eval.stats import bootstrap_mean, fisher_success, holm, wilson
 from eval.store import Store, StoreError
 from hybridnav.sim.pedestrians import PedType
 
-__all__ = ["COMPARISONS", "FLOOR", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main"]
+__all__ = ["COMPARISONS", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main"]
 
 SEED_SEPARATOR = "."
 """Between an agent and its training seed in a planner label: ``sdrl-complete.seed1``."""
@@ -46,8 +46,6 @@ COMPARISONS = (
 """The planned comparisons of the ablation (agents issue): semantics vs none, the safety zone's share, the state's;
 and the lookahead's (``eval/protocols/lookahead.toml``: the same agent with ``lookahead = 0``). A run tests those
 whose two agents it holds."""
-FLOOR = "reference"
-"""The trivial planner (drive at the goal, brake near people) every agent must clear."""
 PERSON_TYPES = tuple(k.name.lower() for k in (PedType.ADULT, PedType.CHILD, PedType.ELDER))
 """The pedestrian types of the intrusion table (``intrusion_<type>`` metrics, :mod:`eval.metrics`)."""
 
@@ -113,15 +111,15 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
     ]
     out += table(("cell", "a", "b", "success a", "success b", "odds ratio", "p", "p (Holm)"), body)
 
-    if FLOOR in agents:
-        out += ["", f"## Against the floor, `{FLOOR}` (pooled seeds; Fisher exact, Holm over a cell's agents)", ""]
-        versus_floor = [(a, FLOOR) for a in agents if a != FLOOR]
+    if REFERENCE in agents:
+        out += ["", f"## Against the floor, `{REFERENCE}` (pooled seeds; Fisher exact, Holm over a cell's agents)", ""]
+        versus_floor = [(a, REFERENCE) for a in agents if a != REFERENCE]
         body = [
             (cell, a, f"{k}/{n}", f"{f}/{nf}", f"{100 * (k / n - f / nf):+.0f}", f"{odds:.3g}", f"{p:.3g}", f"{ph:.3g}")
             for cell in cells
             for a, _, k, n, f, nf, odds, p, ph in tested(cell, versus_floor)
         ]
-        out += table(("cell", "agent", "success", FLOOR, "points", "odds ratio", "p", "p (Holm)"), body)
+        out += table(("cell", "agent", "success", REFERENCE, "points", "odds ratio", "p", "p (Holm)"), body)
 
     task = {r["cell"]: r.get("task") for r in rows}
     nav = [c for c in cells if task[c] == "navigation"]

@@ -106,16 +106,16 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             except ImportError:
                 print("  parquet:  skipped (needs pyarrow: pip install 'hybridnav[eval]')")
             try:
-                from eval.ablation import COMPARISONS, FLOOR
+                from eval.ablation import COMPARISONS
                 from eval.report import PAIRWISE, summary, summary_text, write_report
             except ImportError as e:
                 print(f"  figures and report: skipped ({e})")
                 return 0
             figures = _write_figures(rows, store, meta, out / "figures")
             print(f"  figures:  {out / 'figures'} ({len(figures)} PNG)")
-            print(f"  report:   {write_report(rows, meta, figures, out, reference=FLOOR, planned=COMPARISONS)}")
+            print(f"  report:   {write_report(rows, meta, figures, out, planned=COMPARISONS)}")
             print(f"  pairwise: {out / PAIRWISE}")
-            print(summary_text(summary(rows, meta, reference=FLOOR, planned=COMPARISONS)))
+            print(summary_text(summary(rows, meta, planned=COMPARISONS)))
     except (OSError, StoreError) as e:  # the episodes are stored: a rerun of the same command writes the rest
         print(f"error: the exports of {out} could not be written ({e}); the episodes are stored", file=sys.stderr)
         return 1
