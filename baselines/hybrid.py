@@ -9,12 +9,20 @@ as they are. Where the agent's command is safe, the MPC follows it; where it is 
 constraints win, and the MPC's collision check and fallback guard every command as they guard its own.
 The agent's own check (its lookahead) is off by default: the MPC is the safety layer.
 
+With ``patience`` > 0 the MPC leads and the agent pulls only where the MPC stalls: once the robot has
+moved less than a quarter of what its top speed would cover in ``patience`` seconds (and is not within
+1 m of the task's subgoal, where it waits or arrives), the agent's command is the reference for the next
+``patience`` seconds. The MPC alone is stuck at walls it cannot see round, where the agent
+follows its route's corners; elsewhere the MPC keeps its own plan.
+
 ``make_planner("sdrl+mpc", agent="sdrl-safe", weight=5.0, local={"solver": "rti"})``; behind OMPL's path:
 ``ompl+sdrl+mpc``; in a protocol: ``{ name = "sdrl+mpc", label = "hybrid-w5", weight = 5 }``.
 """
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +41,12 @@ class HybridPlanner:
         agent: a shipped agent's name (``sdrl-complete``, ...) or the path of an agent's files.
         weight: how hard the agent's command pulls the MPC's first commands (0: the MPC alone).
         lookahead: the agent's own check, as :class:`~hybridnav.agents.policy.SDRLPlanner` takes it (0: off).
+        patience: [s] how long the MPC may stall before the agent pulls, and for how long it then pulls
+            (0: the agent pulls at every step).
     """
+
+    STALL_PROGRESS = 0.25  # of the distance the top speed covers in ``patience``: moving less is a stall
+    STALL_NEAR = 1.0  # [m] within this of the subgoal the robot waits or arrives: no stall
 
     def __init__(
         self,
@@ -41,18 +54,45 @@ class HybridPlanner:
         agent: str | Path = "sdrl-complete",
         weight: float = 10.0,
         lookahead: float | dict[str, Any] = 0.0,
+        patience: float = 0.0,
     ) -> None:
         from hybridnav.agents.policy import SDRLPlanner  # torch: only where a hybrid is made
 
         self.local = validate("HybridPlanner.local", local, instance(MPCPlanner))
         self.weight = float(validate("HybridPlanner.weight", weight, number(ge=0)))
+        self.patience = float(validate("HybridPlanner.patience", patience, number(ge=0)))
         self.policy = SDRLPlanner(agent=agent, lookahead=lookahead)
+        self._poses: deque[tuple[float, float, float]] = deque()  # (time, x, y) over the last patience s
+        self._pull_until = -math.inf
+        self._v_max = 0.0
 
     def reset(self, info: EpisodeInfo) -> None:
         self.policy.reset(info)
         self.local.reference = None
         self.local.reset(info)
+        self._poses.clear()
+        self._pull_until = -math.inf
+        self._v_max = info.robot.v_max
 
     def act(self, obs: Observation) -> Command:
-        self.local.reference = Reference(self.policy.act(obs), self.weight)
+        command = self.policy.act(obs)  # every step, so that the agent's held action and history stay its own
+        self.local.reference = Reference(command, self.weight) if self._pulls(obs) else None
         return self.local.act(obs)
+
+    def _pulls(self, obs: Observation) -> bool:
+        """Whether the agent's command is the MPC's reference at this step (always, without ``patience``)."""
+        if self.patience == 0:
+            return True
+        x, y = float(obs.robot_pose[0]), float(obs.robot_pose[1])
+        self._poses.append((obs.time, x, y))
+        while len(self._poses) > 1 and obs.time - self._poses[1][0] >= self.patience:
+            self._poses.popleft()  # keep the newest sample at least patience old
+        then, x0, y0 = self._poses[0]
+        stalled = (
+            obs.time - then >= self.patience
+            and math.dist(obs.subgoal, (x, y)) > self.STALL_NEAR
+            and math.hypot(x - x0, y - y0) < self.STALL_PROGRESS * self._v_max * self.patience
+        )
+        if stalled:
+            self._pull_until = obs.time + self.patience
+        return obs.time < self._pull_until

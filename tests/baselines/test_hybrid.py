@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from baselines.hybrid import HybridPlanner
@@ -103,3 +105,27 @@ def test_the_hybrid_protocol_runs_the_agents_benchmarks_episodes():
     runs = {(s.planner, s.cell) for s in protocols.select(hybrid)}
     assert all((p, c.label) in runs for p in ("sdrl+mpc", "mpc", "sdrl-complete", "reference") for c in hybrid.cells)
     assert ("ompl+sdrl+mpc", "indoor") in runs
+
+
+def test_with_patience_the_agent_pulls_only_while_the_robot_stalls_away_from_its_subgoal():
+    episode = Episode(scenarios.make("random", seed=1, n_pedestrians=0, start=(5.0, 10.0, 0.0), goal=(10.0, 10.0)))
+    hybrid = make_planner("sdrl+mpc", patience=2.0)
+    hybrid.reset(episode.info)
+    obs = episode.observe()
+
+    def at(t: float, x: float, subgoal: tuple[float, float] = (10.0, 10.0)) -> bool:
+        pose = np.array([x, 10.0, 0.0])
+        return hybrid._pulls(dataclasses.replace(obs, time=t, robot_pose=pose, subgoal=np.array(subgoal)))
+
+    v_max = episode.info.robot.v_max
+    assert not any(at(0.1 * k, 5.0 + 0.1 * k * v_max) for k in range(40))  # driving at full speed: the MPC leads
+    standing = [at(4.0 + 0.1 * k, 5.0 + 4.0 * v_max) for k in range(30)]
+    # after 5.5 s it has moved less than a quarter of 2 s at full speed: the agent pulls
+    assert not any(standing[:16]) and all(standing[17:])
+    assert at(8.8, 5.0 + 4.0 * v_max + 1.0)  # and pulls for 2 s after the last stall (6.9 s), however it moves
+    assert not at(9.0, 5.0 + 4.0 * v_max + 2.0)
+    hybrid.reset(episode.info)
+    assert not any(at(0.1 * k, 9.5) for k in range(40))  # standing within 1 m of the subgoal: waiting, no stall
+    assert make_planner("sdrl+mpc")._pulls(obs)  # without patience: always
+    with pytest.raises(SettingError, match=r"HybridPlanner.patience=-1 is invalid"):
+        make_planner("sdrl+mpc", patience=-1)
