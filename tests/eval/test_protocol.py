@@ -102,6 +102,25 @@ def test_real_runs_every_recorded_cell_end_to_end(tmp_path: Path):
     assert summary.errors == 0 and summary.ran == len(real.cells)
 
 
+def test_agents_real_is_real_on_what_training_never_saw():
+    """agents-real.toml: real.toml's cells, the recorded ones on the recordings' last 20 % (training replays the
+    first 60 %, its validation the next 20 %) in 30 s windows, seeds of its own; every recorded cell can draw."""
+    from hybridnav import scenarios
+    from hybridnav.agents.train import REAL_TRAINING_SPAN, REAL_VALIDATION_SPAN, REAL_WINDOW
+
+    real, test = protocols.load("real"), protocols.load(Path(protocols.__file__).parent / "protocols/agents-real.toml")
+    assert [c.label for c in test.cells] == [c.label for c in real.cells] and test.base_seed != real.base_seed
+    held_out = {"span": [0.8, 1.0], "window": REAL_WINDOW}
+    assert REAL_TRAINING_SPAN[1] <= REAL_VALIDATION_SPAN[1] <= held_out["span"][0]
+    for mine, theirs in zip(test.cells, real.cells, strict=True):
+        recorded = mine.scenario == "recorded"
+        assert (mine.scenario, mine.task) == (theirs.scenario, theirs.task)
+        assert dict(mine.params) == {**theirs.params, **(held_out if recorded else {})}, mine.label
+        if recorded:
+            scenarios.make("recorded", seed=test.base_seed, task=mine.task, **dict(mine.params))
+    assert {"sdrl-complete", "sdrl-safe", "sdrl-nosafe", "sdrl-raw", "mpc", "reference"} <= set(test.planners)
+
+
 def test_builtin_names_and_paths_load_the_same(tmp_path: Path):
     by_name = protocols.load("quick")
     by_path = protocols.load(protocols.builtin_path("quick"))
