@@ -57,7 +57,10 @@ Solvers (``MPCConfig.solver``):
   (the first step, or after a brake) iterates up to ``max_iter`` SQP steps.
   Real-time iterations do not converge within a step but track the solution
   over steps; the collision check and the fallback guard each command as
-  they do ipopt's.
+  they do ipopt's. With ``rescue`` (a slack limit in metres) an iterate that
+  fails, would collide or violates a keep-out distance by more than that
+  is solved again by ipopt on the same NLP, from the iterate: ipopt's time
+  where the real-time iteration is in doubt, the QP's time elsewhere.
 
 ``"rti"`` is the faster solver and the weaker MPC, so ipopt stays the default
 (its speed and success against ipopt's on the same episodes, and the solvers
@@ -212,6 +215,10 @@ class _NLP:
         self.ubg = np.tile(np.r_[np.zeros(self.NX), np.full(self.n_soft, np.inf), np.zeros(self.n_ramp)], n)
         problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
         self.cold, self.warm = _solvers(c, problem)
+        # ipopt on the same NLP, for the real-time iterates that MPCConfig.rescue sends back
+        self.rescue = (
+            ca.nlpsol("mpc_rescue", "ipopt", problem, _ipopt_options(c)) if self.rti and c.rescue is not None else None
+        )
 
     def ramp_bounds(self, first: np.ndarray, later: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(lbg, ubg)`` with the command changes bounded by ``±first`` ``(2,)`` at stage 0 and ``±later`` after."""
@@ -245,20 +252,28 @@ class _NLP:
         return np.concatenate([b[s:].ravel(), np.repeat(b[-1:], s, axis=0).ravel(), v[n * width :]])
 
 
+_QUIET = {"print_time": False, "error_on_fail": False}
+
+
+def _ipopt_options(c: MPCConfig) -> dict[str, Any]:
+    """ipopt's options of a cold solve."""
+    base = _QUIET | {
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": c.max_iter,
+        "ipopt.tol": c.tol,
+        "ipopt.acceptable_tol": 10 * c.tol,
+        "ipopt.mu_strategy": c.mu_strategy,
+    }
+    if c.max_solve_time is not None:
+        base["ipopt.max_wall_time"] = c.max_solve_time
+    return base
+
+
 def _solvers(c: MPCConfig, problem: dict[str, Any]) -> tuple[ca.Function, ca.Function]:
     """The cold-start and warm-start solvers of ``problem`` for ``c.solver`` (see :data:`SOLVERS`)."""
-    quiet = {"print_time": False, "error_on_fail": False}
     if c.solver == "ipopt":
-        base = quiet | {
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": c.max_iter,
-            "ipopt.tol": c.tol,
-            "ipopt.acceptable_tol": 10 * c.tol,
-            "ipopt.mu_strategy": c.mu_strategy,
-        }
-        if c.max_solve_time is not None:
-            base["ipopt.max_wall_time"] = c.max_solve_time
+        base = _ipopt_options(c)
         warm = base | {
             "ipopt.max_iter": c.warm_max_iter,
             "ipopt.warm_start_init_point": "yes",
@@ -270,7 +285,7 @@ def _solvers(c: MPCConfig, problem: dict[str, Any]) -> tuple[ca.Function, ca.Fun
             "ipopt.warm_start_mult_bound_push": 1e-6,
         }
         return ca.nlpsol("mpc_cold", "ipopt", problem, base), ca.nlpsol("mpc_warm", "ipopt", problem, warm)
-    base = quiet | {
+    base = _QUIET | {
         "qpsol": "hpipm",
         "qpsol_options": {"hpipm": _HPIPM, "error_on_fail": False},
         "print_header": False,
@@ -312,7 +327,8 @@ class MPCPlanner:
             ``step``, ``time`` [s] (the whole call), ``solve_time`` [s] (the solver's call, wall
             clock), ``solve_cpu_time`` [s] (the same, process CPU time),
             ``tracker_time`` [s], ``iterations`` (both attempts), ``restarted`` (the warm
-            start failed and a cold solve followed), ``status`` (the solver's return
+            start failed and a cold solve followed), ``rescued`` (ipopt's solution drove in place of a real-time
+            iterate in doubt, ``MPCConfig.rescue``), ``status`` (the solver's return
             status, ``"exception: ..."`` or ``"non-finite input"``), ``fallback`` (bool), ``reason``
             (``""``, ``"solver"``, ``"budget"``, ``"collision"``),
             ``slack_max`` and ``n_tracks``.
@@ -425,25 +441,22 @@ class MPCPlanner:
             args = {key: value for key, value in args.items() if key not in ("lam_x0", "lam_g0")}
             sol, status, more, ok = _solve(nlp.cold, args, nlp.rti)
             iterations += more
+        reason, w, slack_max = self._judge(sol, ok, time.perf_counter() - t_solve, x0, discs, bodies)
+        rescued = False
+        if nlp.rescue is not None and reason != "budget" and (reason or slack_max > c.rescue):
+            # A real-time iterate in doubt: ipopt on the same NLP, from that iterate (or the guess it started from).
+            guess = {"x0": w if w is not None else args["x0"]}
+            again = {key: value for key, value in args.items() if key not in ("lam_x0", "lam_g0")} | guess
+            sol2, status2, more, ok2 = _solve(nlp.rescue, again, False)
+            iterations += more
+            judged = self._judge(sol2, ok2, time.perf_counter() - t_solve, x0, discs, bodies)
+            if not judged[0]:
+                (reason, w, slack_max), sol, status, rescued = judged, sol2, status2, True
         solve_time, solve_cpu = time.perf_counter() - t_solve, time.process_time() - cpu_solve
-
-        reason, slack_max = "", math.nan
-        if sol is not None and ok:
-            w = np.asarray(sol["x"]).ravel()
-            if not np.all(np.isfinite(w)):
-                ok = False
-        if not ok:
-            reason = "solver"
-        elif c.max_solve_time is not None and solve_time > c.max_solve_time:
-            reason = "budget"
-        else:
-            u_plan, _, slacks = nlp.split(w)
-            slack_max = float(slacks.max()) if len(slacks) else 0.0
-            if self._collides(x0, u_plan[0], discs, bodies):
-                reason = "collision"
         if reason:
             command = self._fallback(x0, discs, bodies, reason)
         else:
+            u_plan = nlp.split(w)[0]
             self._plan = _Plan(u_plan, w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
             command = u_plan[0]
         v = float(np.clip(command[0], self._limits.v_min, self._limits.v_max))
@@ -459,6 +472,7 @@ class MPCPlanner:
                 "tracker_time": tracker_time,
                 "iterations": iterations,
                 "restarted": restarted,
+                "rescued": rescued,
                 "status": status,
                 "fallback": bool(reason),
                 "reason": reason,
@@ -469,6 +483,21 @@ class MPCPlanner:
         return Command(v, wz)
 
     # ------------------------------------------------------------------ pieces
+    def _judge(
+        self, sol: Any, ok: bool, solve_time: float, x0: np.ndarray, discs: np.ndarray, bodies: np.ndarray
+    ) -> tuple[str, np.ndarray | None, float]:
+        """``(reason, w, slack_max)`` of a solve: why its plan may not drive (``""``: it may; ``"solver"``,
+        ``"budget"``, ``"collision"``), its primal vector where finite, its largest slack [m] (NaN without a plan)."""
+        w = np.asarray(sol["x"]).ravel() if sol is not None and ok else None
+        if w is None or not np.all(np.isfinite(w)):
+            return "solver", None, math.nan
+        budget = self.config.max_solve_time
+        if budget is not None and solve_time > budget:
+            return "budget", w, math.nan
+        u_plan, _, slacks = self._nlp.split(w)
+        slack_max = float(slacks.max()) if len(slacks) else 0.0
+        return ("collision" if self._collides(x0, u_plan[0], discs, bodies) else ""), w, slack_max
+
     def _perceive(self, obs: Observation) -> TrackSet:
         if self.config.perception == "truth":
             h = obs.humans

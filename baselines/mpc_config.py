@@ -36,6 +36,7 @@ def _weight(default: float, unit: str | None, doc: str) -> float:
 
 @checked_init(
     rules=[
+        Rule("rescue", 'None unless solver = "rti"', lambda c: c.rescue is None or c.solver == "rti"),
         Rule(
             "w_slack",
             "w_slack + w_slack_sq > 0 (the slacks must cost something)",
@@ -160,6 +161,14 @@ class MPCConfig:
         check=integer(ge=1),
         doc='SQP steps (one QP each) of a warm-started control step with ``solver="rti"`` (1: the real-time '
         "iteration); a cold start takes up to ``max_iter``",
+    )
+    rescue: float | None = setting(
+        None,
+        unit="m",
+        check=optional(number(ge=0)),
+        doc='with ``solver="rti"``: a real-time iterate that fails, would collide, or violates a keep-out distance by '
+        "more than this (its largest slack) is solved again by ipopt on the same NLP, from that iterate, and "
+        "ipopt's solution drives where it passes the checks. ``None``: never (the real-time iterate or a fallback)",
     )
     slacks: str | None = setting(
         None,

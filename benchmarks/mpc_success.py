@@ -84,6 +84,7 @@ def run(args: argparse.Namespace) -> None:
                         "solve_ms_median": float(np.median(solve)) if len(solve) else None,
                         "solve_ms_p99": float(np.percentile(solve, 99)) if len(solve) else None,
                         "fallbacks": mpc.fallback_count,
+                        "rescues": sum(s["rescued"] for s in mpc.stats),
                     }
                     out.write(json.dumps(row) + "\n")
                     out.flush()

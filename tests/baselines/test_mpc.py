@@ -15,6 +15,7 @@ from baselines.tracking import TrackerConfig
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
 from hybridnav.planners import Command, Humans, make_planner
+from hybridnav.settings import SettingError
 from hybridnav.sim.pedestrians import PedType, SocialForceConfig, SocialState
 from hybridnav.sim.robot import ROBOT_PROFILES, Robot, RobotConfig, unicycle_step, wrap_angle
 from hybridnav.sim.world import WorldConfig
@@ -119,6 +120,20 @@ def test_rti_takes_its_iterations_per_warm_step(iterations):
     run_episode(scenarios.make("random", seed=1, n_pedestrians=6), p, max_time=6)
     warm = [s["iterations"] for s in p.stats[1:] if not s["restarted"] and not s["fallback"]]
     assert len(warm) > 30 and max(warm) == iterations
+
+
+def test_rti_with_a_rescue_hands_iterates_in_doubt_to_ipopt():
+    """``rescue``: a real-time iterate over the slack limit is solved again by ipopt, whose plan then drives; a
+    walker coming at the robot makes some; without ``rescue`` none are."""
+    plain, rescuing = MPCPlanner(solver="rti"), MPCPlanner(solver="rti", rescue=0.0)
+    for p in (plain, rescuing):
+        run_episode(head_on(0), p, max_time=20)
+    assert not any(s["rescued"] for s in plain.stats)
+    rescued = [s for s in rescuing.stats if s["rescued"]]
+    assert rescued and all(s["status"] == "Solve_Succeeded" and not s["fallback"] for s in rescued)
+    assert len(rescued) < len(rescuing.stats)  # an iterate within its limits (no slack at all) drives itself
+    with pytest.raises(SettingError, match=r"rescue.*solver"):
+        MPCConfig(rescue=0.01)  # ipopt: nothing to rescue
 
 
 # ------------------------------------------------------------------ closed loop
