@@ -11,17 +11,21 @@ episodes: episode ``k`` is condition ``k mod 6`` of the world's held-out conditi
 uses (:data:`~hybridnav.agents.train.VALIDATION_SEED_OFFSET`): neither training's nor the benchmark's, so
 a design chosen on them is tested afresh by ``eval/protocols/hybrid.toml``. One JSON line per episode is
 appended to ``--out`` (a rerun skips those there: resumable); ``--summary`` prints successes per condition
-and planner, and each planner's paired exact McNemar p against the first.
+and planner, each planner's paired exact McNemar p against the first, and its smoothness (turn-rate sign
+flips, jerk_w) and time to goal.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import statistics
 from collections import defaultdict
 from pathlib import Path
 
 from eval import protocol as protocols
+from eval.metrics import jerk, time_to_goal, turn_flips
 from eval.stats import mcnemar_exact
 from hybridnav.agents.train import VALIDATION_SEED_OFFSET, held_out
 from hybridnav.episode import run_episode
@@ -35,13 +39,24 @@ def read(path: Path) -> list[dict]:
 def run(args: argparse.Namespace) -> None:
     conditions = held_out(TASKS, args.world)
     done = {(r["planner"], r["index"]) for r in read(args.out)}
+    made = {planner.label: planner.make() for planner in args.planners}  # a planner resets for every episode
     for k in range(args.episodes):
         condition = conditions[k % len(conditions)]
         for planner in args.planners:
             if (planner.label, k) in done:
                 continue
-            result = run_episode(condition.make(VALIDATION_SEED_OFFSET + k), planner.make())
-            row = {"planner": planner.label, "index": k, "condition": condition.label, "outcome": result.outcome}
+            scenario = condition.make(VALIDATION_SEED_OFFSET + k)
+            result = run_episode(scenario, made[planner.label])
+            success = result.outcome == "success"
+            row = {
+                "planner": planner.label,
+                "index": k,
+                "condition": condition.label,
+                "outcome": result.outcome,
+                "time_to_goal": time_to_goal(result.trajectory, success),
+                "jerk_w": jerk(result.trajectory, scenario.params.world.dt)["jerk_w"],
+                "turn_flips": turn_flips(result.trajectory),
+            }
             with args.out.open("a") as f:
                 f.write(json.dumps(row) + "\n")
 
@@ -65,6 +80,17 @@ def summary(path: Path) -> None:
         c = sum(outcome[first, k] and not outcome[label, k] for k in shared)
         p = f"{mcnemar_exact(b, c):.3g} (+{b}/-{c})" if label != first else ""
         print(label.ljust(24) + "".join(f"{s}/{n}".rjust(15) for s, n in cells) + f"{total[0]}/{total[1]}".rjust(10), p)
+    # Smoothness over the episodes every planner has it for; time to goal where every planner succeeded.
+    metric = {(r["planner"], r["index"]): r for r in rows if "turn_flips" in r}
+    both = [k for k in {k for _, k in metric} if all((p, k) in metric for p in labels)]
+    won = [k for k in both if all(outcome[p, k] for p in labels)]
+    print(f"\nover {len(both)} episodes (time to goal: the {len(won)} that every planner succeeded in):")
+    print("planner".ljust(24) + "turn flips".rjust(12) + "jerk_w".rjust(10) + "time to goal [s]".rjust(18))
+    for label in labels:
+        flips = statistics.fmean(metric[label, k]["turn_flips"] for k in both) if both else math.nan
+        jerk_w = statistics.fmean(metric[label, k]["jerk_w"] for k in both) if both else math.nan
+        ttg = statistics.median(metric[label, k]["time_to_goal"] for k in won) if won else math.nan
+        print(label.ljust(24) + f"{flips:12.3f}{jerk_w:10.2f}{ttg:18.1f}")
 
 
 def main() -> None:

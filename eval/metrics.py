@@ -56,6 +56,7 @@ __all__ = [
     "surface_distances",
     "task_phase",
     "time_to_goal",
+    "turn_flips",
     "vip_metrics",
 ]
 
@@ -267,6 +268,17 @@ def jerk(trajectory: Mapping[str, np.ndarray], dt: float) -> dict[str, float]:
         "jerk_w": float(mean[1]),
         "jerk_w_rms": float(rms[1]),
     }
+
+
+def turn_flips(trajectory: Mapping[str, np.ndarray]) -> float:
+    """Share of the applied commands (``command[1:]``, as :func:`jerk`) whose turn rate changes sign from the one
+    before, both turning (``|w|`` ≥ :data:`FROZEN_W`): a planner that wavers left and right; ``nan`` under 2."""
+    w = np.asarray(trajectory["command"], dtype=float)[1:, 1]
+    if len(w) < 2:
+        return float("nan")
+    turning = np.abs(w) >= FROZEN_W
+    flips = turning[1:] & turning[:-1] & (np.sign(w[1:]) != np.sign(w[:-1]))
+    return float(flips.mean())
 
 
 def frozen_time(

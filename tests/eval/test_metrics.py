@@ -115,6 +115,14 @@ def test_jerk_of_a_known_speed_profile():
     assert all(math.isnan(x) for x in metrics.jerk(make_traj(np.zeros((3, 2))), DT).values())
 
 
+def test_turn_flips_count_sign_changes_between_turning_commands():
+    # row 0 (at rest) is left out; then +, -, 0 (not turning), +, + : one flip of the four pairs (+ then -)
+    w = np.array([-1.0, 0.5, -0.5, 0.0, 0.3, 0.4])
+    traj = make_traj(np.zeros((6, 2)), command=np.column_stack([np.zeros(6), w]))
+    assert metrics.turn_flips(traj) == pytest.approx(1 / 4)
+    assert math.isnan(metrics.turn_flips(make_traj(np.zeros((2, 2)))))
+
+
 def test_clipped_count_ignores_row_zero():
     traj = make_traj(straight(5))
     traj["clipped"][[0, 2, 3]] = True
