@@ -89,6 +89,20 @@ PLANNERS: dict[str, PlannerCase] = {
         ),
         PlannerCase(
             "mpc",
+            kwargs={"solver": "rti", "rescue": 0.01},
+            targets_ms=(2.0, 15.0),
+            note="the same, ipopt on the same NLP where the real-time iterate is in doubt (MPCConfig.rescue)",
+            label="mpc-rescue",
+            baseline="mpc",
+        ),
+        PlannerCase(
+            "sdrl+mpc",
+            targets_ms=(3.0, 15.0),
+            note="the hybrid: the shipped sdrl-complete's command as the ipopt MPC's reference",
+            baseline="mpc",
+        ),
+        PlannerCase(
+            "mpc",
             kwargs={"tracker": {"detection_range": math.inf}},
             targets_ms=(10.0, 50.0),
             note="the same, every pedestrian observed and tracked (no 8 m range)",
