@@ -16,6 +16,11 @@ Two modes (:data:`REPLAY_MODES`):
 In both, a person enters the scene where their track begins (placed there
 with the recorded velocity) and leaves it where it ends; out of the scene a
 row is parked far outside the map, scripted, where nothing sees or touches it.
+A recording's track begins where its annotation does, often mid-scene: a
+person whose track would begin (or resume after a gap) within
+:data:`ENTRY_CLEARANCE` of the robot waits out of the scene until the robot
+is farther, and enters where their track is by then, instead of appearing on
+the robot (those present at the window's start are there from the start).
 """
 
 from __future__ import annotations
@@ -29,12 +34,14 @@ from hybridnav.settings import number, one_of, validate
 from hybridnav.sim.crowd import Crowd
 from hybridnav.sim.recordings import Replay
 
-__all__ = ["MAX_PURSUIT_SPEED", "REPLAY_MODE", "REPLAY_MODES", "Replayer", "parking"]
+__all__ = ["ENTRY_CLEARANCE", "MAX_PURSUIT_SPEED", "REPLAY_MODE", "REPLAY_MODES", "Replayer", "parking"]
 
 REPLAY_MODES = ("exact", "reactive")
 REPLAY_MODE = one_of(REPLAY_MODES)
 MAX_PURSUIT_SPEED = 2.5
 """[m/s] the fastest a reactive person walks to catch up with its track."""
+ENTRY_CLEARANCE = 2.0
+"""[m] a recorded person enters the scene no closer than this to the robot's centre (a second's walk from it)."""
 _PARK_DISTANCE = 1000.0  # [m] beyond the map's corner, farther than any sensor or force reaches
 
 
@@ -79,12 +86,14 @@ class Replayer:
         steps = np.arange(replay.steps)[:, None]
         self._last_seen = np.maximum.accumulate(np.where(replay.present, steps, -1), axis=0)
 
-    def apply(self, crowd: Crowd, k: int) -> None:
+    def apply(self, crowd: Crowd, k: int, robot: np.ndarray) -> None:
         """Set the replayed rows of ``crowd`` for the step that ends at replay step ``k`` (beyond the window's
-        end, everyone has left)."""
+        end, everyone has left), the robot at ``robot`` ``(x, y, ...)``."""
         r = self.replay
         _apply(
             crowd,
+            float(robot[0]),
+            float(robot[1]),
             self.rows,
             r.pos,
             r.vel,
@@ -100,13 +109,16 @@ class Replayer:
 
 
 @njit(cache=True)
-def _apply(crowd, rows, pos, vel, present, last_seen, park, was_present, k, exact, lead_steps, lead):
-    """:meth:`Replayer.apply`'s kernel: ``was_present`` ``(N,)`` is updated to step ``k``'s presence."""
+def _apply(crowd, rx, ry, rows, pos, vel, present, last_seen, park, was_present, k, exact, lead_steps, lead):
+    """:meth:`Replayer.apply`'s kernel: ``was_present`` ``(N,)`` is updated to step ``k``'s presence (a person
+    held out of the scene near the robot, :data:`ENTRY_CLEARANCE`, is not present yet)."""
     steps = pos.shape[0]
     ahead = min(k + lead_steps, steps - 1)
     for j in range(rows.shape[0]):
         i = rows[j]
         here = k < steps and present[k, j]
+        if here and k > 0 and not was_present[j]:  # entering: not on the robot
+            here = (pos[k, j, 0] - rx) ** 2 + (pos[k, j, 1] - ry) ** 2 >= ENTRY_CLEARANCE**2
         if not here:  # out of the scene: parked, still
             crowd.scripted[i] = True
             crowd.pos[i, 0], crowd.pos[i, 1] = park[j, 0], park[j, 1]

@@ -270,7 +270,7 @@ class World:
         self.replay = replay
         self.destinations = destinations
         if replay is not None:
-            replay.apply(self._crowd, 0)
+            replay.apply(self._crowd, 0, self.robot.position)
         xmin, ymin, xmax, ymax = map.bounds
         ac = self.config.awareness
         self._crowd_params = CrowdParams(
@@ -410,7 +410,7 @@ class World:
         r = self.robot
         self._robot_state[:] = r.x, r.y, r.theta, r.v, r.w
         if self.replay is not None:
-            self.replay.apply(self._crowd, self.steps + 1)
+            self.replay.apply(self._crowd, self.steps + 1, self._robot_state)
         if extra_acc is not None:
             self._crowd.extra[:] = extra_acc
             self._extra_set = True

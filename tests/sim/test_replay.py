@@ -14,6 +14,7 @@ from hybridnav import scenarios
 from hybridnav.episode import Episode
 from hybridnav.sim.pedestrians import BODY_RADIUS, PedType
 from hybridnav.sim.recordings import load
+from hybridnav.sim.replay import ENTRY_CLEARANCE
 
 
 def _two_walkers(tmp_path) -> str:
@@ -59,16 +60,27 @@ def test_exact_replay_hits_the_recorded_samples():
 
 
 def test_people_enter_where_their_tracks_begin_and_are_parked_out_of_the_scene():
+    """Out of the scene is parked; in it is where the track is on entering; a track that begins (or resumes)
+    near the (standing) robot waits out of the scene and enters where it is once it has left the robot's reach."""
     sc = scenarios.make("recorded", seed=2, recording="students001", replay="reactive", window=30.0)
     w, r = sc.build_world(), sc.replay
     xmin, ymin, xmax, ymax = sc.map.bounds
+    robot = w.robot.position
+    before = r.present[0].copy()
+    held = 0
     for k in range(1, r.steps):
         w.step(0.0, 0.0)
         pos = w.peds.pos[: r.people]
         inside = (pos[:, 0] >= xmin) & (pos[:, 0] <= xmax) & (pos[:, 1] >= ymin) & (pos[:, 1] <= ymax)
-        np.testing.assert_array_equal(inside, r.present[k])
-        entering = r.present[k] & ~r.present[k - 1]
+        assert not (inside & ~r.present[k]).any()  # nobody is in the scene off their track's time
+        waiting = r.present[k] & ~inside
+        held += int(waiting.sum())
+        assert (np.linalg.norm(r.pos[k, waiting] - robot, axis=1) < ENTRY_CLEARANCE).all()
+        assert not (waiting & before).any()  # only someone entering waits
+        entering = inside & ~before
         np.testing.assert_allclose(pos[entering], r.pos[k, entering], atol=1e-9)
+        before = inside
+    assert held  # this window has someone whose track begins by the robot
 
 
 def test_a_reactive_crowd_with_no_robot_near_keeps_to_its_tracks():
@@ -170,6 +182,26 @@ def test_the_follower_starts_inside_the_scene():
             sc = scenarios.make("recorded", seed=seed, recording=recording, task="following", robot="walking")
             episode = Episode(sc, 60.0)
             assert not episode.done, (recording, seed, episode.reason)
+
+
+def test_nobody_enters_the_scene_on_the_robot():
+    """A track begins where its annotation does, often mid-scene: behind a VIP who has just come in lies the way
+    others come in, and 7 of the first 40 episodes of real.toml's hotel-following-exact had someone appear within
+    1 m of the robot's start in the first 3 s. Now a person entering near the robot waits out of the scene until
+    it is 2 m away (ENTRY_CLEARANCE); the robot here stands where it started."""
+    entered_near = 0
+    for seed in range(12):
+        sc = scenarios.make("recorded", seed=seed, recording="biwi_hotel", task="following", robot="walking")
+        episode = Episode(sc, 60.0)
+        world, robot = episode.world, episode.world.robot.position.copy()
+        inside = np.abs(world.peds.pos[:, 0]) < 500
+        for _ in range(40):
+            world.step(0.0, 0.0)
+            now = np.abs(world.peds.pos[:, 0]) < 500
+            entering = now & ~inside
+            entered_near += int((np.linalg.norm(world.peds.pos[entering] - robot, axis=1) < ENTRY_CLEARANCE).sum())
+            inside = now
+    assert entered_near == 0
 
 
 def test_a_span_keeps_the_windows_inside_its_part_of_the_recording():
