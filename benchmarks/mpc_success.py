@@ -42,7 +42,7 @@ import numpy as np
 
 from baselines.mpc_config import SOLVERS
 from eval import protocol as protocols
-from eval.stats import fisher_success, holm
+from eval.stats import fisher_success, holm, mcnemar_exact
 from hybridnav.episode import run_episode
 from hybridnav.planners import make_planner
 
@@ -153,6 +153,20 @@ def summary(rows: list[dict[str, Any]], solvers: list[str]) -> str:
                 f"| {cell} | {s} | {n} | {ok} ({ok / n:.0%}) | {hit} ({hit / n:.0%}) | "
                 f"{np.median(med):.2f} | {np.median(p99):.2f} | {test} |"
             )
+    # Paired: the episodes one solver succeeded in and the first did not (+), and the reverse (-), exact McNemar.
+    lines += ["", "| cell | solver | success vs first, paired (+ / −) | McNemar p |", "|---|---|---|---|"]
+    for s in solvers[1:]:
+        pooled = [0, 0, 0, 0]
+        for cell in [*cells, "all"]:
+            if cell == "all":
+                b, c, ok, ok0 = pooled
+            else:
+                pairs = [(v[s]["outcome"] == "success", v[solvers[0]]["outcome"] == "success")
+                         for (c_, _), v in paired.items() if c_ == cell]  # fmt: skip
+                b, c = sum(x and not y for x, y in pairs), sum(y and not x for x, y in pairs)
+                ok, ok0 = sum(x for x, _ in pairs), sum(y for _, y in pairs)
+                pooled = [pooled[0] + b, pooled[1] + c, pooled[2] + ok, pooled[3] + ok0]
+            lines.append(f"| {cell} | {s} | {ok} vs {ok0} (+{b} / −{c}) | {mcnemar_exact(b, c):.3g} |")
     return "\n".join(lines)
 
 
