@@ -21,6 +21,7 @@ import argparse
 import json
 import math
 import statistics
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -46,7 +47,9 @@ def run(args: argparse.Namespace) -> None:
             if (planner.label, k) in done:
                 continue
             scenario = condition.make(VALIDATION_SEED_OFFSET + k)
+            t0 = time.perf_counter()
             result = run_episode(scenario, made[planner.label])
+            wall = time.perf_counter() - t0
             success = result.outcome == "success"
             row = {
                 "planner": planner.label,
@@ -56,6 +59,8 @@ def run(args: argparse.Namespace) -> None:
                 "time_to_goal": time_to_goal(result.trajectory, success),
                 "jerk_w": jerk(result.trajectory, scenario.params.world.dt)["jerk_w"],
                 "turn_flips": turn_flips(result.trajectory),
+                "steps": result.steps,
+                "wall_s": wall,
             }
             with args.out.open("a") as f:
                 f.write(json.dumps(row) + "\n")
