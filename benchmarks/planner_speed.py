@@ -102,6 +102,14 @@ PLANNERS: dict[str, PlannerCase] = {
             baseline="mpc",
         ),
         PlannerCase(
+            "sdrl+mpc",
+            kwargs={"local": {"solver": "rti", "rescue": 0.01}},
+            targets_ms=(3.0, 15.0),
+            note="the hybrid on the rescuing real-time MPC",
+            label="sdrl+mpc-rescue",
+            baseline="mpc",
+        ),
+        PlannerCase(
             "mpc",
             kwargs={"tracker": {"detection_range": math.inf}},
             targets_ms=(10.0, 50.0),
