@@ -85,8 +85,11 @@ def summary(path: Path) -> None:
         c = sum(outcome[first, k] and not outcome[label, k] for k in shared)
         p = f"{mcnemar_exact(b, c):.3g} (+{b}/-{c})" if label != first else ""
         print(label.ljust(24) + "".join(f"{s}/{n}".rjust(15) for s, n in cells) + f"{total[0]}/{total[1]}".rjust(10), p)
-    # Smoothness over the episodes every planner has it for; time to goal where every planner succeeded.
+    # Smoothness over the episodes that every planner of the last episode has it for (a planner dropped from the
+    # design leaves the comparison); time to goal where every one of them succeeded.
     metric = {(r["planner"], r["index"]): r for r in rows if "turn_flips" in r}
+    last = max(r["index"] for r in rows)
+    labels = [p for p in labels if (p, last) in outcome]
     both = [k for k in {k for _, k in metric} if all((p, k) in metric for p in labels)]
     won = [k for k in both if all(outcome[p, k] for p in labels)]
     print(f"\nover {len(both)} episodes (time to goal: the {len(won)} that every planner succeeded in):")
