@@ -52,7 +52,7 @@ class HybridPlanner:
         self,
         local: Planner,
         agent: str | Path = "sdrl-complete",
-        weight: float = 10.0,
+        weight: float = 3.0,
         lookahead: float | dict[str, Any] = 0.0,
         patience: float = 0.0,
     ) -> None:
