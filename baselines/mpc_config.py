@@ -41,7 +41,7 @@ def _weight(default: float, unit: str | None, doc: str) -> float:
             "w_slack",
             "w_slack + w_slack_sq > 0 (the slacks must cost something)",
             lambda c: c.w_slack + c.w_slack_sq > 0,
-        )
+        ),
     ],
 )
 @dataclass(frozen=True)
