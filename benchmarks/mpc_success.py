@@ -156,16 +156,11 @@ def summary(rows: list[dict[str, Any]], solvers: list[str]) -> str:
     # Paired: the episodes one solver succeeded in and the first did not (+), and the reverse (-), exact McNemar.
     lines += ["", "| cell | solver | success vs first, paired (+ / −) | McNemar p |", "|---|---|---|---|"]
     for s in solvers[1:]:
-        pooled = [0, 0, 0, 0]
+        won = {key: (v[s]["outcome"] == "success", v[solvers[0]]["outcome"] == "success") for key, v in paired.items()}
         for cell in [*cells, "all"]:
-            if cell == "all":
-                b, c, ok, ok0 = pooled
-            else:
-                pairs = [(v[s]["outcome"] == "success", v[solvers[0]]["outcome"] == "success")
-                         for (c_, _), v in paired.items() if c_ == cell]  # fmt: skip
-                b, c = sum(x and not y for x, y in pairs), sum(y and not x for x, y in pairs)
-                ok, ok0 = sum(x for x, _ in pairs), sum(y for _, y in pairs)
-                pooled = [pooled[0] + b, pooled[1] + c, pooled[2] + ok, pooled[3] + ok0]
+            pairs = [both for (where, _), both in won.items() if cell in (where, "all")]
+            b, c = sum(x and not y for x, y in pairs), sum(y and not x for x, y in pairs)
+            ok, ok0 = sum(x for x, _ in pairs), sum(y for _, y in pairs)
             lines.append(f"| {cell} | {s} | {ok} vs {ok0} (+{b} / −{c}) | {mcnemar_exact(b, c):.3g} |")
     return "\n".join(lines)
 
