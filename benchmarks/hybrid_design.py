@@ -89,12 +89,12 @@ def summary(path: Path) -> None:
     # design leaves the comparison); time to goal where every one of them succeeded.
     metric = {(r["planner"], r["index"]): r for r in rows if "turn_flips" in r}
     last = max(r["index"] for r in rows)
-    labels = [p for p in labels if (p, last) in outcome]
-    both = [k for k in {k for _, k in metric} if all((p, k) in metric for p in labels)]
-    won = [k for k in both if all(outcome[p, k] for p in labels)]
+    current = [p for p in labels if (p, last) in outcome]
+    both = [k for k in {k for _, k in metric} if all((p, k) in metric for p in current)]
+    won = [k for k in both if all(outcome[p, k] for p in current)]
     print(f"\nover {len(both)} episodes (time to goal: the {len(won)} that every planner succeeded in):")
     print("planner".ljust(24) + "turn flips".rjust(12) + "jerk_w".rjust(10) + "time to goal [s]".rjust(18))
-    for label in labels:
+    for label in current:
         flips = statistics.fmean(metric[label, k]["turn_flips"] for k in both) if both else math.nan
         jerk_w = statistics.fmean(metric[label, k]["jerk_w"] for k in both) if both else math.nan
         ttg = statistics.median(metric[label, k]["time_to_goal"] for k in won) if won else math.nan
