@@ -125,7 +125,7 @@ _PARAM_KEYS = tuple(
     if f.name not in ("task", "fixed", "world", "task_config")
 )
 _LABEL = re.compile(r"^[A-Za-z0-9_.-]+$")
-_PLANNER_LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
+_PLANNER_LABEL = re.compile(r"^[A-Za-z0-9_.+@-]+$")
 _PLANNER_TABLE = "{ name = <planner name>, label = <its label>, <setting> = <value>, ... }"
 _LIST = f"comma-separated planner names and tables {_PLANNER_TABLE}"
 
@@ -579,7 +579,7 @@ def planner_defs(value: Any, key: str, known: dict[str, PlannerDef], where: str 
             raise invalid(f"{at}.label", label, f"a label for planner {name!r} with settings {sorted(settings)}")
         label = name if label is None else label
         if not isinstance(label, str) or not _PLANNER_LABEL.match(label):
-            raise invalid(f"{at}.label", label, "letters, digits, '_', '.', '+', '-' (it is part of the episode keys)")
+            raise invalid(f"{at}.label", label, "letters, digits, '_', '.', '+', '-', '@' (it is part of the episode keys)")
         if (label != name or settings) and _is_planner_name(label):
             raise invalid(f"{at}.label", label, f"a label that is not the name of a planner (e.g. '{name}-1')")
         definition = PlannerDef(label, name, settings)

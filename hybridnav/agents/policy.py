@@ -276,3 +276,5 @@ def shipped_agent(name: str) -> Callable[..., SDRLPlanner]:
 sdrl_complete = shipped_agent("sdrl-complete")
 sdrl_safe = shipped_agent("sdrl-safe")
 sdrl_nosafe = shipped_agent("sdrl-nosafe")
+# The fourth generation: trained among people as they really move (TrainConfig.world = "real").
+sdrl_complete_real = shipped_agent("sdrl-complete@real")

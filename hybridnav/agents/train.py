@@ -633,8 +633,9 @@ def checked(lookahead: bool) -> float:
     return SDRLPlanner.lookahead if lookahead else 0.0
 
 
-AGENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
-"""What an agent's name (``hybridnav ship --name``) may be: a file name without a folder, ``sdrl-complete``."""
+AGENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*(?:@[A-Za-z0-9][A-Za-z0-9_.-]*)?")
+"""What an agent's name (``hybridnav ship --name``) may be: a file name without a folder, ``sdrl-complete``,
+with at most one ``@<world>`` tag, ``sdrl-complete@real`` (the agent trained in that world)."""
 
 
 def check_agent_name(name: str) -> str:
@@ -642,7 +643,7 @@ def check_agent_name(name: str) -> str:
     if not isinstance(name, str) or not AGENT_NAME.fullmatch(name) or name.endswith((".pt", ".json")):
         raise ValueError(
             f"name={name!r} is invalid; allowed: a non-empty name of letters, digits, '_', '.', '+', '-' "
-            "(no folder, no suffix), e.g. sdrl-complete"
+            "(no folder, no suffix) and at most one '@<tag>', e.g. sdrl-complete or sdrl-complete@real"
         )
     return name
 

@@ -22,6 +22,7 @@ from hybridnav.agents.policy import WEIGHTS_DIR, SDRLPlanner, load_policy
 from hybridnav.agents.train import TrainConfig, held_out, median_run, ship, train, validate
 from hybridnav.episode import Episode
 from hybridnav.planners import Command, make_planner
+from hybridnav.sim.recordings import RECORDINGS
 from hybridnav.tasks import OUTCOMES, TASKS
 
 SHIPPED = ("sdrl-complete", "sdrl-safe", "sdrl-nosafe", "sdrl-raw")
@@ -390,6 +391,39 @@ def test_shipped_agent_rides_smoothly(name: str):
     """Sign flips of the turn rate on at most 20 % of the steps (the agents issue's floor)."""
     w = np.concatenate([np.asarray(r.trajectory["command"])[:, 1] for r in navigation_results(name, "aware crowd")])
     assert np.mean(w[1:] * w[:-1] < 0) <= 0.20
+
+
+# ------------------------------------------------------------------ the fourth generation on recorded people
+# Navigation in windows of the recordings' last 20 % (what neither training, 0-60 %, nor its validation, 60-80 %,
+# replayed), people blind to the robot and people giving way, on seeds of neither the validation nor the protocols.
+REAL_SHIPPED = ("sdrl-complete@real",)
+RECORDED_HELD_OUT = [
+    (recording, replay, seed)
+    for recording in RECORDINGS
+    for replay in ("exact", "reactive")
+    for seed in range(9_000_000, 9_000_003)
+]
+
+
+def recorded_successes(planner_name: str) -> int:
+    planner = make_planner(planner_name)
+    return sum(
+        run_episode(
+            scenarios.make(
+                "recorded", seed=seed, recording=recording, replay=replay, robot="walking", span=(0.8, 1.0), window=30.0
+            ),
+            planner,
+            max_time=30.0,
+        ).outcome
+        == "success"
+        for recording, replay, seed in RECORDED_HELD_OUT
+    )
+
+
+@pytest.mark.parametrize("name", REAL_SHIPPED)
+def test_the_fourth_generation_beats_the_reference_on_held_out_recorded_windows(name: str):
+    assert WEIGHTS_DIR.joinpath(f"{name}.json").exists(), f"shipped weights {name} are missing from {WEIGHTS_DIR}"
+    assert recorded_successes(name) > recorded_successes("reference")
 
 
 def test_a_shipped_agents_name_runs_another_trainings_weights(tiny_run: Path):
