@@ -149,7 +149,7 @@ def test_ship_refuses_a_bad_name_a_damaged_run_file_repeated_folders_or_mixed_va
     weights = tmp_path / "weights"
     weights.mkdir()
     argv = ["ship", "--weights-dir", str(weights)]
-    for name in ("", "../up", "x.pt"):
+    for name in ("", "../up", "x.pt", "x@a@b", "@real"):
         assert "argument --name: name=" in cli_error(capsys, [*argv, "--name", name, str(good)])
     assert not list(tmp_path.glob("*.pt")) and not list(weights.iterdir())
     broken = fake_run(tmp_path / "b" / "seed1", final="{")
