@@ -49,22 +49,24 @@ restarted cold from the same primal guess.
 
 Solvers (``MPCConfig.solver``):
 
-* ``"ipopt"`` (default): interior point to convergence, as above.
-* ``"rti"``: casadi's ``sqpmethod`` with the exact Hessian and hpipm (a
+* ``"ipopt"``: interior point to convergence, as above.
+* ``"rti"`` (default): casadi's ``sqpmethod`` with the exact Hessian and hpipm (a
   Riccati-based QP solver that exploits the stage structure; its ``"speed"``
   mode), ``rti_iterations`` full QP steps per control step (default 1, no line
   search) from the shifted previous primal and dual solution; a cold start
   (the first step, or after a brake) iterates up to ``max_iter`` SQP steps.
   Real-time iterations do not converge within a step but track the solution
   over steps; the collision check and the fallback guard each command as
-  they do ipopt's. With ``rescue`` (a slack limit in metres) an iterate that
-  fails, would collide or violates a keep-out distance by more than that
-  is solved again by ipopt on the same NLP, from the iterate: ipopt's time
-  where the real-time iteration is in doubt, the QP's time elsewhere.
+  they do ipopt's. With ``rescue`` (a slack limit in metres, default
+  0.01) an iterate that fails, would collide or violates a keep-out distance
+  by more than that is solved again by ipopt on the same NLP, from the
+  iterate: ipopt's time where the real-time iteration is in doubt, the QP's
+  time elsewhere.
 
-``"rti"`` is the faster solver and the weaker MPC, so ipopt stays the default
-(its speed and success against ipopt's on the same episodes, and the solvers
-tried and left out: ``docs/results.md``). A solve that fails, ends over ``max_solve_time`` (if set), or whose
+Real-time iterations alone (``rescue=None``) are the weaker MPC; rescued they
+succeed as often as ipopt on the same episodes at a fraction of its time,
+so they are the default (the paired comparison, and the solvers tried and
+left out: ``docs/results.md``). A solve that fails, ends over ``max_solve_time`` (if set), or whose
 first step would drive the robot's body into a predicted pedestrian's
 (moving out of an overlap is allowed) gives a fallback command instead:
 the previous plan shifted on (when it is still clear), else a brake

@@ -36,7 +36,6 @@ def _weight(default: float, unit: str | None, doc: str) -> float:
 
 @checked_init(
     rules=[
-        Rule("rescue", 'None unless solver = "rti"', lambda c: c.rescue is None or c.solver == "rti"),
         Rule(
             "w_slack",
             "w_slack + w_slack_sq > 0 (the slacks must cost something)",
@@ -154,7 +153,7 @@ class MPCConfig:
         doc='``"shift"`` (the previous plan shifted on, if still clear, else brake) or ``"brake"``',
     )
     solver: str = setting(
-        "ipopt", check=one_of(SOLVERS), doc="how the NLP is solved (costs and outcomes: :mod:`baselines.mpc`)"
+        "rti", check=one_of(SOLVERS), doc="how the NLP is solved (costs and outcomes: :mod:`baselines.mpc`)"
     )
     rti_iterations: int = setting(
         1,
@@ -163,12 +162,13 @@ class MPCConfig:
         "iteration); a cold start takes up to ``max_iter``",
     )
     rescue: float | None = setting(
-        None,
+        0.01,
         unit="m",
         check=optional(number(ge=0)),
         doc='with ``solver="rti"``: a real-time iterate that fails, would collide, or violates a keep-out distance by '
         "more than this (its largest slack) is solved again by ipopt on the same NLP, from that iterate, and "
-        "ipopt's solution drives where it passes the checks. ``None``: never (the real-time iterate or a fallback)",
+        "ipopt's solution drives where it passes the checks. ``None``: never (the real-time iterate or a fallback). "
+        'With ``solver="ipopt"`` it has no effect (ipopt solves every step)',
     )
     slacks: str | None = setting(
         None,

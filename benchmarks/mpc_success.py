@@ -92,9 +92,13 @@ def run(args: argparse.Namespace) -> None:
 
 
 def solver_settings(solver: str) -> dict[str, Any]:
-    """``MPCConfig`` settings of a ``--solvers`` entry: ``"rti"``, or with more settings ``"rti@slacks=each"``."""
+    """``MPCConfig`` settings of a ``--solvers`` entry: ``"rti"``, or with more settings ``"rti@slacks=each"``.
+
+    ``"rti"`` is the real-time iteration alone (``rescue=None``), as in the stored lines; the default MPC is
+    ``"rti@rescue=0.01"``.
+    """
     name, *pairs = solver.split("@")
-    settings: dict[str, Any] = {"solver": name}
+    settings: dict[str, Any] = {"solver": name} | ({"rescue": None} if name == "rti" else {})
     for pair in pairs:
         key, _, value = pair.partition("=")
         settings[key] = json.loads(value) if value[:1].isdigit() or value in ("true", "false") else value

@@ -78,35 +78,31 @@ PLANNERS: dict[str, PlannerCase] = {
     case.key: case
     for case in (
         PlannerCase("reference", note="built-in turn-and-drive planner"),
-        PlannerCase("mpc", targets_ms=(10.0, 50.0), note="casadi/ipopt MPC, 20 × 0.2 s horizon, Kalman tracker"),
         PlannerCase(
             "mpc",
-            kwargs={"solver": "rti"},
-            targets_ms=(1.5, 10.0),
-            note="the same MPC, one hpipm QP per step (SQP real-time iteration)",
-            label="mpc-rti",
-            baseline="mpc",
-        ),
-        PlannerCase(
-            "mpc",
-            kwargs={"solver": "rti", "rescue": 0.01},
             targets_ms=(2.0, 15.0),
-            note="the same, ipopt on the same NLP where the real-time iterate is in doubt (MPCConfig.rescue)",
-            label="mpc-rescue",
-            baseline="mpc",
+            note="casadi MPC, 20 × 0.2 s horizon, Kalman tracker: one hpipm QP per step, ipopt where it is in doubt",
+            baseline="mpc-ipopt",
+        ),
+        PlannerCase(
+            "mpc",
+            kwargs={"solver": "ipopt"},
+            targets_ms=(10.0, 50.0),
+            note="the same MPC, ipopt to convergence every step",
+            label="mpc-ipopt",
+        ),
+        PlannerCase(
+            "mpc",
+            kwargs={"rescue": None},
+            targets_ms=(1.5, 10.0),
+            note="the same, the real-time iteration alone (no ipopt rescue)",
+            label="mpc-rti",
+            baseline="mpc-ipopt",
         ),
         PlannerCase(
             "sdrl+mpc",
             targets_ms=(3.0, 15.0),
-            note="the hybrid: the shipped sdrl-complete's command as the ipopt MPC's reference",
-            baseline="mpc",
-        ),
-        PlannerCase(
-            "sdrl+mpc",
-            kwargs={"local": {"solver": "rti", "rescue": 0.01}},
-            targets_ms=(3.0, 15.0),
-            note="the hybrid on the rescuing real-time MPC",
-            label="sdrl+mpc-rescue",
+            note="the hybrid: the shipped sdrl-complete's command as the MPC's reference",
             baseline="mpc",
         ),
         PlannerCase(

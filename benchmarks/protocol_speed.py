@@ -31,14 +31,15 @@ Markdown goes to stdout, progress to stderr; ``--json FILE`` writes every number
 ``--whole paper --episodes N --out DIR`` measures instead the whole protocol in one run, as
 ``hybridnav benchmark`` runs it: every cell, at most ``N`` episodes each, with the last of
 ``--workers`` (default 2), into the store in ``DIR`` (a rerun resumes it and reports the run as
-resumed). ``--mpc-solver rti`` runs the MPC, also inside ``ompl+mpc``, with that solver
-(labels ``mpc-rti``, ``ompl+mpc-rti``). It reports the run's wall time, the workers' speed-up,
+resumed). ``--mpc-solver ipopt`` runs the MPC, also inside ``ompl+mpc``, with that solver
+(labels ``mpc-ipopt``, ``ompl+mpc-ipopt``; the default MPC is ``rti`` with its rescue). It reports
+the run's wall time, the workers' speed-up,
 the store's bytes per episode, and the full protocol's projection: each (cell, planner)'s
 measured mean episode time × the cell's full episode count (a cell that ran whole is its own
 sum), divided by the run's speed-up; the same for the stored trajectories' bytes, plus the
 store's measured overhead per episode.
 
-    python benchmarks/protocol_speed.py --whole paper --episodes 100 --mpc-solver rti --out runs/paper_rti_100
+    python benchmarks/protocol_speed.py --whole paper --episodes 100 --mpc-solver ipopt --out runs/paper_ipopt_100
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ A protocol file (``eval/protocols/*.toml``) has these keys, and no others::
     planners = ["mpc", "ompl"]      # planner names (see hybridnav.planners.make_planner), or tables with settings:
     # planners = [{ name = "mpc", label = "mpc-h12", horizon = 12 }, "ompl"]
     # a composition's local planner takes its settings in `local`:
-    # { name = "ompl+mpc", label = "ompl+mpc-rti", local = { solver = "rti" } }
+    # { name = "ompl+mpc", label = "ompl+mpc-ipopt", local = { solver = "ipopt" } }
     metrics = "all"                 # or a list of eval.metrics.METRICS names
 
     [[cells]]                       # one cell: a scenario, a task and a number of episodes
@@ -579,7 +579,8 @@ def planner_defs(value: Any, key: str, known: dict[str, PlannerDef], where: str 
             raise invalid(f"{at}.label", label, f"a label for planner {name!r} with settings {sorted(settings)}")
         label = name if label is None else label
         if not isinstance(label, str) or not _PLANNER_LABEL.match(label):
-            raise invalid(f"{at}.label", label, "letters, digits, '_', '.', '+', '-', '@' (it is part of the episode keys)")
+            allowed = "letters, digits, '_', '.', '+', '-', '@' (it is part of the episode keys)"
+            raise invalid(f"{at}.label", label, allowed)
         if (label != name or settings) and _is_planner_name(label):
             raise invalid(f"{at}.label", label, f"a label that is not the name of a planner (e.g. '{name}-1')")
         definition = PlannerDef(label, name, settings)

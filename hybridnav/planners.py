@@ -188,7 +188,7 @@ def make_planner(name: str, **kwargs: Any) -> Planner:
         if not isinstance(local, Mapping):
             raise SettingError(
                 f"planner {name!r}: setting 'local' = {local!r} is invalid; allowed: a table of settings of the "
-                f'local planner {inner!r} (e.g. local = {{ solver = "rti" }})'
+                f'local planner {inner!r} (e.g. local = {{ solver = "ipopt" }})'
             )
         return _factory(outer + "+")(local=make_planner(inner, **local), **kwargs)
     planner = _factory(name)(**kwargs)

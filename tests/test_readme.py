@@ -107,7 +107,7 @@ def stored_count(record: dict, sources: dict) -> tuple[int, int]:
     """A held_out.json record's count as its stored record gives it."""
     path = ROOT / sources[record["source"]]["record"]
     kind = record["source"]
-    if kind in ("lookahead", "targets"):
+    if kind in ("lookahead", "targets", "hybrid"):
         return ablation_counts(path)[(record["protocol_cell"], record["label"])]
     if kind == "lookahead-turn":  # scripts/paired.py's table: success B is the label's
         for line in path.read_text().splitlines():

@@ -355,14 +355,15 @@ def test_protocol_planner_tables_validate_and_keep_plain_hashes(tmp_path: Path):
 
 
 def test_planners_text_round_trip():
-    rti = {"name": "ompl+mpc", "label": "ompl+mpc-rti", "waypoint_distance": 2.0, "local": {"solver": "rti"}}
-    entries = ["mpc", {"name": "mpc", "label": "mpc-h12", "horizon": 12, "tracker": {"dropout": 0.1}}, "ompl+mpc", rti]
+    ipopt = {"name": "ompl+mpc", "label": "ompl+mpc-ipopt", "waypoint_distance": 2.0, "local": {"solver": "ipopt"}}
+    h12 = {"name": "mpc", "label": "mpc-h12", "horizon": 12, "tracker": {"dropout": 0.1}}
+    entries = ["mpc", h12, "ompl+mpc", ipopt]
     text = protocols.planners_text(entries)
     assert protocols.parse_planners_text(text) == entries
     proto, labels = protocols.add_planners(protocols.load("quick"), protocols.parse_planners_text(text))
-    assert labels == ("mpc", "mpc-h12", "ompl+mpc", "ompl+mpc-rti")
-    made = proto.definition("ompl+mpc-rti").make()  # the composition's settings, and its local planner's
-    assert made.settings.waypoint_distance == 2.0 and made.local.config.solver == "rti"
+    assert labels == ("mpc", "mpc-h12", "ompl+mpc", "ompl+mpc-ipopt")
+    made = proto.definition("ompl+mpc-ipopt").make()  # the composition's settings, and its local planner's
+    assert made.settings.waypoint_distance == 2.0 and made.local.config.solver == "ipopt"
     with pytest.raises(ValueError, match="not a TOML inline table"):
         protocols.parse_planners_text("{ name = mpc }")
 

@@ -65,8 +65,8 @@ def test_the_hybrid_is_no_worse_than_the_mpc_on_scripted_cases(case):
 
 
 def test_the_hybrid_takes_its_settings_and_refuses_bad_ones():
-    h = make_planner("sdrl+mpc", agent="sdrl-safe", weight=3, lookahead=6.0, local={"solver": "rti"})
-    assert isinstance(h, HybridPlanner) and h.weight == 3.0 and h.local.config.solver == "rti"
+    h = make_planner("sdrl+mpc", agent="sdrl-safe", weight=3, lookahead=6.0, local={"solver": "ipopt"})
+    assert isinstance(h, HybridPlanner) and h.weight == 3.0 and h.local.config.solver == "ipopt"
     assert h.policy.variant == "safe" and h.policy._lookahead is not None
     behind = make_planner("ompl+sdrl+mpc", local={"weight": 5.0})
     assert isinstance(behind.local, HybridPlanner) and behind.local.weight == 5.0

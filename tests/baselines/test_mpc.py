@@ -15,7 +15,6 @@ from baselines.tracking import TrackerConfig
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
 from hybridnav.planners import Command, Humans, make_planner
-from hybridnav.settings import SettingError
 from hybridnav.sim.pedestrians import PedType, SocialForceConfig, SocialState
 from hybridnav.sim.robot import ROBOT_PROFILES, Robot, RobotConfig, unicycle_step, wrap_angle
 from hybridnav.sim.world import WorldConfig
@@ -99,10 +98,10 @@ def test_settings_as_keywords_and_registry():
 @pytest.mark.parametrize(
     ("settings", "layout", "slacks"),
     [
-        ({}, "each", 8 + 4 + 3),  # one per pedestrian disc, wall and pillar
-        ({"solver": "rti"}, "kind", 3),  # one per kind: the real-time QP's stages stay small
+        ({"solver": "ipopt"}, "each", 8 + 4 + 3),  # one per pedestrian disc, wall and pillar
+        ({}, "kind", 3),  # rti: one per kind, the real-time QP's stages stay small
         ({"solver": "rti", "slacks": "each"}, "each", 8 + 4 + 3),
-        ({"slacks": "kind", "n_walls": 0}, "kind", 2),  # no walls: no wall slack
+        ({"solver": "ipopt", "slacks": "kind", "n_walls": 0}, "kind", 2),  # no walls: no wall slack
     ],
 )
 def test_slack_layouts(settings, layout, slacks):
@@ -125,15 +124,14 @@ def test_rti_takes_its_iterations_per_warm_step(iterations):
 def test_rti_with_a_rescue_hands_iterates_in_doubt_to_ipopt():
     """``rescue``: a real-time iterate over the slack limit is solved again by ipopt, whose plan then drives; a
     walker coming at the robot makes some; without ``rescue`` none are."""
-    plain, rescuing = MPCPlanner(solver="rti"), MPCPlanner(solver="rti", rescue=0.0)
-    for p in (plain, rescuing):
+    plain, rescuing, ipopt = MPCPlanner(rescue=None), MPCPlanner(rescue=0.0), MPCPlanner(solver="ipopt")
+    for p in (plain, rescuing, ipopt):
         run_episode(head_on(0), p, max_time=20)
-    assert not any(s["rescued"] for s in plain.stats)
+    assert not any(s["rescued"] for s in plain.stats + ipopt.stats)  # ipopt: its default rescue has no effect
     rescued = [s for s in rescuing.stats if s["rescued"]]
     assert rescued and all(s["status"] == "Solve_Succeeded" and not s["fallback"] for s in rescued)
     assert len(rescued) < len(rescuing.stats)  # an iterate within its limits (no slack at all) drives itself
-    with pytest.raises(SettingError, match=r"rescue.*solver"):
-        MPCConfig(rescue=0.01)  # ipopt: nothing to rescue
+    assert MPCConfig().solver == "rti" and MPCConfig().rescue == 0.01  # the default: rescued real-time iterations
 
 
 # ------------------------------------------------------------------ closed loop
@@ -239,14 +237,14 @@ def test_keeps_off_walls_and_pillars(planner):
 # ------------------------------------------------------------------ fallback
 def test_failed_solves_fall_back_and_are_counted():
     sc = scenarios.make("random", seed=5, n_pedestrians=5)
-    p = MPCPlanner(max_iter=1)  # ipopt cannot converge in one iteration from a cold start
+    p = MPCPlanner(solver="ipopt", max_iter=1)  # ipopt cannot converge in one iteration from a cold start
     res = run_episode(sc, p, max_time=3)
     assert res.outcome != "error", res.reason
     assert p.fallback_count >= 1
     first = p.stats[0]
     assert first["fallback"] and first["reason"] == "solver" and first["status"] == "Maximum_Iterations_Exceeded"
     assert res.trajectory["command"][1].tolist() == [0.0, 0.0]  # no plan yet: brake
-    tiny = MPCPlanner(max_solve_time=1e-6)
+    tiny = MPCPlanner(solver="ipopt", max_solve_time=1e-6)
     res = run_episode(sc, tiny, max_time=1)
     assert res.outcome != "error", res.reason
     assert tiny.fallback_count == len(tiny.stats) > 0
@@ -272,6 +270,8 @@ def test_every_solver_falls_back_on_failure(solver):
     ep.step(first.v, first.w)
     plan = p._plan.u.copy()
     p._nlp.cold = p._nlp.warm = _Failing()
+    if p._nlp.rescue is not None:  # rti's rescue by ipopt fails too
+        p._nlp.rescue = _Failing()
     cmd = p.act(ep.observe())
     assert p.stats[-1]["reason"] == "solver" and p.stats[-1]["status"] == "exception: RuntimeError"
     assert (cmd.v, cmd.w) == pytest.approx(tuple(plan[0]), abs=1e-12)  # 0.1 s into the 0.2 s first step
