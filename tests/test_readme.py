@@ -76,18 +76,14 @@ def results_table() -> str:
     for r in held_out["records"]:
         rows.setdefault(r["row"], {})[r["cell"]] = (r["successes"], r["episodes"])
     lines = ["| success, held-out | " + " | ".join(cells) + " |", "|---" * (len(cells) + 1) + "|"]
-    fewer = []
     for row, counts in rows.items():
         shown = []
         for cell in cells:
             behind_ompl = counts.get(f"{cell}, OMPL's path")
             shown.append(percent(*counts[cell]) + (f" (`ompl+` {percent(*behind_ompl)})" if behind_ompl else ""))
         lines.append(f"| {row} | " + " | ".join(shown) + " |")
-        assert all(n == counts[c.split(",")[0]][1] for c, (_, n) in counts.items()), row  # OMPL's path: the same n
-        short = [c for c in cells if counts[c][1] != 200]
-        assert all(counts[c][1] == 100 for c in short), row
-        fewer += [f"{row.split(' (')[0]}: 100 (each cell's first) in {', '.join(short)}"] if short else []
-    lines += ["", "200 episodes per planner and cell" + "".join(f"; {x}" for x in fewer) + "."]
+        assert all(n == 200 for _, n in counts.values()), row  # what the footnote says
+    lines += ["", "200 episodes per planner and cell."]
     return "\n".join(lines)
 
 
@@ -107,7 +103,7 @@ def stored_count(record: dict, sources: dict) -> tuple[int, int]:
     """A held_out.json record's count as its stored record gives it."""
     path = ROOT / sources[record["source"]]["record"]
     kind = record["source"]
-    if kind in ("lookahead", "targets", "hybrid"):
+    if kind in ("lookahead", "hybrid"):
         return ablation_counts(path)[(record["protocol_cell"], record["label"])]
     if kind == "lookahead-turn":  # scripts/paired.py's table: success B is the label's
         for line in path.read_text().splitlines():
@@ -123,11 +119,6 @@ def stored_count(record: dict, sources: dict) -> tuple[int, int]:
             and (x.get("settings") or {}) == record["settings"]
         ]  # fmt: skip
         return round(line["success"] * line["episodes"]), line["episodes"]
-    if kind == "mpc-cells":  # section 7's table: the MPC column, out of the first 100 episodes
-        for line in path.read_text().splitlines():
-            c = [x.strip() for x in line.strip().strip("|").split("|")]
-            if len(c) == 6 and c[0].split(" (")[0] == record["protocol_cell"]:
-                return int(re.search(r"\d+", c[4])[0]), 100
     if kind == "agents-ompl-turn":
         text = " ".join(path.read_text().split())
         found = re.search(rf"`{re.escape(record['label'])}` [\d.]+ % \((\d+) of (\d+) indoors", text)
