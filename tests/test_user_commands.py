@@ -357,11 +357,12 @@ def test_protocol_planner_tables_validate_and_keep_plain_hashes(tmp_path: Path):
 def test_planners_text_round_trip():
     ipopt = {"name": "ompl+mpc", "label": "ompl+mpc-ipopt", "waypoint_distance": 2.0, "local": {"solver": "ipopt"}}
     h12 = {"name": "mpc", "label": "mpc-h12", "horizon": 12, "tracker": {"dropout": 0.1}}
-    entries = ["mpc", h12, "ompl+mpc", ipopt]
+    real = {"name": "sdrl+mpc", "label": "hybrid@real", "agent": "sdrl-complete@real"}  # a fourth-generation agent
+    entries = ["mpc", h12, "ompl+mpc", ipopt, "ompl+sdrl-complete@real", real]
     text = protocols.planners_text(entries)
     assert protocols.parse_planners_text(text) == entries
     proto, labels = protocols.add_planners(protocols.load("quick"), protocols.parse_planners_text(text))
-    assert labels == ("mpc", "mpc-h12", "ompl+mpc", "ompl+mpc-ipopt")
+    assert labels == ("mpc", "mpc-h12", "ompl+mpc", "ompl+mpc-ipopt", "ompl+sdrl-complete@real", "hybrid@real")
     made = proto.definition("ompl+mpc-ipopt").make()  # the composition's settings, and its local planner's
     assert made.settings.waypoint_distance == 2.0 and made.local.config.solver == "ipopt"
     with pytest.raises(ValueError, match="not a TOML inline table"):
