@@ -484,6 +484,14 @@ class MPCPlanner:
         )
         return Command(v, wz)
 
+    def observe(self, obs: Observation) -> None:
+        """A step another planner drives (``baselines.gate``): the tracker takes the step's detections as in
+        :meth:`act`, nothing is solved, and the plan is dropped, so that the next :meth:`act` starts cold."""
+        if self._info is None:
+            raise RuntimeError("MPCPlanner.observe called before reset(info)")
+        self._perceive(obs)
+        self._plan = None
+
     # ------------------------------------------------------------------ pieces
     def _judge(
         self, sol: Any, ok: bool, solve_time: float, x0: np.ndarray, discs: np.ndarray, bodies: np.ndarray

@@ -40,6 +40,9 @@ GATES = ("mahalanobis", "euclidean")
 """Association gates: squared Mahalanobis distance of the innovation, or centre distance [m]."""
 
 _NO_MATCH = 1e9  # cost of a gated-out pair in the assignment problem
+UPDATE_CHUNK = 16
+"""Tracks per filterpy update call: a block-diagonal update of M tracks costs O(M³), so a crowd's tracks are updated
+in chunks of this many, which keeps the cost linear in M (``benchmarks/tracker_speed.py``)."""
 
 _SEMANTICS = (  # a track's field, the detection's field it takes, its type
     ("radius", "radius", float),
@@ -309,15 +312,19 @@ class Tracker:
         self._next_id += b
 
     def _correct(self, rows: np.ndarray, z: np.ndarray) -> None:
-        """Update tracks ``rows`` with detections ``z`` ``(M, 2)``: one call over their block-diagonal state."""
-        r, m = self._rows, len(rows)
-        if m not in self._blocks:
-            self._blocks[m] = (np.kron(np.eye(m), self.H), np.kron(np.eye(m), self.R))
-        h, big_r = self._blocks[m]
-        x, p = kf_update(r["x"][rows].reshape(4 * m, 1), _block_diagonal(r["P"][rows]), z.reshape(2 * m, 1), big_r, h)
-        r["x"][rows] = x.reshape(m, 4)
-        i = np.arange(m)
-        r["P"][rows] = p.reshape(m, 4, m, 4)[i, :, i, :]
+        """Update tracks ``rows`` with detections ``z`` ``(M, 2)``: one call per :data:`UPDATE_CHUNK` tracks over
+        their block-diagonal state (its cost grows with the cube of the tracks in it: chunks keep it linear in M)."""
+        r = self._rows
+        for start in range(0, len(rows), UPDATE_CHUNK):
+            chunk, m = rows[start : start + UPDATE_CHUNK], min(UPDATE_CHUNK, len(rows) - start)
+            if m not in self._blocks:
+                self._blocks[m] = (np.kron(np.eye(m), self.H), np.kron(np.eye(m), self.R))
+            h, big_r = self._blocks[m]
+            zc = z[start : start + m].reshape(2 * m, 1)
+            x, p = kf_update(r["x"][chunk].reshape(4 * m, 1), _block_diagonal(r["P"][chunk]), zc, big_r, h)
+            r["x"][chunk] = x.reshape(m, 4)
+            i = np.arange(m)
+            r["P"][chunk] = p.reshape(m, 4, m, 4)[i, :, i, :]
 
     def _associate(self, det: Detections) -> tuple[np.ndarray, np.ndarray]:
         """Hungarian assignment of detections to tracks behind the gate: the matched track rows and detections."""

@@ -85,7 +85,16 @@ def test_every_option_has_help_and_every_help_runs(tmp_path: Path):
     """Item 7: help text on every option of every subcommand; `--help` works in a subprocess."""
     parser = cli.build_parser()
     subcommands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
-    assert set(subcommands) == {"render", "train", "demonstrate", "ship", "planners", "benchmark"}
+    assert set(subcommands) == {
+        "render",
+        "train",
+        "demonstrate",
+        "ship",
+        "planners",
+        "benchmark",
+        "train-gate",
+        "ship-gate",
+    }
     for name, sub in subcommands.items():
         for action in sub._actions:
             assert action.help, f"hybridnav {name} {action.option_strings}: no help text"

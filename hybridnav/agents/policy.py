@@ -48,7 +48,9 @@ __all__ = [
     "WEIGHTS_DIR",
     "SDRLPlanner",
     "load_policy",
+    "load_state",
     "make_policy",
+    "read_files",
     "save_policy",
     "shipped_agent",
 ]
@@ -84,12 +86,72 @@ def save_policy(policy: ActorCriticPolicy, path: Path, metadata: dict[str, Any])
     path.with_suffix(".json").write_text(json.dumps(metadata, indent=2, sort_keys=True, default=str) + "\n")
 
 
+def read_files(path: str | Path, what: str, needed: set[str], not_found: str) -> tuple[dict[str, Any], dict]:
+    """The state dict and the metadata of a ``.pt``/``.json`` pair (an agent's, a gate's), checked as files.
+
+    ``what`` names the pair in messages (``"agent"``), ``needed`` the metadata's required keys, ``not_found`` what
+    is allowed instead of a missing pair. The weights are read with ``torch.load(weights_only=True)``.
+
+    Raises:
+        FileNotFoundError: the ``.json`` or the ``.pt`` file is missing.
+        ValueError: naming the file: metadata that is not a readable JSON object or lacks a ``needed`` key;
+            weights that cannot be read (truncated, not a state dict of tensors) or hold a non-finite value.
+    """
+    path = Path(path)
+    meta_file, weights_file = path.with_suffix(".json"), path.with_suffix(".pt")
+    for f in (meta_file, weights_file):
+        if not f.exists():
+            raise FileNotFoundError(f"{what} {str(path)!r} not found (no {f.name}); allowed: {not_found}")
+        if not f.is_file():
+            raise ValueError(f"{what} {path}: {f} is not a file; allowed: the {what}'s .pt and .json files")
+    if meta_file.stat().st_size > _METADATA_BYTES:
+        raise ValueError(f"{what} metadata {meta_file}: too large; allowed: at most {_METADATA_BYTES} bytes")
+    try:
+        meta = json.loads(meta_file.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
+        raise ValueError(f"{what} metadata {meta_file}: not valid JSON ({type(err).__name__}: {err})") from None
+    except OSError as err:
+        raise ValueError(f"{what} metadata {meta_file}: cannot be read ({err.strerror or err})") from None
+    if not isinstance(meta, dict) or not needed <= set(meta):
+        missing = sorted(needed - set(meta)) if isinstance(meta, dict) else sorted(needed)
+        raise ValueError(f"{what} metadata {meta_file}: lacks {missing}; allowed: a JSON object with {sorted(needed)}")
+    try:
+        state = torch.load(weights_file, weights_only=True)
+        if not isinstance(state, Mapping) or not all(isinstance(t, torch.Tensor) for t in state.values()):
+            raise TypeError(f"a {type(state).__name__}, not a state dict of tensors")
+    except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a bad file
+        detail = " ".join(str(err).split())[:300]  # torch's messages run over many lines
+        raise ValueError(
+            f"{what} weights {weights_file}: cannot be loaded ({type(err).__name__}: {detail}); the file may be "
+            f"truncated or not {'an' if what[0] in 'aeiou' else 'a'} {what}'s weights"
+        ) from None
+    bad = [name for name, tensor in state.items() if not torch.isfinite(tensor).all()]
+    if bad:
+        raise ValueError(f"{what} weights {weights_file}: non-finite values (NaN or inf) in {bad}; refusing to load")
+    return dict(state), meta
+
+
+def load_state(module: torch.nn.Module, state: Mapping[str, Any], path: str | Path, what: str, described: str) -> None:
+    """Load ``state`` (read by :func:`read_files` from ``path``) into ``module``; a misfit is a ``ValueError``
+    naming the weights file and the network its metadata ``described``."""
+    path = Path(path)
+    try:
+        module.load_state_dict(state)
+    except Exception as err:
+        detail = " ".join(str(err).split())[:300]
+        raise ValueError(
+            f"{what} weights {path.with_suffix('.pt')}: cannot be loaded into the {described} network that "
+            f"{path.with_suffix('.json')} describes ({type(err).__name__}: {detail}); the file may be truncated or "
+            f"of another {what}"
+        ) from None
+
+
 def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     """Read an agent written by :func:`save_policy`; returns the policy (eval mode) and its metadata.
 
-    Everything is checked before the network is built: the metadata's fields (``history`` at most
-    :data:`~hybridnav.agents.observation.MAX_HISTORY` frames), then the weights file (a state dict of finite
-    tensors); then the network is made and the weights loaded into it.
+    Everything is checked before the network is built: the files (:func:`read_files`), then the metadata's
+    fields (``history`` at most :data:`~hybridnav.agents.observation.MAX_HISTORY` frames); then the network is
+    made and the weights loaded into it.
 
     Raises:
         FileNotFoundError: the ``.json`` or the ``.pt`` file is missing.
@@ -99,28 +161,13 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
             metadata describes; a weight that is not finite (NaN or infinite).
     """
     path = Path(path)
-    meta_file, weights_file = path.with_suffix(".json"), path.with_suffix(".pt")
-    for f in (meta_file, weights_file):
-        if not f.exists():
-            shipped = sorted(p.stem for p in WEIGHTS_DIR.glob("*.json"))
-            raise FileNotFoundError(
-                f"agent {str(path)!r} not found (no {f.name}); allowed: a shipped agent's name {shipped} or the path "
-                "of a .pt/.json pair (`hybridnav train` writes one)"
-            )
-        if not f.is_file():
-            raise ValueError(f"agent {path}: {f} is not a file; allowed: the agent's .pt and .json files")
-    if meta_file.stat().st_size > _METADATA_BYTES:
-        raise ValueError(f"agent metadata {meta_file}: too large; allowed: at most {_METADATA_BYTES} bytes")
-    try:
-        meta = json.loads(meta_file.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
-        raise ValueError(f"agent metadata {meta_file}: not valid JSON ({type(err).__name__}: {err})") from None
-    except OSError as err:
-        raise ValueError(f"agent metadata {meta_file}: cannot be read ({err.strerror or err})") from None
-    needed = {"variant", "history", "network"}
-    if not isinstance(meta, dict) or not needed <= set(meta):
-        missing = sorted(needed - set(meta)) if isinstance(meta, dict) else sorted(needed)
-        raise ValueError(f"agent metadata {meta_file}: lacks {missing}; allowed: a JSON object with {sorted(needed)}")
+    shipped = sorted(p.stem for p in WEIGHTS_DIR.glob("*.json"))
+    state, meta = read_files(
+        path,
+        "agent",
+        {"variant", "history", "network"},
+        f"a shipped agent's name {shipped} or the path of a .pt/.json pair (`hybridnav train` writes one)",
+    )
     fields = {
         "variant": (one_of(VARIANTS), None),
         "history": (HISTORY, "frames"),
@@ -130,29 +177,9 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     }
     for key, (check, unit) in fields.items():
         if key in meta:
-            validate(f"agent metadata {meta_file}: {key}", meta[key], check, unit)
-    try:
-        state = torch.load(weights_file, weights_only=True)
-        if not isinstance(state, Mapping) or not all(isinstance(t, torch.Tensor) for t in state.values()):
-            raise TypeError(f"a {type(state).__name__}, not a state dict of tensors")
-    except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a bad file
-        detail = " ".join(str(err).split())[:300]  # torch's messages run over many lines
-        raise ValueError(
-            f"agent weights {weights_file}: cannot be loaded ({type(err).__name__}: {detail}); the file may be "
-            "truncated or not an agent's weights"
-        ) from None
-    bad = [name for name, tensor in state.items() if not torch.isfinite(tensor).all()]
-    if bad:
-        raise ValueError(f"agent weights {weights_file}: non-finite values (NaN or inf) in {bad}; refusing to load")
+            validate(f"agent metadata {path.with_suffix('.json')}: {key}", meta[key], check, unit)
     policy = make_policy(ObservationEncoder(meta["variant"], meta["history"]).size, meta["network"])
-    try:
-        policy.load_state_dict(state)
-    except Exception as err:
-        detail = " ".join(str(err).split())[:300]
-        raise ValueError(
-            f"agent weights {weights_file}: cannot be loaded into the {meta['network']!r} network that "
-            f"{meta_file} describes ({type(err).__name__}: {detail}); the file may be truncated or of another agent"
-        ) from None
+    load_state(policy, state, path, "agent", repr(meta["network"]))
     policy.set_training_mode(False)
     return policy, meta
 

@@ -68,6 +68,7 @@ __all__ = [
     "stage_params",
     "stage_reward",
     "stage_scenarios",
+    "start_afresh",
     "train",
     "validate",
     "validation_conditions",
@@ -431,9 +432,10 @@ RUN_FILES = (
 """What :func:`train` writes into a run folder (and ``logs/``): what a fresh start there removes first."""
 
 
-def check_resume(config: TrainConfig, out: Path) -> None:
-    """Refuse to resume the run in ``out`` with ``config`` if any setting but :data:`RESUMABLE` differs from the
-    run's (``out/config.json``), naming the setting, both values and what to do."""
+def check_resume(config: Any, out: Path, resumable: tuple[str, ...] = RESUMABLE) -> None:
+    """Refuse to resume the run in ``out`` with ``config`` (a :class:`TrainConfig`, or another run's settings
+    dataclass) if any setting but ``resumable`` differs from the run's (``out/config.json``), naming the setting,
+    both values and what to do."""
     stored_file = out / "config.json"
     advice = f"rerun with --force (train(..., resume=False)) to start afresh in {out}, or choose a new --out"
     try:
@@ -444,17 +446,18 @@ def check_resume(config: TrainConfig, out: Path) -> None:
         raise ValueError(f"{out}: the run cannot be resumed: {stored_file} is unreadable ({err}); {advice}") from None
     current = json.loads(json.dumps(asdict(config), default=str))  # as config.json holds it (tuples as lists)
     for key in current:
-        if key not in RESUMABLE and stored.get(key) != current[key]:
+        if key not in resumable and stored.get(key) != current[key]:
             raise SettingError(
-                f"TrainConfig.{key}={getattr(config, key)!r} is invalid; allowed: {stored.get(key)!r}, the setting "
-                f"of the run being resumed in {out} ({stored_file}): a resumed run keeps every setting but "
-                f"{list(RESUMABLE)}; {advice}"
+                f"{type(config).__name__}.{key}={getattr(config, key)!r} is invalid; allowed: {stored.get(key)!r}, "
+                f"the setting of the run being resumed in {out} ({stored_file}): a resumed run keeps every setting "
+                f"but {list(resumable)}; {advice}"
             )
 
 
-def _start_afresh(out: Path) -> None:
-    """Remove what an earlier run wrote into ``out`` (:data:`RUN_FILES` and ``logs/``), nothing else."""
-    for name in RUN_FILES:
+def start_afresh(out: Path, files: tuple[str, ...] = RUN_FILES) -> None:
+    """Remove what an earlier run wrote into ``out`` (``files``, :data:`RUN_FILES` of a training, and ``logs/``),
+    nothing else."""
+    for name in files:
         (out / name).unlink(missing_ok=True)
     shutil.rmtree(out / "logs", ignore_errors=True)
 
@@ -493,7 +496,7 @@ def train(
     try:
         out.mkdir(parents=True, exist_ok=True)
         if not resuming:
-            _start_afresh(out)
+            start_afresh(out)
         (out / "config.json").write_text(json.dumps(asdict(config), indent=2, default=str) + "\n")
     except OSError as err:
         raise ValueError(f"--out {str(out)!r}: cannot write the run folder ({err.strerror or err})") from None

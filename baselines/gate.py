@@ -1,0 +1,259 @@
+"""The gate: a learned choice, every ``period`` seconds, of which part drives, the agent or the MPC (``gate+mpc``).
+
+The two parts fail in different places (the agent where walls hide the way, the MPC where it must keep up with a
+VIP), which neither a fixed blend (``baselines.hybrid``) nor either part alone uses. The gate is a small policy
+(an SB3 ``MlpPolicy``, two actions: 0 the agent, 1 the MPC) over :data:`FEATURES`, a compact summary of what the
+robot sees (the task flag, the way to the subgoal, its own speed, the lidar by sector, the nearest people and the
+VIP in the robot's frame), what the agent proposes, and which part drives, since when and how far the robot got in
+the last period. It is trained by PPO on the agent's own training world (``baselines.gate_training``).
+
+Both parts keep their own state whoever drives (:class:`Parts`): the agent decides at every step, as it would
+alone, and the MPC's tracker takes every step's detections (:meth:`~baselines.mpc.MPCPlanner.observe`); the MPC
+solves only while it drives, starting cold when it takes over. The agent drives with its own check (its
+lookahead), the MPC with its constraints, collision check and fallback.
+
+``make_planner("gate+mpc", gate="gate-complete@real")``; in a protocol:
+``{ name = "gate+mpc", label = "gate", gate = "gate-complete@real" }``. A gate is two files, ``<name>.pt`` (the
+policy's state dict) and ``<name>.json`` (its metadata: the agent it switches for, its period, its features and
+its training); the shipped ones live in this package's ``weights`` folder.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from baselines.mpc import MPCPlanner
+from hybridnav.interface import Command, EpisodeInfo, Observation
+from hybridnav.settings import instance, number, validate
+from hybridnav.sim.robot import RobotConfig
+from hybridnav.tasks import TaskFlag
+
+__all__ = ["FEATURES", "GATES_DIR", "GatePlanner", "Parts", "gate_policy", "load_gate", "save_gate"]
+
+GATES_DIR = Path(__file__).parent / "weights"
+"""Where the shipped gates live."""
+
+AGENT, MPC = 0, 1
+"""The gate's actions: which part drives."""
+N_SECTORS = 12  # lidar sectors, each its nearest return
+N_NEAREST = 4  # people, nearest first
+_POSITION, _SPEED, _DISTANCE, _SINCE = 5.0, 2.0, 10.0, 10.0  # [m], [m/s], [m], [s]: the features' scales
+
+FEATURES = (
+    *(f"flag_{flag.name.lower()}" for flag in TaskFlag),
+    "subgoal_distance",
+    "subgoal_cos",
+    "subgoal_sin",
+    "v",
+    "w",
+    *(f"lidar_{k}" for k in range(N_SECTORS)),
+    *(f"person{k}_{q}" for k in range(N_NEAREST) for q in ("x", "y", "vx", "vy", "seen")),
+    "people_2m",
+    "people_4m",
+    "vip_x",
+    "vip_y",
+    "vip_vx",
+    "vip_vy",
+    "vip_seen",
+    "agent_v",
+    "agent_w",
+    "mpc_drives",
+    "since_switch",
+    "progress",
+)
+"""The gate's inputs, in order, each scaled to about [-1, 1] (positions over 5 m, speeds over 2 m/s, the robot's
+command over its limits, the lidar over its range)."""
+
+NET_ARCH = {"pi": [64, 64], "vf": [64, 64]}
+"""The gate policy's network (SB3 ``MlpPolicy``)."""
+
+
+def gate_policy() -> ActorCriticPolicy:
+    """A fresh gate policy (:data:`FEATURES` in, the two parts out)."""
+    obs_space = spaces.Box(-np.inf, np.inf, shape=(len(FEATURES),), dtype=np.float32)
+    return ActorCriticPolicy(obs_space, spaces.Discrete(2), lambda _: 0.0, net_arch=NET_ARCH)
+
+
+def save_gate(policy: ActorCriticPolicy, path: str | Path, metadata: dict[str, Any]) -> None:
+    """Write ``path.pt`` (the policy's state dict) and ``path.json`` (``metadata`` and the features)."""
+    for key in ("agent", "period"):
+        if key not in metadata:
+            raise ValueError(f"save_gate: metadata must contain {key!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({k: v.detach().cpu() for k, v in policy.state_dict().items()}, path.with_suffix(".pt"))
+    record = {**metadata, "features": list(FEATURES)}
+    path.with_suffix(".json").write_text(json.dumps(record, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def load_gate(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
+    """Read a gate written by :func:`save_gate` (a shipped one by name); returns the policy and its metadata.
+
+    Raises:
+        FileNotFoundError: no such gate.
+        ValueError: naming the file: as :func:`~hybridnav.agents.policy.read_files` refuses it, a metadata
+            ``period`` that is not a time > 0, features other than :data:`FEATURES`, weights that do not fit.
+    """
+    from hybridnav.agents.policy import load_state, read_files
+
+    path = Path(path)
+    if not path.suffix and not path.parent.parts:
+        path = GATES_DIR / path
+    shipped = sorted(p.stem for p in GATES_DIR.glob("*.json"))
+    state, meta = read_files(
+        path,
+        "gate",
+        {"agent", "period", "features"},
+        f"a shipped gate's name {shipped} or the path of a .pt/.json pair (`hybridnav train-gate` writes one)",
+    )
+    validate(f"gate metadata {path.with_suffix('.json')}: period", meta["period"], number(gt=0), "s")
+    if meta["features"] != list(FEATURES):
+        raise ValueError(
+            f"gate metadata {path.with_suffix('.json')}: features {meta['features']!r} are not this version's; "
+            f"allowed: {list(FEATURES)} (train the gate again)"
+        )
+    policy = gate_policy()
+    load_state(policy, state, path, "gate", "gate's MlpPolicy")
+    policy.set_training_mode(False)
+    return policy, meta
+
+
+class Parts:
+    """The agent and the MPC a gate switches between, each keeping its own state whoever drives.
+
+    Per step: :meth:`propose` (the agent decides, always), then :meth:`drive` (the command of the part that
+    drives; the MPC only tracks while the agent drives). Per decision: :meth:`features`, then :meth:`switch`.
+
+    Args:
+        local: the MPC.
+        agent: a shipped agent's name or the path of an agent's files.
+        lookahead: the agent's own check, as :class:`~hybridnav.agents.policy.SDRLPlanner` takes it.
+        period: [s] how long a decision holds.
+    """
+
+    def __init__(
+        self, local: MPCPlanner, agent: str | Path, lookahead: float | dict[str, Any] = 6.0, period: float = 1.0
+    ) -> None:
+        from hybridnav.agents.policy import SDRLPlanner  # torch: only where a gate is made
+
+        self.local = validate("gate local", local, instance(MPCPlanner))
+        self.period = float(validate("gate period", period, number(gt=0), "s"))
+        self.agent = SDRLPlanner(agent=agent, lookahead=lookahead)
+        self.period_steps = 1
+        self.mpc_drives = False
+        self._robot = RobotConfig()  # the episode's: reset
+        self._switched = 0.0  # [s] when the driving part last changed
+        self._decided = (0.0, 0.0)  # (x, y) at the last decision
+
+    def reset(self, info: EpisodeInfo) -> None:
+        self.agent.reset(info)
+        self.local.reference = None
+        self.local.reset(info)
+        self.period_steps = max(1, round(self.period / info.dt))
+        self._robot = info.robot
+        self.mpc_drives = False
+        self._switched = 0.0
+        self._decided = (math.nan, math.nan)
+
+    def propose(self, obs: Observation) -> Command:
+        """The agent's command at this step (asked every step, so that its held action and history stay its own)."""
+        return self.agent.act(obs)
+
+    def drive(self, obs: Observation, proposal: Command) -> Command:
+        """The command of the part that drives now (``proposal``: the agent's at this step)."""
+        if self.mpc_drives:
+            return self.local.act(obs)
+        self.local.observe(obs)
+        return proposal
+
+    def switch(self, obs: Observation, mpc_drives: bool) -> None:
+        """A decision at ``obs``: which part drives until the next one."""
+        if bool(mpc_drives) != self.mpc_drives:
+            self._switched = obs.time
+        self.mpc_drives = bool(mpc_drives)
+        self._decided = (float(obs.robot_pose[0]), float(obs.robot_pose[1]))
+
+    def features(self, obs: Observation, proposal: Command) -> np.ndarray:
+        """:data:`FEATURES` at ``obs`` (float32)."""
+        robot = self._robot
+        x, y, theta = (float(q) for q in obs.robot_pose)
+        c, s = math.cos(theta), math.sin(theta)
+        rotation = np.array([[c, s], [-s, c]])  # world to robot frame
+
+        flags = np.zeros(len(TaskFlag))
+        flags[int(obs.flag)] = 1.0
+        to_goal = rotation @ (np.asarray(obs.subgoal, dtype=float) - (x, y))
+        distance = float(np.hypot(*to_goal))
+        bearing = (to_goal / distance) if distance > 1e-9 else np.array([1.0, 0.0])
+        v, w = (float(q) for q in obs.robot_velocity)
+        own = [min(distance / _DISTANCE, 3.0), *bearing, v / max(robot.v_max, 1e-3), w / max(robot.w_max, 1e-3)]
+
+        sectors = np.full(N_SECTORS, obs.lidar_range_max)
+        index = ((np.asarray(obs.lidar_angles) + math.pi) / (2 * math.pi) * N_SECTORS).astype(int) % N_SECTORS
+        np.minimum.at(sectors, index, np.asarray(obs.lidar_ranges, dtype=float))
+        sectors /= obs.lidar_range_max
+
+        humans = obs.humans
+        rel = (np.asarray(humans.pos, dtype=float).reshape(-1, 2) - (x, y)) @ rotation.T
+        vel = np.asarray(humans.vel, dtype=float).reshape(-1, 2) @ rotation.T
+        gaps = np.hypot(rel[:, 0], rel[:, 1]) - np.asarray(humans.radius, dtype=float) - obs.robot_radius
+        people = np.zeros((N_NEAREST, 5))
+        for row, k in enumerate(np.argsort(gaps, kind="stable")[:N_NEAREST]):
+            people[row] = [*np.clip(rel[k] / _POSITION, -2, 2), *np.clip(vel[k] / _SPEED, -2, 2), 1.0]
+        crowding = [np.count_nonzero(gaps < 2.0) / 10.0, np.count_nonzero(gaps < 4.0) / 10.0]
+        vip = np.zeros(5)
+        if obs.vip is not None:
+            vip[:] = [*np.clip(rel[obs.vip] / _POSITION, -2, 2), *np.clip(vel[obs.vip] / _SPEED, -2, 2), 1.0]
+
+        reach = robot.v_max * self.period
+        progress = 0.0 if math.isnan(self._decided[0]) else math.dist((x, y), self._decided) / max(reach, 1e-3)
+        state = [
+            proposal.v / max(robot.v_max, 1e-3),
+            proposal.w / max(robot.w_max, 1e-3),
+            float(self.mpc_drives),
+            min((obs.time - self._switched) / _SINCE, 1.0),
+            min(progress, 1.5),
+        ]
+        return np.concatenate([flags, own, sectors, people.ravel(), crowding, vip, state]).astype(np.float32)
+
+
+class GatePlanner:
+    """``gate+<local>``: a trained gate picks, every period, the agent or the MPC to drive (see the module docstring).
+
+    Args:
+        local: the MPC (``make_planner`` builds it from ``local = {...}``).
+        gate: a shipped gate's name or the path of a gate's files.
+        agent: the agent it switches for; default: the gate's own (its metadata's ``agent``).
+        lookahead: the agent's own check, as :class:`~hybridnav.agents.policy.SDRLPlanner` takes it.
+    """
+
+    def __init__(
+        self,
+        local: MPCPlanner,
+        gate: str | Path = "gate-complete@real",
+        agent: str | Path | None = None,
+        lookahead: float | dict[str, Any] = 6.0,
+    ) -> None:
+        self.policy, self.metadata = load_gate(gate)
+        self.parts = Parts(local, agent or self.metadata["agent"], lookahead, self.metadata["period"])
+
+    def reset(self, info: EpisodeInfo) -> None:
+        self.parts.reset(info)
+
+    def act(self, obs: Observation) -> Command:
+        parts = self.parts
+        proposal = parts.propose(obs)
+        if obs.step % parts.period_steps == 0:
+            x = torch.as_tensor(parts.features(obs, proposal)).unsqueeze(0)
+            with torch.no_grad():
+                choice = int(self.policy.get_distribution(x).mode().item())
+            parts.switch(obs, choice == MPC)
+        return parts.drive(obs, proposal)

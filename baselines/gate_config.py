@@ -1,0 +1,42 @@
+"""The settings of a gate's training run, :class:`GateConfig`: importable without torch (the command line reads it).
+
+:mod:`baselines.gate_training` runs it; ``hybridnav train-gate`` has an option per field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hybridnav.settings import Check, checked_init, integer, number, setting
+
+__all__ = ["GateConfig"]
+
+_NAME = Check("an agent's name or the path of its files", lambda value: isinstance(value, str) and bool(value))
+
+
+@checked_init
+@dataclass(frozen=True)
+class GateConfig:
+    """One gate's training run: PPO over the gate's two actions in the agent's own training world (the last stage of
+    its curriculum, its reward and episode limit), one action per ``period``.
+
+    ``hybridnav train-gate`` has an option for each field (``--checkpoint-every`` for ``checkpoint_every``).
+    """
+
+    agent: str = setting(
+        "sdrl-complete@real", check=_NAME, doc="the agent the gate switches for (the MPC is the other)"
+    )
+    seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
+    decisions: int = setting(60_000, check=integer(ge=1), doc="gate decisions in total (environment steps)")
+    period: float = setting(1.0, unit="s", check=number(gt=0), doc="how long a decision holds")
+    n_envs: int = setting(4, check=integer(ge=1, le=64), doc="environments stepped in turn (one process)")
+    n_steps: int = setting(128, unit="decisions", check=integer(ge=1), doc="rollout length per environment")
+    batch_size: int = setting(128, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")
+    learning_rate: float = setting(3e-4, check=number(gt=0), doc="Adam learning rate")
+    gamma: float = setting(0.95, check=number(gt=0, le=1), doc="discount factor per decision")
+    gae_lambda: float = setting(0.95, check=number(ge=0, le=1), doc="GAE lambda")
+    ent_coef: float = setting(0.01, check=number(ge=0), doc="entropy bonus")
+    n_epochs: int = setting(5, check=integer(ge=1), doc="PPO epochs per rollout")
+    checkpoint_every: int = setting(
+        2_048, unit="decisions", check=integer(ge=1), doc="how often the run is saved to resume from"
+    )

@@ -1,0 +1,174 @@
+"""The gate ``gate+mpc``: a learned choice of which part drives, the agent or the MPC; its features and training."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.gate import FEATURES, GatePlanner, Parts, load_gate
+from baselines.gate_config import GateConfig
+from baselines.gate_training import GateEnv, agent_config, train_gate
+from baselines.mpc import MPCPlanner
+from hybridnav import run_episode, scenarios
+from hybridnav.episode import Episode
+from hybridnav.interface import Command
+from hybridnav.settings import SettingError
+from tests.commands import cli_error
+
+AGENT = "sdrl-complete@real"
+TINY = GateConfig(decisions=24, n_envs=2, n_steps=6, batch_size=6, n_epochs=1, checkpoint_every=12)
+
+
+def column(name: str) -> int:
+    return FEATURES.index(name)
+
+
+def test_the_features_see_the_flag_the_way_the_nearest_people_and_the_vip_in_the_robots_frame():
+    """A following episode's first step: the robot faces +x; the features put each person where the robot sees it."""
+    sc = scenarios.make("random", seed=1, task="following", n_pedestrians=6, start=(5.0, 10.0, math.pi / 2))
+    episode = Episode(sc)
+    parts = Parts(MPCPlanner(), AGENT)
+    parts.reset(episode.info)
+    obs = episode.observe()
+    x = parts.features(obs, Command(0.6, -0.5))
+    assert x.shape == (len(FEATURES),) and x.dtype == np.float32 and np.isfinite(x).all()
+    flags = x[: column("subgoal_distance")]
+    assert flags.sum() == 1.0 and flags[int(obs.flag)] == 1.0
+    assert x[column("agent_v")] == pytest.approx(0.6 / episode.info.robot.v_max)
+    assert x[column("agent_w")] == pytest.approx(-0.5 / episode.info.robot.w_max)
+    assert x[column("vip_seen")] == 1.0
+    # The VIP in the robot's frame (heading +y: the robot's x axis is the world's y, its y axis the world's -x).
+    d = obs.humans.pos[obs.vip] - obs.robot_pose[:2]
+    expected = np.clip(np.array([d[1], -d[0]]) / 5.0, -2, 2)
+    np.testing.assert_allclose(x[[column("vip_x"), column("vip_y")]], expected, atol=1e-6)
+    gaps = np.hypot(*(obs.humans.pos - obs.robot_pose[:2]).T) - obs.humans.radius - obs.robot_radius
+    nearest = np.argmin(gaps)
+    d = obs.humans.pos[nearest] - obs.robot_pose[:2]
+    expected = np.clip([d[1] / 5, -d[0] / 5], -2, 2)
+    np.testing.assert_allclose(x[[column("person0_x"), column("person0_y")]], expected, atol=1e-6)
+    assert x[column("person3_seen")] == 1.0 and x[column("mpc_drives")] == 0.0
+
+
+def test_the_mpc_tracks_while_the_agent_drives_and_solves_only_when_it_drives():
+    episode = Episode(scenarios.make("random", seed=2, n_pedestrians=6))
+    parts = Parts(MPCPlanner(), AGENT)
+    parts.reset(episode.info)
+    obs = episode.observe()
+    proposal = parts.propose(obs)
+    assert parts.drive(obs, proposal) is proposal  # the agent drives first
+    assert parts.local.stats == [] and parts.local.tracker.frames == 1  # tracked, not solved
+    parts.switch(obs, True)
+    command = parts.drive(obs, proposal)
+    assert len(parts.local.stats) == 1 and command == Command(*_first_mpc_command(episode))
+
+
+def _first_mpc_command(episode: Episode) -> tuple[float, float]:
+    """What an MPC of its own gives at the episode's first step after one tracked frame (the same detections)."""
+    mpc = MPCPlanner()
+    mpc.reset(episode.info)
+    obs = episode.observe()
+    mpc.observe(obs)
+    command = mpc.act(obs)
+    return command.v, command.w
+
+
+def test_the_mpc_refuses_to_observe_before_reset():
+    with pytest.raises(RuntimeError, match="before reset"):
+        MPCPlanner().observe(Episode(scenarios.make("random", seed=0)).observe())
+
+
+def test_the_gate_env_holds_a_decision_for_its_period_and_refuses_other_actions():
+    env = GateEnv(AGENT, period=0.5)
+    obs, info = env.reset(seed=4)
+    assert obs.shape == (len(FEATURES),) and info["task"] in ("navigation", "guiding", "following")
+    steps = env.crowd.running().world.steps
+    _, _, terminated, truncated, info = env.step(1)
+    assert not (terminated or truncated)
+    assert info["mpc_drives"] and len(env.parts.local.stats) == 5  # the MPC solved each of the period's steps
+    assert env.crowd.running().world.steps - steps == 5
+    with pytest.raises(ValueError, match=r"action 2 is invalid; allowed: 0 .* or 1"):
+        env.step(2)
+
+
+def test_the_gate_trains_in_the_agents_own_world():
+    config = agent_config(AGENT)
+    assert config.world == "real" and config.waypoints and config.max_time == 60.0
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("gate") / "run"
+    train_gate(TINY, out, resume=False, progress=False)
+    return out
+
+
+def test_a_tiny_run_trains_end_to_end_and_is_deterministic_for_a_seed(tiny: Path, tmp_path: Path):
+    _, meta = load_gate(tiny / "final")
+    assert meta["decisions"] >= TINY.decisions and meta["agent"] == AGENT and meta["features"] == list(FEATURES)
+    again = train_gate(TINY, tmp_path / "again", resume=False, progress=False)
+    for name, tensor in torch.load(tiny / "final.pt", weights_only=True).items():
+        assert torch.equal(tensor, torch.load(again / "final.pt", weights_only=True)[name]), name
+    other = train_gate(dataclasses.replace(TINY, seed=1), tmp_path / "other", resume=False, progress=False)
+    differs = torch.load(other / "final.pt", weights_only=True)
+    assert any(not torch.equal(t, differs[n]) for n, t in torch.load(tiny / "final.pt", weights_only=True).items())
+
+
+def test_a_run_resumes_from_its_checkpoint_and_refuses_other_settings(tiny: Path, tmp_path: Path):
+    out = tmp_path / "resumed"
+    train_gate(TINY, out, resume=False, progress=False)
+    rows = (out / "progress.csv").read_text().splitlines()
+    longer = dataclasses.replace(TINY, decisions=2 * TINY.decisions)
+    train_gate(longer, out, resume=True, progress=False)
+    assert load_gate(out / "final")[1]["decisions"] >= longer.decisions
+    assert (out / "progress.csv").read_text().splitlines()[: len(rows)] == rows  # the first part's log is kept
+    with pytest.raises(SettingError, match=r"GateConfig.period=2.0 is invalid; allowed: 1.0"):
+        train_gate(dataclasses.replace(longer, period=2.0), out, resume=True, progress=False)
+
+
+def test_a_trained_gate_drives_an_episode_and_switches_once_a_period(tiny: Path):
+    planner = GatePlanner(MPCPlanner(), gate=tiny / "final")
+    decisions = []
+    switch = planner.parts.switch
+
+    def record(obs, mpc_drives):
+        decisions.append(obs.step)
+        switch(obs, mpc_drives)
+
+    planner.parts.switch = record
+    result = run_episode(scenarios.make("random", seed=3, n_pedestrians=4, robot="walking"), planner, max_time=8)
+    assert result.steps > 0 and decisions[:3] == [0, 10, 20]
+
+
+def test_a_gate_of_other_features_or_missing_files_is_refused(tiny: Path, tmp_path: Path):
+    with pytest.raises(FileNotFoundError, match=r"gate .*nope.* not found .*allowed: a shipped gate's name"):
+        load_gate(tmp_path / "nope")
+    (tmp_path / "old.pt").write_bytes((tiny / "final.pt").read_bytes())
+    meta = json.loads((tiny / "final.json").read_text())
+    (tmp_path / "old.json").write_text(json.dumps({**meta, "features": meta["features"][:-1]}))
+    with pytest.raises(ValueError, match=r"features .* are not this version's"):
+        load_gate(tmp_path / "old")
+    (tmp_path / "bad.json").write_text(json.dumps({**meta, "period": 0}))
+    (tmp_path / "bad.pt").write_bytes((tiny / "final.pt").read_bytes())
+    with pytest.raises(ValueError, match="period"):
+        load_gate(tmp_path / "bad")
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["train-gate", "--period", "0"], "argument --period: GateConfig.period=0.0 is invalid; allowed: a finite"),
+        (["train-gate", "--agent", "nope", "--out", "{tmp}/g"], "nope' not found (no nope.json)"),
+        (["ship-gate", "{tmp}/none", "--name", "g"], "hold no finished gate (final.json)"),
+        (["ship-gate", "{tmp}/run", "--name", "a@b@c"], "name='a@b@c' is invalid"),
+    ],
+)
+def test_the_gate_commands_refuse_bad_input_in_one_line(argv, says, tmp_path: Path, tiny: Path, capsys):
+    (tmp_path / "run").symlink_to(tiny)
+    message = cli_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv])
+    assert says in message
