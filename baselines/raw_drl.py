@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from hybridnav.agents.policy import shipped_agent
 
-__all__ = ["RawDRLPlanner"]
+__all__ = ["RawDRLPlanner", "RawDRLRealPlanner"]
 
 RawDRLPlanner = shipped_agent("sdrl-raw")
 """The shipped ``sdrl-raw`` agent as a planner (``make_planner("sdrl-raw")``)."""
+RawDRLRealPlanner = shipped_agent("sdrl-raw@real")
+"""The fourth generation's ``sdrl-raw@real``, trained among people as they really move (``make_planner("sdrl-raw@real")``)."""

@@ -396,7 +396,7 @@ def test_shipped_agent_rides_smoothly(name: str):
 # ------------------------------------------------------------------ the fourth generation on recorded people
 # Navigation in windows of the recordings' last 20 % (what neither training, 0-60 %, nor its validation, 60-80 %,
 # replayed), people blind to the robot and people giving way, on seeds of neither the validation nor the protocols.
-REAL_SHIPPED = ("sdrl-complete@real",)
+REAL_SEMANTIC = ("sdrl-complete@real",)  # the shipped fourth-generation agents that see people
 RECORDED_HELD_OUT = [
     (recording, replay, seed)
     for recording in RECORDINGS
@@ -420,10 +420,22 @@ def recorded_successes(planner_name: str) -> int:
     )
 
 
-@pytest.mark.parametrize("name", REAL_SHIPPED)
+@pytest.mark.parametrize("name", REAL_SEMANTIC)
 def test_the_fourth_generation_beats_the_reference_on_held_out_recorded_windows(name: str):
     assert WEIGHTS_DIR.joinpath(f"{name}.json").exists(), f"shipped weights {name} are missing from {WEIGHTS_DIR}"
     assert recorded_successes(name) > recorded_successes("reference")
+
+
+def test_the_fourth_generations_raw_agent_beats_the_reference_on_held_out_indoor_floors():
+    """``sdrl-raw@real`` sees no people (nor does its check), and among recorded people it does not beat the reference
+    planner (docs/results.md); what it learned is the way through walls: 12 generated floors of seeds of their own."""
+    indoor = next(c for c in training.REAL_HELD_OUT if c.label == "fitted-indoor")
+
+    def successes(name: str) -> int:
+        planner = make_planner(name)
+        return sum(run_episode(indoor.make(9_000_000 + k), planner).outcome == "success" for k in range(12))
+
+    assert successes("sdrl-raw@real") > successes("reference")
 
 
 def test_a_shipped_agents_name_runs_another_trainings_weights(tiny_run: Path):
