@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -121,7 +122,7 @@ def test_a_tiny_run_trains_end_to_end_and_is_deterministic_for_a_seed(tiny: Path
 
 def test_a_run_resumes_from_its_checkpoint_and_refuses_other_settings(tiny: Path, tmp_path: Path):
     out = tmp_path / "resumed"
-    train_gate(TINY, out, resume=False, progress=False)
+    shutil.copytree(tiny, out)
     rows = (out / "progress.csv").read_text().splitlines()
     longer = dataclasses.replace(TINY, decisions=2 * TINY.decisions)
     train_gate(longer, out, resume=True, progress=False)
