@@ -50,10 +50,13 @@ from hybridnav.agents.train import (
     validation_conditions,
 )
 
-__all__ = ["GATE_RUN_FILES", "GateEnv", "agent_config", "ship_gate", "train_gate", "validate_gate"]
+__all__ = ["GATE_RUN_FILES", "PROGRESS_COLUMNS", "GateEnv", "agent_config", "ship_gate", "train_gate", "validate_gate"]
 
 GATE_RUN_FILES = ("checkpoint.zip", "config.json", "progress.csv", "validation.json", "final.pt", "final.json")
 """What :func:`train_gate` writes into a run folder: what a fresh start there removes first."""
+PROGRESS_COLUMNS = ("decisions", "outcome", "reward", "length", "mpc_share")
+"""``progress.csv``'s columns, a row per finished training episode: the decisions so far, the episode's outcome,
+its return and length (decisions), and the share of its decisions that had the MPC drive."""
 _TUPLES = ("scenarios", "tasks")  # TrainConfig fields a JSON file holds as lists
 
 
@@ -135,21 +138,28 @@ class GateEnv(gym.Env):
 
 
 class _Progress(BaseCallback):
-    """Saves the run every ``checkpoint_every`` decisions and logs each finished episode to ``progress.csv``."""
+    """Saves the run every ``checkpoint_every`` decisions and logs each finished episode to ``progress.csv``
+    (:data:`PROGRESS_COLUMNS`)."""
 
     def __init__(self, config: GateConfig, out: Path, bar: Any) -> None:
         super().__init__()
         self.config, self.out, self.bar = config, out, bar
         self._saved = 0
+        self._mpc = np.zeros(config.n_envs)  # per env: decisions of its episode the MPC drove
 
     def _on_training_start(self) -> None:
         self._saved = self.num_timesteps // self.config.checkpoint_every
 
     def _on_step(self) -> bool:
         rows = []
-        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+        for k, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"], strict=True)):
+            self._mpc[k] += info["mpc_drives"]
             if done:
-                rows.append([self.num_timesteps, info["outcome"], f"{info['episode']['r']:.3f}", info["episode"]["l"]])
+                length = info["episode"]["l"]
+                share = self._mpc[k] / max(length, 1)
+                reward = f"{info['episode']['r']:.3f}"
+                rows.append([self.num_timesteps, info["outcome"], reward, length, f"{share:.3f}"])
+                self._mpc[k] = 0.0
         if rows:
             with (self.out / "progress.csv").open("a", newline="") as f:
                 csv.writer(f).writerows(rows)
@@ -187,7 +197,7 @@ def train_gate(config: GateConfig, out: str | Path, resume: bool = True, progres
         start_afresh(out, GATE_RUN_FILES)
         (out / "config.json").write_text(json.dumps(dataclasses.asdict(config), indent=2) + "\n")
         with (out / "progress.csv").open("w", newline="") as f:
-            csv.writer(f).writerow(["decisions", "outcome", "reward", "length"])
+            csv.writer(f).writerow(PROGRESS_COLUMNS)
         model = PPO(
             "MlpPolicy",
             _envs(config, config.seed),

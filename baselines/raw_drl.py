@@ -15,4 +15,5 @@ __all__ = ["RawDRLPlanner", "RawDRLRealPlanner"]
 RawDRLPlanner = shipped_agent("sdrl-raw")
 """The shipped ``sdrl-raw`` agent as a planner (``make_planner("sdrl-raw")``)."""
 RawDRLRealPlanner = shipped_agent("sdrl-raw@real")
-"""The fourth generation's ``sdrl-raw@real``, trained among people as they really move (``make_planner("sdrl-raw@real")``)."""
+"""The fourth generation's ``sdrl-raw@real``, trained among people as they really move
+(``make_planner("sdrl-raw@real")``)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import math
@@ -14,12 +15,13 @@ import torch
 
 from baselines.gate import FEATURES, GatePlanner, Parts, load_gate
 from baselines.gate_config import GateConfig
-from baselines.gate_training import GateEnv, agent_config, train_gate
+from baselines.gate_training import PROGRESS_COLUMNS, GateEnv, agent_config, train_gate
 from baselines.mpc import MPCPlanner
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
 from hybridnav.interface import Command
 from hybridnav.settings import SettingError
+from hybridnav.tasks import OUTCOMES
 from tests.commands import cli_error
 
 AGENT = "sdrl-complete@real"
@@ -112,6 +114,10 @@ def tiny(tmp_path_factory) -> Path:
 def test_a_tiny_run_trains_end_to_end_and_is_deterministic_for_a_seed(tiny: Path, tmp_path: Path):
     _, meta = load_gate(tiny / "final")
     assert meta["decisions"] >= TINY.decisions and meta["agent"] == AGENT and meta["features"] == list(FEATURES)
+    with (tiny / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows and all(r["outcome"] in OUTCOMES and 0.0 <= float(r["mpc_share"]) <= 1.0 for r in rows)
+    assert tuple(rows[0]) == PROGRESS_COLUMNS
     again = train_gate(TINY, tmp_path / "again", resume=False, progress=False)
     for name, tensor in torch.load(tiny / "final.pt", weights_only=True).items():
         assert torch.equal(tensor, torch.load(again / "final.pt", weights_only=True)[name]), name
