@@ -132,7 +132,10 @@ class GateEnv(gym.Env):
             if episode.done:
                 break
         info = step_info(episode, total.terms(), False) | {"mpc_drives": a == MPC}
-        features = self._observe() if not episode.done else np.zeros(len(FEATURES), dtype=np.float32)
+        if episode.done:  # the end state, as a truncated episode's value is bootstrapped from it
+            features = parts.features(episode.observe(), self._proposal)
+        else:
+            features = self._observe()
         truncated = episode.outcome == "timeout"
         return features, total.reward, episode.done and not truncated, truncated, info
 
