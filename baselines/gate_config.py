@@ -17,8 +17,9 @@ _NAME = Check("an agent's name or the path of its files", lambda value: isinstan
 @checked_init
 @dataclass(frozen=True)
 class GateConfig:
-    """One gate's training run: PPO over the gate's two actions in the agent's own training world (the last stage of
-    its curriculum, its reward and episode limit), one action per ``period``.
+    """One gate's training run: PPO over which part drives, one decision per ``period``, in the agent's world.
+
+    The world is the last stage of the agent's curriculum, with its reward and episode limit.
 
     ``hybridnav train-gate`` has an option for each field (``--checkpoint-every`` for ``checkpoint_every``).
     """
