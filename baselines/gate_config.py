@@ -7,9 +7,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hybridnav.settings import Check, checked_init, integer, number, setting
+from hybridnav.settings import Check, checked_init, integer, number, one_of, setting
 
-__all__ = ["GateConfig"]
+__all__ = ["GATE_REWARDS", "GateConfig"]
+
+GATE_REWARDS = ("agent", "outcome")
+"""What a gate learns from: the agent's own training reward summed over each period (``"agent"``), or the
+episode's outcome alone (``"outcome"``: +1 at a success, -1 at a collision or a lost VIP, else 0), which is what
+the benchmark judges and favours neither part."""
 
 _NAME = Check("an agent's name or the path of its files", lambda value: isinstance(value, str) and bool(value))
 
@@ -30,6 +35,7 @@ class GateConfig:
     seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
     decisions: int = setting(60_000, check=integer(ge=1), doc="gate decisions in total (environment steps)")
     period: float = setting(1.0, unit="s", check=number(gt=0), doc="how long a decision holds")
+    reward: str = setting("agent", check=one_of(GATE_REWARDS), doc="what the gate learns from (GATE_REWARDS)")
     n_envs: int = setting(4, check=integer(ge=1, le=64), doc="environments stepped in turn (one process)")
     n_steps: int = setting(128, unit="decisions", check=integer(ge=1), doc="rollout length per environment")
     batch_size: int = setting(128, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")

@@ -30,7 +30,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 from baselines.gate import FEATURES, GATES_DIR, MPC, NET_ARCH, GatePlanner, Parts, load_gate, save_gate
-from baselines.gate_config import GateConfig
+from baselines.gate_config import GATE_REWARDS, GateConfig
 from baselines.mpc import MPCPlanner
 from hybridnav.agents.config import VALIDATION_EPISODES, TrainConfig
 from hybridnav.agents.env import CrowdEnv, Held, step_info
@@ -50,10 +50,21 @@ from hybridnav.agents.train import (
     validation_conditions,
 )
 
-__all__ = ["GATE_RUN_FILES", "PROGRESS_COLUMNS", "GateEnv", "agent_config", "ship_gate", "train_gate", "validate_gate"]
+__all__ = [
+    "GATE_RUN_FILES",
+    "OUTCOME_REWARDS",
+    "PROGRESS_COLUMNS",
+    "GateEnv",
+    "agent_config",
+    "ship_gate",
+    "train_gate",
+    "validate_gate",
+]
 
 GATE_RUN_FILES = ("checkpoint.zip", "config.json", "progress.csv", "validation.json", "final.pt", "final.json")
 """What :func:`train_gate` writes into a run folder: what a fresh start there removes first."""
+OUTCOME_REWARDS = {"success": 1.0, "collision": -1.0, "vip_lost": -1.0}
+"""The reward of an episode's end with ``GateConfig.reward = "outcome"`` (any other step: 0)."""
 PROGRESS_COLUMNS = ("decisions", "outcome", "reward", "length", "mpc_share")
 """``progress.csv``'s columns, a row per finished training episode: the decisions so far, the episode's outcome,
 its return and length (decisions), and the share of its decisions that had the MPC drive."""
@@ -77,13 +88,21 @@ class GateEnv(gym.Env):
 
     An action (0: the agent, 1: the MPC) decides which part drives for ``period`` seconds (:class:`Parts`: the
     agent proposes at every world step, the MPC solves only while it drives); the reward is the agent's training
-    reward (its config's, with the stage's smoothing) summed over the period, and the observation is the gate's
+    reward (its config's, with the stage's smoothing) summed over the period (``reward="agent"``), or the episode's
+    outcome alone (``"outcome"``, :data:`OUTCOME_REWARDS`), and the observation is the gate's
     :data:`~baselines.gate.FEATURES`. An episode that ends inside a period ends the step.
     """
 
     def __init__(
-        self, agent: str | Path = "sdrl-complete@real", period: float = 1.0, local: Mapping[str, Any] | None = None
+        self,
+        agent: str | Path = "sdrl-complete@real",
+        period: float = 1.0,
+        local: Mapping[str, Any] | None = None,
+        reward: str = "agent",
     ) -> None:
+        if reward not in GATE_REWARDS:
+            raise ValueError(f"GateEnv reward={reward!r} is invalid; allowed: one of {list(GATE_REWARDS)}")
+        self.reward = reward
         config = agent_config(agent)
         stage = WORLDS[config.world].stages[-1]
         self.crowd = CrowdEnv(
@@ -132,12 +151,13 @@ class GateEnv(gym.Env):
             if episode.done:
                 break
         info = step_info(episode, total.terms(), False) | {"mpc_drives": a == MPC}
+        reward = total.reward if self.reward == "agent" else OUTCOME_REWARDS.get(episode.outcome, 0.0)
         if episode.done:  # the end state, as a truncated episode's value is bootstrapped from it
             features = parts.features(episode.observe(), self._proposal)
         else:
             features = self._observe()
         truncated = episode.outcome == "timeout"
-        return features, total.reward, episode.done and not truncated, truncated, info
+        return features, reward, episode.done and not truncated, truncated, info
 
 
 class _Progress(BaseCallback):
@@ -175,7 +195,7 @@ class _Progress(BaseCallback):
 
 
 def _envs(config: GateConfig, seed: int) -> VecMonitor:
-    env = VecMonitor(DummyVecEnv([partial(GateEnv, config.agent, config.period)] * config.n_envs))
+    env = VecMonitor(DummyVecEnv([partial(GateEnv, config.agent, config.period, reward=config.reward)] * config.n_envs))
     env.seed(seed)
     return env
 

@@ -15,7 +15,7 @@ import torch
 
 from baselines.gate import FEATURES, GatePlanner, Parts, load_gate
 from baselines.gate_config import GateConfig
-from baselines.gate_training import PROGRESS_COLUMNS, GateEnv, agent_config, train_gate
+from baselines.gate_training import OUTCOME_REWARDS, PROGRESS_COLUMNS, GateEnv, agent_config, train_gate
 from baselines.mpc import MPCPlanner
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
@@ -179,3 +179,17 @@ def test_the_gate_commands_refuse_bad_input_in_one_line(argv, says, tmp_path: Pa
     (tmp_path / "run").symlink_to(tiny)
     message = cli_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv])
     assert says in message
+
+
+def test_the_outcome_reward_is_zero_until_the_end_and_then_the_outcomes():
+    env = GateEnv(AGENT, reward="outcome")
+    env.reset(seed=5)
+    rewards, done = [], False
+    while not done:
+        _, reward, terminated, truncated, info = env.step(0)
+        rewards.append(reward)
+        done = terminated or truncated
+    assert rewards[:-1] == [0.0] * (len(rewards) - 1)
+    assert rewards[-1] == OUTCOME_REWARDS.get(info["outcome"], 0.0)
+    with pytest.raises(ValueError, match=r"reward='best' is invalid; allowed: one of \['agent', 'outcome'\]"):
+        GateEnv(AGENT, reward="best")
