@@ -229,7 +229,8 @@ class GatePlanner:
     """``gate+<local>``: a trained gate picks, every period, the agent or the MPC to drive (see the module docstring).
 
     Args:
-        local: the MPC (``make_planner`` builds it from ``local = {...}``).
+        local: the MPC (``make_planner`` builds it from ``local = {...}``); ``None``: one of the default settings
+            (``make_planner("baselines.gate:GatePlanner", gate=path)``).
         gate: a shipped gate's name or the path of a gate's files.
         agent: the agent it switches for; default: the gate's own (its metadata's ``agent``).
         lookahead: the agent's own check, as :class:`~hybridnav.agents.policy.SDRLPlanner` takes it.
@@ -237,12 +238,13 @@ class GatePlanner:
 
     def __init__(
         self,
-        local: MPCPlanner,
+        local: MPCPlanner | None = None,
         gate: str | Path = "gate-complete@real",
         agent: str | Path | None = None,
         lookahead: float | dict[str, Any] = 6.0,
     ) -> None:
         self.policy, self.metadata = load_gate(gate)
+        local = MPCPlanner() if local is None else local
         self.parts = Parts(local, agent or self.metadata["agent"], lookahead, self.metadata["period"])
 
     def reset(self, info: EpisodeInfo) -> None:
