@@ -42,7 +42,7 @@ GATES = ("mahalanobis", "euclidean")
 _NO_MATCH = 1e9  # cost of a gated-out pair in the assignment problem
 UPDATE_CHUNK = 16
 """Tracks per filterpy update call: a block-diagonal update of M tracks costs O(M³), so a crowd's tracks are updated
-in chunks of this many, which keeps the cost linear in M (``benchmarks/tracker_speed.py``)."""
+in chunks of this many, which keeps the cost linear in M (``benchmarks/planner_speed.py`` times both)."""
 
 _SEMANTICS = (  # a track's field, the detection's field it takes, its type
     ("radius", "radius", float),

@@ -18,7 +18,8 @@ tracker's share, and fallbacks.
 The tracker is timed on its own: ``--tracker-walkers`` pedestrians (20) walking straight at 0.3 m/s
 in random directions (bouncing off the walls of a 20 × 20 m room), detected
 with 0.05 m noise, ``--tracker-frames`` frames of ``Tracker.update`` after
-100 frames of warm-up; also ``Tracker.predict`` over the MPC's horizon.
+100 frames of warm-up; also ``Tracker.predict`` over the MPC's horizon, and, as the reference of the tracker's
+chunked update, a second tracker fed the same detections that updates all its tracks in one block-diagonal call.
 
 Times are per step in milliseconds (median, p90, p99, max) on the chosen
 clock: ``cpu`` (default) is the process's CPU time, robust against other
@@ -194,7 +195,12 @@ def bench_planner(case: PlannerCase, episodes: int, max_steps: int, n_peds: int,
 def bench_tracker(
     frames: int, n: int = 20, seed: int = 0, horizon: int = 20, horizon_dt: float = 0.2
 ) -> dict[str, Any]:
-    """Per-frame ``Tracker.update`` times with ``n`` straight walkers, and ``Tracker.predict`` times."""
+    """Per-frame ``Tracker.update`` times with ``n`` straight walkers, and ``Tracker.predict`` times; the same
+    detections also update a second tracker in one block-diagonal call over all its tracks (the reference of
+    :data:`~baselines.tracking.UPDATE_CHUNK`'s chunks, in the same process)."""
+    from unittest import mock
+
+    from baselines import tracking
     from baselines.tracking import Tracker, TrackerConfig
 
     rng = np.random.default_rng(seed)
@@ -204,9 +210,10 @@ def bench_tracker(
     vel = speed * np.column_stack([np.cos(angle), np.sin(angle)])
     config = TrackerConfig(position_noise=0.05, detection_range=np.inf)
     tracker = Tracker(config, DT, np.random.default_rng(seed + 1))
+    one_block = Tracker(config, DT)
     robot = np.array([side / 2, side / 2, 0.0])
     warmup = 100
-    wall, cpu, pred_wall, pred_cpu, tracks = [], [], [], [], []
+    wall, cpu, pred_wall, pred_cpu, tracks, block_wall, block_cpu = [], [], [], [], [], [], []
     for k in range(warmup + frames):
         pos += vel * DT
         bounce = (pos < 0.5) | (pos > side - 0.5)
@@ -223,9 +230,13 @@ def bench_tracker(
         det = tracker.detect(humans, robot)
         _, w_ms, c_ms = timed(lambda det=det: tracker.update(det))
         _, pw, pc = timed(lambda: tracker.predict(horizon, horizon_dt))
+        with mock.patch.object(tracking, "UPDATE_CHUNK", n + 1):
+            _, bw, bc = timed(lambda det=det: one_block.update(det))
         if k >= warmup:
             wall.append(w_ms)
             cpu.append(c_ms)
+            block_wall.append(bw)
+            block_cpu.append(bc)
             pred_wall.append(pw)
             pred_cpu.append(pc)
             tracks.append(len(tracker.estimates()))
@@ -235,10 +246,12 @@ def bench_tracker(
         "tracks": percentiles(np.array(tracks, dtype=float)),
         "update_ms": {"wall": percentiles(np.array(wall)), "cpu": percentiles(np.array(cpu))},
         "predict_ms": {"wall": percentiles(np.array(pred_wall)), "cpu": percentiles(np.array(pred_cpu))},
+        "one_block_update_ms": {"wall": percentiles(np.array(block_wall)), "cpu": percentiles(np.array(block_cpu))},
+        "chunk": tracking.UPDATE_CHUNK,
         "predict_horizon": horizon,
         "target_ms": TRACKER_TARGET_MS,
-        "implementation": "filterpy predict (stacked) and update (block-diagonal state of the associated tracks); "
-        "scipy linear_sum_assignment",
+        "implementation": "filterpy predict (stacked) and update (block-diagonal state of each chunk of the "
+        "associated tracks); scipy linear_sum_assignment",
     }
 
 
@@ -269,14 +282,16 @@ def table(planners: list[dict[str, Any]], tracker: dict[str, Any] | None, clock:
             f"{fmt(t.get('p99'))} | {fmt(t.get('max'))} | {'; '.join(notes)} |"
         )
     if tracker is not None:
-        for what in ("update", "predict"):
+        for what in ("update", "one_block_update", "predict"):
             t = tracker[f"{what}_ms"][clock]
             note = f"{tracker['pedestrians']} walkers, tracks median {fmt(tracker['tracks'].get('median'), 0)}"
             if what == "predict":
                 note += f", horizon {tracker['predict_horizon']}"
+            if what == "update":
+                note += f", chunks of {tracker['chunk']}"
             lines.append(
-                f"| tracker {what} | {tracker['frames']} | {fmt(t.get('median'))} | {fmt(t.get('p90'))} | "
-                f"{fmt(t.get('p99'))} | {fmt(t.get('max'))} | {note} |"
+                f"| tracker {what.replace('_', ' ')} | {tracker['frames']} | {fmt(t.get('median'))} | "
+                f"{fmt(t.get('p90'))} | {fmt(t.get('p99'))} | {fmt(t.get('max'))} | {note} |"
             )
     return "\n".join(lines)
 
@@ -308,6 +323,11 @@ def targets(planners: list[dict[str, Any]], tracker: dict[str, Any] | None, cloc
         out.append(
             f"{'MET' if ok else 'MISSED'}: tracker update median {t['median']:.3f} ms for "
             f"{tracker['pedestrians']} tracks (target <= {tracker['target_ms']:g}) [{clock}]"
+        )
+        b = tracker["one_block_update_ms"][clock]
+        out.append(
+            f"RATIO: tracker update in chunks / in one block: median {t['median'] / b['median']:.2f} "
+            f"[{clock}, same run]"
         )
     return out
 
