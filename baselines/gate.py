@@ -1,7 +1,7 @@
 """The gate: a learned choice, every ``period`` seconds, of which part drives, the agent or the MPC (``gate+mpc``).
 
-The two parts fail in different places (the agent where walls hide the way, the MPC where it must keep up with a
-VIP), which neither a fixed blend (``baselines.hybrid``) nor either part alone uses. The gate is a small policy
+Where the two parts fail in different places (benchmarks/README.md, ``hybrid_design.py``), a fixed blend of them
+(``baselines.hybrid``) or either alone leaves the difference unused; a gate can use it. The gate is a small policy
 (an SB3 ``MlpPolicy``, two actions: 0 the agent, 1 the MPC) over :data:`FEATURES`, a compact summary of what the
 robot sees (the task flag, the way to the subgoal, its own speed, the lidar by sector, the nearest people and the
 VIP in the robot's frame), what the agent proposes, and which part drives, since when and how far the robot got in
