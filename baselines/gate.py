@@ -12,8 +12,9 @@ alone, and the MPC's tracker takes every step's detections (:meth:`~baselines.mp
 solves only while it drives, starting cold when it takes over. The agent drives with its own check (its
 lookahead), the MPC with its constraints, collision check and fallback.
 
-``make_planner("gate+mpc", gate="gate-complete@real")``; in a protocol:
-``{ name = "gate+mpc", label = "gate", gate = "gate-complete@real" }``. A gate is two files, ``<name>.pt`` (the
+``make_planner("baselines.gate:GatePlanner", gate=<path>)``; in a protocol:
+``{ name = "baselines.gate:GatePlanner", label = "gate", gate = "<path>" }`` (``gate+<local>`` is the planner's name
+once a gate ships: its entry point comes with the weights). A gate is two files, ``<name>.pt`` (the
 policy's state dict) and ``<name>.json`` (its metadata: the agent it switches for, its period, its features and
 its training); the shipped ones live in this package's ``weights`` folder.
 """
