@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 import torch
 
+from baselines import gate_training
 from baselines.gate import FEATURES, GatePlanner, Parts, load_gate
 from baselines.gate_config import GateConfig
-from baselines.gate_training import OUTCOME_REWARDS, PROGRESS_COLUMNS, GateEnv, agent_config, train_gate
+from baselines.gate_training import OUTCOME_REWARDS, PROGRESS_COLUMNS, GateEnv, agent_config, ship_gate, train_gate
 from baselines.mpc import MPCPlanner
 from hybridnav import run_episode, scenarios
 from hybridnav.episode import Episode
@@ -193,3 +194,18 @@ def test_the_outcome_reward_is_zero_until_the_end_and_then_the_outcomes():
     assert rewards[-1] == OUTCOME_REWARDS.get(info["outcome"], 0.0)
     with pytest.raises(ValueError, match=r"reward='best' is invalid; allowed: one of \['agent', 'outcome'\]"):
         GateEnv(AGENT, reward="best")
+
+
+def test_ship_gate_validates_the_runs_beside_both_parts_and_refuses_a_median_below_the_better(
+    tiny: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    meta = ship_gate([tiny], "gate-test", episodes=1, gates_dir=tmp_path, force=True)
+    assert set(meta["parts_validation"]) == {"agent", "mpc"} and meta["validation_episodes"] == 1
+    assert meta["seeds"]["run"] == meta["validation"] == json.loads((tiny / "validation.json").read_text())["scores"]
+    _, shipped = load_gate(tmp_path / "gate-test")
+    assert shipped["name"] == "gate-test" and shipped["shipped_from"] == "run"
+    better = max(p["success"] for p in meta["parts_validation"].values())
+    assert ("shipped_despite" in shipped) == (meta["validation"]["success"] < better)
+    monkeypatch.setattr(gate_training, "validate_gate", lambda run, episodes: {"success": -1.0})
+    with pytest.raises(ValueError, match=r"validates -1.000 on 1 validation episodes, below the better of its parts"):
+        ship_gate([tiny], "gate-test", episodes=1, gates_dir=tmp_path)
