@@ -71,12 +71,13 @@ its return and length (decisions), and the share of its decisions that had the M
 _TUPLES = ("scenarios", "tasks")  # TrainConfig fields a JSON file holds as lists
 
 
-def agent_config(agent: str | Path) -> TrainConfig:
-    """The training settings of ``agent`` (a shipped name or an agent's path), from its metadata's ``config``."""
-    stored = SDRLPlanner(agent=agent, lookahead=0.0).metadata.get("config")
+def agent_config(agent: SDRLPlanner) -> TrainConfig:
+    """The training settings of a loaded ``agent``, from its metadata's ``config``."""
+    stored = agent.metadata.get("config")
     if not isinstance(stored, Mapping):
         raise ValueError(
-            f"agent {agent!r}: its metadata holds no training config; allowed: an agent `hybridnav train` made"
+            f"agent {str(agent.agent)!r}: its metadata holds no training config; allowed: an agent "
+            "`hybridnav train` made"
         )
     known = {f.name for f in dataclasses.fields(TrainConfig)}
     settings = {k: tuple(v) if k in _TUPLES else v for k, v in stored.items() if k in known}
@@ -103,7 +104,8 @@ class GateEnv(gym.Env):
         if reward not in GATE_REWARDS:
             raise ValueError(f"GateEnv reward={reward!r} is invalid; allowed: one of {list(GATE_REWARDS)}")
         self.reward = reward
-        config = agent_config(agent)
+        self.parts = Parts(MPCPlanner(**dict(local or {})), agent, period=period)
+        config = agent_config(self.parts.agent)
         stage = WORLDS[config.world].stages[-1]
         self.crowd = CrowdEnv(
             scenario=stage_scenarios(config, stage),
@@ -115,7 +117,6 @@ class GateEnv(gym.Env):
             maps=stage.maps,
             waypoints=config.waypoints,
         )
-        self.parts = Parts(MPCPlanner(**dict(local or {})), agent, period=period)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(FEATURES),), dtype=np.float32)
         self.action_space = spaces.Discrete(2)
         self._obs: Any = None
@@ -277,9 +278,10 @@ def validate_gate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[
     stored = read_run_json(cache) if cache.exists() else {}
     if {k: stored.get(k) for k in key} == key:
         return stored["scores"]
-    conditions = validation_conditions(dataclasses.asdict(agent_config(meta["agent"])))
+    planner = GatePlanner(MPCPlanner(), gate=run / "final")
+    conditions = validation_conditions(planner.parts.agent.metadata["config"])
     torch.set_num_threads(1)
-    scores = evaluate(GatePlanner(MPCPlanner(), gate=run / "final"), episodes, VALIDATION_SEED_OFFSET, conditions)
+    scores = evaluate(planner, episodes, VALIDATION_SEED_OFFSET, conditions)
     cache.write_text(json.dumps({**key, "scores": scores}, indent=2) + "\n")
     return scores
 
@@ -308,12 +310,9 @@ def ship_gate(
         raise ValueError(f"ship_gate: runs of agents {agents}; allowed: the gates of one agent")
     scores = {run: validate_gate(r, episodes) for run, r in by_name.items()}
     median = median_run({run: s["success"] for run, s in scores.items()})
-    agent = next(iter(agents.values()))
-    conditions = validation_conditions(dataclasses.asdict(agent_config(agent)))
-    parts = {
-        part: evaluate(planner, episodes, VALIDATION_SEED_OFFSET, conditions)
-        for part, planner in _parts_alone(agent).items()
-    }
+    alone = _parts_alone(next(iter(agents.values())))
+    conditions = validation_conditions(alone["agent"].metadata["config"])
+    parts = {part: evaluate(planner, episodes, VALIDATION_SEED_OFFSET, conditions) for part, planner in alone.items()}
     success, better = scores[median]["success"], max(p["success"] for p in parts.values())
     if success < better and not force:
         raise ValueError(

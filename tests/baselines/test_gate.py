@@ -19,6 +19,7 @@ from baselines.gate_config import GateConfig
 from baselines.gate_training import OUTCOME_REWARDS, PROGRESS_COLUMNS, GateEnv, agent_config, ship_gate, train_gate
 from baselines.mpc import MPCPlanner
 from hybridnav import run_episode, scenarios
+from hybridnav.agents.policy import SDRLPlanner
 from hybridnav.episode import Episode
 from hybridnav.interface import Command
 from hybridnav.settings import SettingError
@@ -101,7 +102,7 @@ def test_the_gate_env_holds_a_decision_for_its_period_and_refuses_other_actions(
 
 
 def test_the_gate_trains_in_the_agents_own_world():
-    config = agent_config(AGENT)
+    config = agent_config(SDRLPlanner(AGENT))
     assert config.world == "real" and config.waypoints and config.max_time == 60.0
 
 
