@@ -103,18 +103,10 @@ def load_gate(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
         ValueError: naming the file: as :func:`~hybridnav.agents.policy.read_files` refuses it, a metadata
             ``period`` that is not a time > 0, features other than :data:`FEATURES`, weights that do not fit.
     """
-    from hybridnav.agents.policy import load_state, read_files
+    from hybridnav.agents.policy import load_state, read_files, shipped_path
 
-    path = Path(path)
-    if not path.suffix and not path.parent.parts:
-        path = GATES_DIR / path
-    shipped = sorted(p.stem for p in GATES_DIR.glob("*.json"))
-    state, meta = read_files(
-        path,
-        "gate",
-        {"agent", "period", "features"},
-        f"a shipped gate's name {shipped} or the path of a .pt/.json pair (`hybridnav train-gate` writes one)",
-    )
+    path = shipped_path(path, GATES_DIR)
+    state, meta = read_files(path, "gate", {"agent", "period", "features"}, GATES_DIR, "`hybridnav train-gate`")
     validate(f"gate metadata {path.with_suffix('.json')}: period", meta["period"], number(gt=0), "s")
     if meta["features"] != list(FEATURES):
         raise ValueError(

@@ -53,6 +53,7 @@ __all__ = [
     "read_files",
     "save_policy",
     "shipped_agent",
+    "shipped_path",
 ]
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
@@ -86,11 +87,21 @@ def save_policy(policy: ActorCriticPolicy, path: Path, metadata: dict[str, Any])
     path.with_suffix(".json").write_text(json.dumps(metadata, indent=2, sort_keys=True, default=str) + "\n")
 
 
-def read_files(path: str | Path, what: str, needed: set[str], not_found: str) -> tuple[dict[str, Any], dict]:
+def shipped_path(name: str | Path, folder: Path) -> Path:
+    """The files of ``name``: a bare name (no folder, no suffix) is a shipped pair's in ``folder``, anything else
+    a path."""
+    path = Path(name)
+    return folder / path if not path.suffix and not path.parent.parts else path
+
+
+def read_files(
+    path: str | Path, what: str, needed: set[str], shipped: Path, writer: str
+) -> tuple[dict[str, Any], dict]:
     """The state dict and the metadata of a ``.pt``/``.json`` pair (an agent's, a gate's), checked as files.
 
-    ``what`` names the pair in messages (``"agent"``), ``needed`` the metadata's required keys, ``not_found`` what
-    is allowed instead of a missing pair. The weights are read with ``torch.load(weights_only=True)``.
+    ``what`` names the pair in messages (``"agent"``), ``needed`` the metadata's required keys; a missing pair's
+    message lists the names shipped in ``shipped`` and the command that writes one (``writer``). The weights are
+    read with ``torch.load(weights_only=True)``.
 
     Raises:
         FileNotFoundError: the ``.json`` or the ``.pt`` file is missing.
@@ -101,7 +112,11 @@ def read_files(path: str | Path, what: str, needed: set[str], not_found: str) ->
     meta_file, weights_file = path.with_suffix(".json"), path.with_suffix(".pt")
     for f in (meta_file, weights_file):
         if not f.exists():
-            raise FileNotFoundError(f"{what} {str(path)!r} not found (no {f.name}); allowed: {not_found}")
+            names = sorted(p.stem for p in shipped.glob("*.json"))
+            raise FileNotFoundError(
+                f"{what} {str(path)!r} not found (no {f.name}); allowed: a shipped {what}'s name {names} or the path "
+                f"of a .pt/.json pair ({writer} writes one)"
+            )
         if not f.is_file():
             raise ValueError(f"{what} {path}: {f} is not a file; allowed: the {what}'s .pt and .json files")
     if meta_file.stat().st_size > _METADATA_BYTES:
@@ -161,13 +176,7 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
             metadata describes; a weight that is not finite (NaN or infinite).
     """
     path = Path(path)
-    shipped = sorted(p.stem for p in WEIGHTS_DIR.glob("*.json"))
-    state, meta = read_files(
-        path,
-        "agent",
-        {"variant", "history", "network"},
-        f"a shipped agent's name {shipped} or the path of a .pt/.json pair (`hybridnav train` writes one)",
-    )
+    state, meta = read_files(path, "agent", {"variant", "history", "network"}, WEIGHTS_DIR, "`hybridnav train`")
     fields = {
         "variant": (one_of(VARIANTS), None),
         "history": (HISTORY, "frames"),
@@ -220,10 +229,7 @@ class SDRLPlanner:
 
     def __post_init__(self) -> None:
         if self.policy is None:
-            path = Path(self.agent)
-            if not path.suffix and not path.parent.parts:
-                path = WEIGHTS_DIR / path
-            self.policy, self.metadata = load_policy(path)
+            self.policy, self.metadata = load_policy(shipped_path(self.agent, WEIGHTS_DIR))
             self.variant, self.history = self.metadata["variant"], self.metadata["history"]
             self.waypoints = bool(self.metadata.get("waypoints", False))
             self.action_repeat = int(self.metadata.get("action_repeat", 1))
