@@ -316,7 +316,8 @@ class Tracker:
         their block-diagonal state (its cost grows with the cube of the tracks in it: chunks keep it linear in M)."""
         r = self._rows
         for start in range(0, len(rows), UPDATE_CHUNK):
-            chunk, m = rows[start : start + UPDATE_CHUNK], min(UPDATE_CHUNK, len(rows) - start)
+            chunk = rows[start : start + UPDATE_CHUNK]
+            m = len(chunk)
             if m not in self._blocks:
                 self._blocks[m] = (np.kron(np.eye(m), self.H), np.kron(np.eye(m), self.R))
             h, big_r = self._blocks[m]
