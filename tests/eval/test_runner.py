@@ -151,11 +151,15 @@ params = { n_pedestrians = 5 }
 """
 
 
-def stored(path: Path) -> int:
+def stored(path: Path, *, recover: bool = False) -> int:
+    """Episodes in the store; ``recover``: through a writing connection, which first replays what a killed
+    writer committed to the journal but not yet to its index (as the resuming runner does; a read-only
+    connection may count one episode fewer)."""
     if not path.exists():
         return 0
+    uri = path.as_uri() if recover else f"{path.as_uri()}?mode=ro"
     try:
-        with sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True, timeout=1) as conn:
+        with sqlite3.connect(uri, uri=True, timeout=1) as conn:
             return conn.execute("SELECT COUNT(*) FROM episodes").fetchone()[0]
     except sqlite3.OperationalError:  # not created yet
         return 0
@@ -181,7 +185,7 @@ def test_a_run_killed_midway_resumes_without_loss_or_duplicates(tmp_path: Path):
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    before = stored(out / FILENAME)
+    before = stored(out / FILENAME, recover=True)
     assert 3 <= before < 10, f"the run was not killed in the middle ({before} of 10 episodes stored)"
 
     notes: list[str] = []
