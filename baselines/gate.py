@@ -7,6 +7,11 @@ robot sees (the task flag, the way to the subgoal, its own speed, the lidar by s
 VIP in the robot's frame), what the agent proposes, and which part drives, since when and how far the robot got in
 the last period. It is trained by PPO on the agent's own training world (``baselines.gate_training``).
 
+A gate decides every ``period`` seconds, or once at an episode's start (its ``hold``, ``"period"`` or
+``"episode"``, :data:`~baselines.gate_config.GATE_HOLDS`): then the part it picks drives alone, exactly as it
+would without the gate, and the gate is a choice of planner by what the robot sees at the start (the task, the
+walls around it, the people near it).
+
 Both parts keep their own state whoever drives (:class:`Parts`): the agent decides at every step, as it would
 alone, and the MPC's tracker takes every step's detections (:meth:`~baselines.mpc.MPCPlanner.observe`); the MPC
 solves only while it drives, starting cold when it takes over. The agent drives with its own check (its
@@ -15,8 +20,8 @@ lookahead), the MPC with its constraints, collision check and fallback.
 ``make_planner("baselines.gate:GatePlanner", gate=<path>)``; in a protocol:
 ``{ name = "baselines.gate:GatePlanner", label = "gate", gate = "<path>" }`` (``gate+<local>`` is the planner's name
 once a gate ships: its entry point comes with the weights). A gate is two files, ``<name>.pt`` (the
-policy's state dict) and ``<name>.json`` (its metadata: the agent it switches for, its period, its features and
-its training); the shipped ones live in this package's ``weights`` folder.
+policy's state dict) and ``<name>.json`` (its metadata: the agent it switches for, its period and hold, its features
+and its training); the shipped ones live in this package's ``weights`` folder.
 """
 
 from __future__ import annotations
@@ -31,9 +36,10 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from baselines.gate_config import GATE_HOLDS
 from baselines.mpc import MPCPlanner
 from hybridnav.interface import Command, EpisodeInfo, Observation
-from hybridnav.settings import instance, number, validate
+from hybridnav.settings import instance, number, one_of, validate
 from hybridnav.sim.robot import RobotConfig
 from hybridnav.tasks import TaskFlag
 
@@ -85,7 +91,7 @@ def gate_policy() -> ActorCriticPolicy:
 
 def save_gate(policy: ActorCriticPolicy, path: str | Path, metadata: dict[str, Any]) -> None:
     """Write ``path.pt`` (the policy's state dict) and ``path.json`` (``metadata`` and the features)."""
-    for key in ("agent", "period"):
+    for key in ("agent", "period", "hold"):
         if key not in metadata:
             raise ValueError(f"save_gate: metadata must contain {key!r}")
     path = Path(path)
@@ -101,13 +107,16 @@ def load_gate(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     Raises:
         FileNotFoundError: no such gate.
         ValueError: naming the file: as :func:`~hybridnav.agents.policy.read_files` refuses it, a metadata
-            ``period`` that is not a time > 0, features other than :data:`FEATURES`, weights that do not fit.
+            ``period`` that is not a time > 0 or ``hold`` not of :data:`~baselines.gate_config.GATE_HOLDS`,
+            features other than :data:`FEATURES`, weights that do not fit.
     """
     from hybridnav.agents.policy import load_state, read_files, shipped_path
 
     path = shipped_path(path, GATES_DIR)
-    state, meta = read_files(path, "gate", {"agent", "period", "features"}, GATES_DIR, "`hybridnav train-gate`")
+    needed = {"agent", "period", "hold", "features"}
+    state, meta = read_files(path, "gate", needed, GATES_DIR, "`hybridnav train-gate`")
     validate(f"gate metadata {path.with_suffix('.json')}: period", meta["period"], number(gt=0), "s")
+    validate(f"gate metadata {path.with_suffix('.json')}: hold", meta["hold"], one_of(GATE_HOLDS))
     if meta["features"] != list(FEATURES):
         raise ValueError(
             f"gate metadata {path.with_suffix('.json')}: features {meta['features']!r} are not this version's; "
@@ -124,21 +133,30 @@ class Parts:
 
     Per step: :meth:`propose` (the agent decides, always), then :meth:`drive` (the command of the part that
     drives; the MPC only tracks while the agent drives). Per decision: :meth:`features`, then :meth:`switch`.
+    With ``hold="episode"`` the one decision is at step 0; after it, :meth:`alone` (the part that drives, the
+    other idle).
 
     Args:
         local: the MPC.
         agent: a shipped agent's name or the path of an agent's files.
         lookahead: the agent's own check, as :class:`~hybridnav.agents.policy.SDRLPlanner` takes it.
-        period: [s] how long a decision holds.
+        period: [s] how long a decision holds (``hold="period"``).
+        hold: ``"period"`` (a decision every period) or ``"episode"`` (one, at step 0).
     """
 
     def __init__(
-        self, local: MPCPlanner, agent: str | Path, lookahead: float | dict[str, Any] = 6.0, period: float = 1.0
+        self,
+        local: MPCPlanner,
+        agent: str | Path,
+        lookahead: float | dict[str, Any] = 6.0,
+        period: float = 1.0,
+        hold: str = "period",
     ) -> None:
         from hybridnav.agents.policy import SDRLPlanner  # torch: only where a gate is made
 
         self.local = validate("gate local", local, instance(MPCPlanner))
         self.period = float(validate("gate period", period, number(gt=0), "s"))
+        self.once = validate("gate hold", hold, one_of(GATE_HOLDS)) == "episode"
         self.agent = SDRLPlanner(agent=agent, lookahead=lookahead)
         self.period_steps = 1
         self.mpc_drives = False
@@ -155,6 +173,14 @@ class Parts:
         self.mpc_drives = False
         self._switched = 0.0
         self._decided = (math.nan, math.nan)
+
+    def decides(self, obs: Observation) -> bool:
+        """Whether ``obs`` is a decision's step."""
+        return obs.step == 0 if self.once else obs.step % self.period_steps == 0
+
+    def alone(self, obs: Observation) -> Command:
+        """The command of the part that drives, the other one idle (after a ``hold="episode"`` decision)."""
+        return self.local.act(obs) if self.mpc_drives else self.agent.act(obs)
 
     def propose(self, obs: Observation) -> Command:
         """The agent's command at this step (asked every step, so that its held action and history stay its own)."""
@@ -219,7 +245,8 @@ class Parts:
 
 
 class GatePlanner:
-    """``gate+<local>``: a trained gate picks, every period, the agent or the MPC to drive (see the module docstring).
+    """``gate+<local>``: a trained gate picks, every period or once an episode, the agent or the MPC to drive (see the
+    module docstring).
 
     Args:
         local: the MPC (``make_planner`` builds it from ``local = {...}``); ``None``: one of the default settings
@@ -238,15 +265,18 @@ class GatePlanner:
     ) -> None:
         self.policy, self.metadata = load_gate(gate)
         local = MPCPlanner() if local is None else local
-        self.parts = Parts(local, agent or self.metadata["agent"], lookahead, self.metadata["period"])
+        meta = self.metadata
+        self.parts = Parts(local, agent or meta["agent"], lookahead, meta["period"], meta["hold"])
 
     def reset(self, info: EpisodeInfo) -> None:
         self.parts.reset(info)
 
     def act(self, obs: Observation) -> Command:
         parts = self.parts
+        if parts.once and obs.step > 0:
+            return parts.alone(obs)
         proposal = parts.propose(obs)
-        if obs.step % parts.period_steps == 0:
+        if parts.decides(obs):
             x = torch.as_tensor(parts.features(obs, proposal)).unsqueeze(0)
             with torch.no_grad():
                 choice = int(self.policy.get_distribution(x).mode().item())

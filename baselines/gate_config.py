@@ -9,7 +9,12 @@ from dataclasses import dataclass
 
 from hybridnav.settings import Check, checked_init, integer, number, one_of, setting
 
-__all__ = ["GATE_REWARDS", "GateConfig"]
+__all__ = ["GATE_HOLDS", "GATE_REWARDS", "GateConfig"]
+
+GATE_HOLDS = ("period", "episode")
+"""How long a gate's decision holds: ``period`` seconds, decided again and again (``"period"``), or the whole
+episode, decided once at its start (``"episode"``: then the chosen part drives alone, as it would without the gate,
+and each training decision is an episode)."""
 
 GATE_REWARDS = ("agent", "outcome")
 """What a gate learns from: the agent's own training reward summed over each period (``"agent"``), or the
@@ -22,7 +27,8 @@ _NAME = Check("an agent's name or the path of its files", lambda value: isinstan
 @checked_init
 @dataclass(frozen=True)
 class GateConfig:
-    """One gate's training run: PPO over which part drives, one decision per ``period``, in the agent's world.
+    """One gate's training run: PPO over which part drives, one decision per ``period`` or per episode (``hold``),
+    in the agent's world.
 
     The world is the last stage of the agent's curriculum, with its reward and episode limit.
 
@@ -34,7 +40,8 @@ class GateConfig:
     )
     seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
     decisions: int = setting(60_000, check=integer(ge=1), doc="gate decisions in total (environment steps)")
-    period: float = setting(1.0, unit="s", check=number(gt=0), doc="how long a decision holds")
+    period: float = setting(1.0, unit="s", check=number(gt=0), doc='how long a decision holds (hold "period")')
+    hold: str = setting("period", check=one_of(GATE_HOLDS), doc="a decision per period or one per episode (GATE_HOLDS)")
     reward: str = setting("agent", check=one_of(GATE_REWARDS), doc="what the gate learns from (GATE_REWARDS)")
     n_envs: int = setting(4, check=integer(ge=1, le=64), doc="environments stepped in turn (one process)")
     n_steps: int = setting(128, unit="decisions", check=integer(ge=1), doc="rollout length per environment")

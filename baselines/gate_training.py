@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import json
 import platform
 import time
@@ -88,7 +89,8 @@ class GateEnv(gym.Env):
     """The gate's world: the last curriculum stage of the agent's training world, one gate decision per step.
 
     An action (0: the agent, 1: the MPC) decides which part drives for ``period`` seconds (:class:`Parts`: the
-    agent proposes at every world step, the MPC solves only while it drives); the reward is the agent's training
+    agent proposes at every world step, the MPC solves only while it drives), or with ``hold="episode"`` for the
+    whole episode (the chosen part alone: a step is an episode); the reward is the agent's training
     reward (its config's, with the stage's smoothing) summed over the period (``reward="agent"``), or the episode's
     outcome alone (``"outcome"``, :data:`OUTCOME_REWARDS`), and the observation is the gate's
     :data:`~baselines.gate.FEATURES`. An episode that ends inside a period ends the step.
@@ -100,11 +102,12 @@ class GateEnv(gym.Env):
         period: float = 1.0,
         local: Mapping[str, Any] | None = None,
         reward: str = "agent",
+        hold: str = "period",
     ) -> None:
         if reward not in GATE_REWARDS:
             raise ValueError(f"GateEnv reward={reward!r} is invalid; allowed: one of {list(GATE_REWARDS)}")
         self.reward = reward
-        self.parts = Parts(MPCPlanner(**dict(local or {})), agent, period=period)
+        self.parts = Parts(MPCPlanner(**dict(local or {})), agent, period=period, hold=hold)
         config = agent_config(self.parts.agent)
         stage = WORLDS[config.world].stages[-1]
         self.crowd = CrowdEnv(
@@ -142,11 +145,14 @@ class GateEnv(gym.Env):
         parts, episode = self.parts, self.crowd.running()
         parts.switch(self._obs, a == MPC)
         total = Held()
-        for k in range(parts.period_steps):
-            if k:
-                self._obs = episode.observe()
-                self._proposal = parts.propose(self._obs)
-            command = parts.drive(self._obs, self._proposal)
+        for k in itertools.count() if parts.once else range(parts.period_steps):
+            if k and parts.once:
+                command = parts.alone(episode.observe())
+            else:
+                if k:
+                    self._obs = episode.observe()
+                    self._proposal = parts.propose(self._obs)
+                command = parts.drive(self._obs, self._proposal)
             _, reward, terms = self.crowd.world_step((command.v, command.w))
             total.add(reward, terms)
             if episode.done:
@@ -196,7 +202,11 @@ class _Progress(BaseCallback):
 
 
 def _envs(config: GateConfig, seed: int) -> VecMonitor:
-    env = VecMonitor(DummyVecEnv([partial(GateEnv, config.agent, config.period, reward=config.reward)] * config.n_envs))
+    env = VecMonitor(
+        DummyVecEnv(
+            [partial(GateEnv, config.agent, config.period, reward=config.reward, hold=config.hold)] * config.n_envs
+        )
+    )
     env.seed(seed)
     return env
 
@@ -253,6 +263,7 @@ def train_gate(config: GateConfig, out: str | Path, resume: bool = True, progres
     metadata = {
         "agent": config.agent,
         "period": config.period,
+        "hold": config.hold,
         "config": dataclasses.asdict(config),
         "decisions": int(model.num_timesteps),
         "wall_time_s": round(time.perf_counter() - started, 1),

@@ -154,6 +154,45 @@ def test_a_trained_gate_drives_an_episode_and_switches_once_a_period(tiny: Path)
     assert result.steps > 0 and decisions[:3] == [0, 10, 20]
 
 
+@pytest.mark.parametrize("mpc_drives", [False, True])
+def test_a_gate_that_holds_for_the_episode_drives_as_its_choice_alone(tiny: Path, tmp_path: Path, mpc_drives):
+    """Decided once, at step 0: the episode is the chosen part's own, bit for bit."""
+    (tmp_path / "once.pt").write_bytes((tiny / "final.pt").read_bytes())
+    (tmp_path / "once.json").write_text(json.dumps(json.loads((tiny / "final.json").read_text()) | {"hold": "episode"}))
+    planner = GatePlanner(MPCPlanner(), gate=tmp_path / "once")
+    decisions = []
+    switch = planner.parts.switch
+
+    def forced(obs, _):
+        decisions.append(obs.step)
+        switch(obs, mpc_drives)
+
+    planner.parts.switch = forced
+
+    def scenario():
+        return scenarios.make("random", seed=3, task="following", n_pedestrians=6, robot="walking")
+
+    gated = run_episode(scenario(), planner, max_time=12)
+    alone = run_episode(scenario(), MPCPlanner() if mpc_drives else SDRLPlanner(AGENT), max_time=12)
+    assert decisions == [0] and gated.outcome == alone.outcome and gated.steps == alone.steps > 20
+    for key in ("robot", "command", "peds"):
+        np.testing.assert_array_equal(gated.trajectory[key], alone.trajectory[key], err_msg=key)
+
+
+def test_a_tiny_run_that_holds_for_the_episode_decides_once_an_episode(tmp_path: Path):
+    once = dataclasses.replace(TINY, hold="episode", decisions=2, n_envs=1, n_steps=2, batch_size=2)
+    out = train_gate(once, tmp_path / "once", resume=False, progress=False)
+    assert load_gate(out / "final")[1]["hold"] == "episode"
+    with (out / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 and all(r["length"] == "1" and r["mpc_share"] in ("0.000", "1.000") for r in rows)
+    env = GateEnv(AGENT, reward="outcome", hold="episode")
+    env.reset(seed=5)
+    _, reward, terminated, truncated, info = env.step(1)
+    assert (terminated or truncated) and reward == OUTCOME_REWARDS.get(info["outcome"], 0.0)
+    assert env.crowd.episode.done and info["mpc_drives"]
+
+
 def test_a_gate_of_other_features_or_missing_files_is_refused(tiny: Path, tmp_path: Path):
     with pytest.raises(FileNotFoundError, match=r"gate .*nope.* not found .*allowed: a shipped gate's name"):
         load_gate(tmp_path / "nope")
@@ -165,6 +204,9 @@ def test_a_gate_of_other_features_or_missing_files_is_refused(tiny: Path, tmp_pa
     (tmp_path / "bad.json").write_text(json.dumps({**meta, "period": 0}))
     (tmp_path / "bad.pt").write_bytes((tiny / "final.pt").read_bytes())
     with pytest.raises(ValueError, match="period"):
+        load_gate(tmp_path / "bad")
+    (tmp_path / "bad.json").write_text(json.dumps({**meta, "hold": "forever"}))
+    with pytest.raises(ValueError, match=r"hold='forever' is invalid; allowed: one of \['period', 'episode'\]"):
         load_gate(tmp_path / "bad")
 
 
