@@ -311,3 +311,4 @@ sdrl_safe = shipped_agent("sdrl-safe")
 sdrl_nosafe = shipped_agent("sdrl-nosafe")
 # The fourth generation: trained among people as they really move (TrainConfig.world = "real").
 sdrl_complete_real = shipped_agent("sdrl-complete@real")
+sdrl_safe_real = shipped_agent("sdrl-safe@real")
