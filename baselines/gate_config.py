@@ -30,7 +30,9 @@ class GateConfig:
     """One gate's training run: PPO over which part drives, one decision per ``period`` or per episode (``hold``),
     in the agent's world.
 
-    The world is the last stage of the agent's curriculum, with its reward and episode limit.
+    The world is the last stage of the agent's curriculum, with its reward and episode limit. The defaults are the
+    shipped gates' recipe: one decision an episode, learnt from the outcome (a contextual bandit of 512 episodes);
+    a gate deciding every second (``hold="period"``) needs far more decisions (docs/results.md, "The gate").
 
     ``hybridnav train-gate`` has an option for each field (``--checkpoint-every`` for ``checkpoint_every``).
     """
@@ -39,18 +41,20 @@ class GateConfig:
         "sdrl-complete@real", check=_NAME, doc="the agent the gate switches for (the MPC is the other)"
     )
     seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
-    decisions: int = setting(60_000, check=integer(ge=1), doc="gate decisions in total (environment steps)")
+    decisions: int = setting(512, check=integer(ge=1), doc="gate decisions in total (environment steps)")
     period: float = setting(1.0, unit="s", check=number(gt=0), doc='how long a decision holds (hold "period")')
-    hold: str = setting("period", check=one_of(GATE_HOLDS), doc="a decision per period or one per episode (GATE_HOLDS)")
-    reward: str = setting("agent", check=one_of(GATE_REWARDS), doc="what the gate learns from (GATE_REWARDS)")
+    hold: str = setting(
+        "episode", check=one_of(GATE_HOLDS), doc="a decision per period or one per episode (GATE_HOLDS)"
+    )
+    reward: str = setting("outcome", check=one_of(GATE_REWARDS), doc="what the gate learns from (GATE_REWARDS)")
     n_envs: int = setting(4, check=integer(ge=1, le=64), doc="environments stepped in turn (one process)")
-    n_steps: int = setting(128, unit="decisions", check=integer(ge=1), doc="rollout length per environment")
-    batch_size: int = setting(128, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")
-    learning_rate: float = setting(3e-4, check=number(gt=0), doc="Adam learning rate")
+    n_steps: int = setting(16, unit="decisions", check=integer(ge=1), doc="rollout length per environment")
+    batch_size: int = setting(64, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")
+    learning_rate: float = setting(1e-3, check=number(gt=0), doc="Adam learning rate")
     gamma: float = setting(0.95, check=number(gt=0, le=1), doc="discount factor per decision")
     gae_lambda: float = setting(0.95, check=number(ge=0, le=1), doc="GAE lambda")
     ent_coef: float = setting(0.01, check=number(ge=0), doc="entropy bonus")
-    n_epochs: int = setting(5, check=integer(ge=1), doc="PPO epochs per rollout")
+    n_epochs: int = setting(10, check=integer(ge=1), doc="PPO epochs per rollout")
     checkpoint_every: int = setting(
-        2_048, unit="decisions", check=integer(ge=1), doc="how often the run is saved to resume from"
+        64, unit="decisions", check=integer(ge=1), doc="how often the run is saved to resume from"
     )

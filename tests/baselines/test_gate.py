@@ -27,7 +27,9 @@ from hybridnav.tasks import OUTCOMES
 from tests.commands import cli_error
 
 AGENT = "sdrl-complete@real"
-TINY = GateConfig(decisions=24, n_envs=2, n_steps=6, batch_size=6, n_epochs=1, checkpoint_every=12)
+TINY = GateConfig(
+    decisions=24, hold="period", reward="agent", n_envs=2, n_steps=6, batch_size=6, n_epochs=1, checkpoint_every=12
+)
 
 
 def column(name: str) -> int:
@@ -180,7 +182,7 @@ def test_a_gate_that_holds_for_the_episode_drives_as_its_choice_alone(tiny: Path
 
 
 def test_a_tiny_run_that_holds_for_the_episode_decides_once_an_episode(tmp_path: Path):
-    once = dataclasses.replace(TINY, hold="episode", decisions=2, n_envs=1, n_steps=2, batch_size=2)
+    once = dataclasses.replace(TINY, hold="episode", reward="outcome", decisions=2, n_envs=1, n_steps=2, batch_size=2)
     out = train_gate(once, tmp_path / "once", resume=False, progress=False)
     assert load_gate(out / "final")[1]["hold"] == "episode"
     with (out / "progress.csv").open() as f:
