@@ -22,7 +22,9 @@ from hybridnav import run_episode, scenarios
 from hybridnav.agents.policy import SDRLPlanner
 from hybridnav.episode import Episode
 from hybridnav.interface import Command
+from hybridnav.planners import make_planner
 from hybridnav.settings import SettingError
+from hybridnav.sim.recordings import RECORDINGS
 from hybridnav.tasks import OUTCOMES
 from tests.commands import cli_error
 
@@ -254,3 +256,29 @@ def test_ship_gate_validates_the_runs_beside_both_parts_and_refuses_a_median_bel
     monkeypatch.setattr(gate_training, "validate_gate", lambda run, episodes: {"success": -1.0})
     with pytest.raises(ValueError, match=r"validates -1.000 on 1 validation episodes, below the better of its parts"):
         ship_gate([tiny], "gate-test", episodes=1, gates_dir=tmp_path)
+
+
+def test_the_shipped_gate_gives_the_mpc_the_following_and_the_agent_navigation_on_held_out_windows():
+    """``gate+mpc`` (the shipped ``gate-complete@real``, one decision an episode): on windows of the recordings' last
+    20 %, which neither its training (0-60 %) nor its validation (60-80 %) saw, it picks the part each task
+    validated better with, the MPC for following and the agent for navigation (docs/results.md, "The gate")."""
+    planner = make_planner("gate+mpc")
+    assert planner.metadata["hold"] == "episode" and planner.metadata["agent"] == AGENT
+    picks = {}
+    for task in ("following", "navigation"):
+        for recording in RECORDINGS:
+            sc = scenarios.make(
+                "recorded",
+                seed=9_100_000,
+                recording=recording,
+                replay="reactive",
+                robot="walking",
+                task=task,
+                span=(0.8, 1.0),
+                window=30.0,
+            )
+            episode = Episode(sc)
+            planner.reset(episode.info)
+            planner.act(episode.observe())
+            picks[task, recording] = planner.parts.mpc_drives
+    assert all(picks["following", r] for r in RECORDINGS) and not any(picks["navigation", r] for r in RECORDINGS)
