@@ -1,0 +1,100 @@
+"""One planner against others on a benchmark's held-out episodes: per cell (Fisher, Holm) and pooled (McNemar).
+
+Usage::
+
+    python benchmarks/held_out_pairs.py runs/agents-real-gate --planner gate+mpc [--against mpc,sdrl-complete@real]
+        [--export benchmarks/results/gate-real/outcomes.csv]
+    python benchmarks/held_out_pairs.py benchmarks/results/gate-real/outcomes.csv --planner gate+mpc
+
+The issue "The hybrid"'s test: in every cell, ``--planner``'s success against each of ``--against`` (default:
+every other planner of the run), two-sided Fisher exact tests Holm-adjusted over the cells of a comparison;
+pooled over the cells, the episodes paired by cell and episode index (the planners drove the same episodes),
+an exact McNemar test of the discordant pairs. Only episodes every compared planner ran are counted, so a run
+stopped midway compares like with like. The input is a results store (a ``hybridnav benchmark`` folder) or the
+compact outcomes CSV that ``--export`` writes from one (``cell,episode,planner,outcome``: what the tables of
+docs/results.md are computed from).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from collections import defaultdict
+from pathlib import Path
+
+from eval.stats import fisher_success, holm, mcnemar_exact
+from eval.store import Store
+
+COLUMNS = ("cell", "episode", "planner", "outcome")
+
+
+def read(source: Path) -> list[dict]:
+    """``COLUMNS`` of every stored episode, from a store folder or an exported CSV."""
+    if source.suffix == ".csv":
+        with source.open(newline="") as f:
+            return [{**r, "episode": int(r["episode"])} for r in csv.DictReader(f)]
+    with Store.open(source) as store:
+        return [{c: r[c] for c in COLUMNS} for r in store.rows()]
+
+
+def successes(rows: list[dict], planners: list[str]) -> dict[str, dict[tuple[str, int], bool]]:
+    """Per planner, success by ``(cell, episode)``, over the episodes that every one of ``planners`` ran."""
+    by = defaultdict(dict)
+    for r in rows:
+        by[r["planner"]][r["cell"], r["episode"]] = r["outcome"] == "success"
+    missing = [p for p in planners if p not in by]
+    if missing:
+        raise SystemExit(f"held_out_pairs: planners {missing} are not in the run; allowed: {sorted(by)}")
+    shared = set.intersection(*(set(by[p]) for p in planners))
+    return {p: {k: by[p][k] for k in shared} for p in planners}
+
+
+def pairs_markdown(rows: list[dict], planner: str, against: list[str]) -> str:
+    wins = successes(rows, [planner, *against])
+    cells = list(dict.fromkeys(r["cell"] for r in rows if (r["cell"], r["episode"]) in wins[planner]))
+    per_cell = {}
+    for other in against:
+        ps = []
+        for cell in cells:
+            keys = [k for k in wins[planner] if k[0] == cell]
+            a, b = sum(wins[planner][k] for k in keys), sum(wins[other][k] for k in keys)
+            ps.append(fisher_success(a, len(keys), b, len(keys))[1])
+        per_cell[other] = dict(zip(cells, holm(ps), strict=True))
+    header = ["cell", "episodes", planner, *against, *(f"p vs {o} (Holm)" for o in against)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for cell in cells:
+        keys = [k for k in wins[planner] if k[0] == cell]
+        counts = [str(sum(wins[p][k] for k in keys)) for p in (planner, *against)]
+        tests = (f"{per_cell[o][cell]:.3g}" for o in against)
+        lines.append("| " + " | ".join([cell, str(len(keys)), *counts, *tests]) + " |")
+    n = len(wins[planner])
+    lines += ["", f"Pooled over the {len(cells)} cells ({n} paired episodes):", ""]
+    lines += [f"| {planner} against | its successes | theirs | + / − | McNemar p |", "|---|---|---|---|---|"]
+    for other in against:
+        only_a = sum(wins[planner][k] and not wins[other][k] for k in wins[planner])
+        only_b = sum(wins[other][k] and not wins[planner][k] for k in wins[planner])
+        mine, theirs = sum(wins[planner].values()), sum(wins[other].values())
+        lines.append(f"| {other} | {mine} | {theirs} | +{only_a} / −{only_b} | {mcnemar_exact(only_a, only_b):.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("source", type=Path, help="a results store's folder, or an outcomes CSV (--export's)")
+    parser.add_argument("--planner", required=True, help="the planner tested")
+    parser.add_argument("--against", default=None, help="comma-separated planners (default: every other one)")
+    parser.add_argument("--export", type=Path, default=None, help="write the compact outcomes CSV here")
+    args = parser.parse_args()
+    rows = read(args.source)
+    if args.export:
+        args.export.parent.mkdir(parents=True, exist_ok=True)
+        with args.export.open("w", newline="") as f:
+            writer = csv.DictWriter(f, COLUMNS)
+            writer.writeheader()
+            writer.writerows(sorted(rows, key=lambda r: (r["cell"], r["episode"], r["planner"])))
+    others = list(dict.fromkeys(r["planner"] for r in rows if r["planner"] != args.planner))
+    print(pairs_markdown(rows, args.planner, args.against.split(",") if args.against else others), end="")
+
+
+if __name__ == "__main__":
+    main()
