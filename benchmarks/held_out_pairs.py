@@ -3,8 +3,8 @@
 Usage::
 
     python benchmarks/held_out_pairs.py runs/agents-real-gate --planner gate+mpc [--against mpc,sdrl-complete@real]
-        [--export benchmarks/results/gate-real/outcomes.csv]
-    python benchmarks/held_out_pairs.py benchmarks/results/gate-real/outcomes.csv --planner gate+mpc
+        [--export benchmarks/results/agents-real-40/outcomes.csv]
+    python benchmarks/held_out_pairs.py benchmarks/results/agents-real-40/outcomes.csv --planner gate+mpc
 
 The issue "The hybrid"'s test: in every cell, ``--planner``'s success against each of ``--against`` (default:
 every other planner of the run), two-sided Fisher exact tests Holm-adjusted over the cells of a comparison;

@@ -33,7 +33,7 @@ from eval.stats import bootstrap_mean, fisher_success, holm, wilson
 from eval.store import Store, StoreError
 from hybridnav.sim.pedestrians import PedType
 
-__all__ = ["COMPARISONS", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main"]
+__all__ = ["COMPARISONS", "SEED_SEPARATOR", "ablation_markdown", "agent_of", "main", "planned_comparisons"]
 
 SEED_SEPARATOR = "."
 """Between an agent and its training seed in a planner label: ``sdrl-complete.seed1``."""
@@ -45,7 +45,7 @@ COMPARISONS = (
 )
 """The planned comparisons of the ablation (agents issue): semantics vs none, the safety zone's share, the state's;
 and the lookahead's (``eval/protocols/lookahead.toml``: the same agent with ``lookahead = 0``). A run tests those
-whose two agents it holds."""
+whose two agents it holds, in each generation it holds (:func:`planned_comparisons`)."""
 PERSON_TYPES = tuple(k.name.lower() for k in (PedType.ADULT, PedType.CHILD, PedType.ELDER))
 """The pedestrian types of the intrusion table (``intrusion_<type>`` metrics, :mod:`eval.metrics`)."""
 
@@ -55,6 +55,15 @@ Row = Mapping[str, Any]
 def agent_of(label: str) -> str:
     """The agent of a planner label (``sdrl-complete.seed1`` → ``sdrl-complete``; a plain label is its own)."""
     return label.split(SEED_SEPARATOR, 1)[0]
+
+
+def planned_comparisons(planners: Sequence[str]) -> list[tuple[str, str]]:
+    """:data:`COMPARISONS` in every generation among ``planners``' agents (:func:`agent_of`): the plain names'
+    and, for each ``@<world>`` suffix there (``sdrl-complete@real``), the same pairs with it
+    (``sdrl-complete@real`` against ``sdrl-raw@real``)."""
+    agents = [agent_of(p) for p in planners]
+    suffixes = dict.fromkeys(["", *(agent.partition("@")[1] + agent.partition("@")[2] for agent in agents)])
+    return [(a + suffix, b + suffix) for suffix in suffixes for a, b in COMPARISONS]
 
 
 def _pct(k: int, n: int) -> str:
@@ -107,7 +116,7 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
     body = [
         (cell, a, b, f"{sa}/{na}", f"{sb}/{nb}", f"{odds:.3g}", f"{p:.3g}", f"{p_holm:.3g}")
         for cell in cells
-        for a, b, sa, na, sb, nb, odds, p, p_holm in tested(cell, COMPARISONS)
+        for a, b, sa, na, sb, nb, odds, p, p_holm in tested(cell, planned_comparisons(agents))
     ]
     out += table(("cell", "a", "b", "success a", "success b", "odds ratio", "p", "p (Holm)"), body)
 

@@ -106,16 +106,17 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             except ImportError:
                 print("  parquet:  skipped (needs pyarrow: pip install 'hybridnav[eval]')")
             try:
-                from eval.ablation import COMPARISONS
+                from eval.ablation import planned_comparisons
                 from eval.report import PAIRWISE, summary, summary_text, write_report
             except ImportError as e:
                 print(f"  figures and report: skipped ({e})")
                 return 0
             figures = _write_figures(rows, store, meta, out / "figures")
             print(f"  figures:  {out / 'figures'} ({len(figures)} PNG)")
-            print(f"  report:   {write_report(rows, meta, figures, out, planned=COMPARISONS)}")
+            planned = planned_comparisons(list(dict.fromkeys(r["planner"] for r in rows)))
+            print(f"  report:   {write_report(rows, meta, figures, out, planned=planned)}")
             print(f"  pairwise: {out / PAIRWISE}")
-            print(summary_text(summary(rows, meta, planned=COMPARISONS)))
+            print(summary_text(summary(rows, meta, planned=planned)))
     except (OSError, StoreError) as e:  # the episodes are stored: a rerun of the same command writes the rest
         print(f"error: the exports of {out} could not be written ({e}); the episodes are stored", file=sys.stderr)
         return 1

@@ -11,7 +11,7 @@ import pytest
 from scipy import stats as sps
 
 from eval import protocol as protocols
-from eval.ablation import COMPARISONS, ablation_markdown, agent_of, main
+from eval.ablation import COMPARISONS, ablation_markdown, agent_of, main, planned_comparisons
 from hybridnav.agents.policy import load_policy
 
 
@@ -54,6 +54,20 @@ def test_seeds_are_pooled_and_the_planned_comparisons_tested(rows):
     p_nosafe = sps.fisher_exact([[34, 6], [24, 16]]).pvalue
     assert line.endswith(f"| {min(1.0, 2 * min(p, p_nosafe)):.3g} |")
     assert not re.search(r"\| sdrl-safe \| sdrl-nosafe \|", md)
+
+
+def test_the_planned_comparisons_hold_within_each_generation(rows):
+    """The fourth generation's agents (``sdrl-complete@real``) are compared as the third generation's are, and
+    never across generations."""
+    real = [r | {"planner": r["planner"].replace(".seed", "@real.seed")} for r in rows]
+    md = ablation_markdown(rows + real)
+    assert sum(x.startswith("| random | sdrl-complete@real | sdrl-raw@real | 34/40 | 16/40 |") for x in md.splitlines())
+    assert sum(x.startswith("| random | sdrl-complete | sdrl-raw | 34/40 | 16/40 |") for x in md.splitlines())
+    assert not re.search(r"\| sdrl-complete \| sdrl-raw@real \|", md)
+    assert planned_comparisons(["mpc", "sdrl-complete@real"])[len(COMPARISONS)] == (
+        "sdrl-complete@real",
+        "sdrl-raw@real",
+    )
 
 
 def test_each_agent_is_tested_against_the_floor_when_the_run_has_it(rows):
