@@ -144,16 +144,23 @@ def test_a_run_resumes_from_its_checkpoint_and_refuses_other_settings(tiny: Path
         train_gate(dataclasses.replace(longer, period=2.0), out, resume=True, progress=False)
 
 
-def test_a_trained_gate_drives_an_episode_and_switches_once_a_period(tiny: Path):
-    planner = GatePlanner(MPCPlanner(), gate=tiny / "final")
-    decisions = []
+def record_decisions(planner: GatePlanner, force: bool | None = None) -> list[int]:
+    """The steps at which ``planner`` decides from now on (appended as it runs); ``force``: the part it picks then,
+    the MPC (``True``) or the agent (``False``), whatever its policy says."""
+    decisions: list[int] = []
     switch = planner.parts.switch
 
     def record(obs, mpc_drives):
         decisions.append(obs.step)
-        switch(obs, mpc_drives)
+        switch(obs, mpc_drives if force is None else force)
 
     planner.parts.switch = record
+    return decisions
+
+
+def test_a_trained_gate_drives_an_episode_and_switches_once_a_period(tiny: Path):
+    planner = GatePlanner(MPCPlanner(), gate=tiny / "final")
+    decisions = record_decisions(planner)
     result = run_episode(scenarios.make("random", seed=3, n_pedestrians=4, robot="walking"), planner, max_time=8)
     assert result.steps > 0 and decisions[:3] == [0, 10, 20]
 
@@ -164,14 +171,7 @@ def test_a_gate_that_holds_for_the_episode_drives_as_its_choice_alone(tiny: Path
     (tmp_path / "once.pt").write_bytes((tiny / "final.pt").read_bytes())
     (tmp_path / "once.json").write_text(json.dumps(json.loads((tiny / "final.json").read_text()) | {"hold": "episode"}))
     planner = GatePlanner(MPCPlanner(), gate=tmp_path / "once")
-    decisions = []
-    switch = planner.parts.switch
-
-    def forced(obs, _):
-        decisions.append(obs.step)
-        switch(obs, mpc_drives)
-
-    planner.parts.switch = forced
+    decisions = record_decisions(planner, force=mpc_drives)
 
     def scenario():
         return scenarios.make("random", seed=3, task="following", n_pedestrians=6, robot="walking")
