@@ -1,4 +1,4 @@
-"""The gate: a learned choice, every ``period`` seconds, of which part drives, the agent or the MPC (``gate+mpc``).
+"""The gate: a learned choice, once an episode or every ``period`` seconds, of the part that drives (``gate+mpc``).
 
 Where the two parts fail in different places (benchmarks/README.md, ``hybrid_design.py``), a fixed blend of them
 (``baselines.hybrid``) or either alone leaves the difference unused; a gate can use it. The gate is a small policy
@@ -12,14 +12,15 @@ A gate decides every ``period`` seconds, or once at an episode's start (its ``ho
 would without the gate, and the gate is a choice of planner by what the robot sees at the start (the task, the
 walls around it, the people near it).
 
-Both parts keep their own state whoever drives (:class:`Parts`): the agent decides at every step, as it would
-alone, and the MPC's tracker takes every step's detections (:meth:`~baselines.mpc.MPCPlanner.observe`); the MPC
-solves only while it drives, starting cold when it takes over. The agent drives with its own check (its
-lookahead), the MPC with its constraints, collision check and fallback.
+Deciding every period, both parts keep their own state whoever drives (:class:`Parts`): the agent decides at
+every step, as it would alone, and the MPC's tracker takes every step's detections
+(:meth:`~baselines.mpc.MPCPlanner.observe`); the MPC solves only while it drives, starting cold when it takes
+over. The agent drives with its own check (its lookahead), the MPC with its constraints, collision check and
+fallback.
 
-``make_planner("baselines.gate:GatePlanner", gate=<path>)``; in a protocol:
-``{ name = "baselines.gate:GatePlanner", label = "gate", gate = "<path>" }`` (``gate+<local>`` is the planner's name
-once a gate ships: its entry point comes with the weights). A gate is two files, ``<name>.pt`` (the
+``make_planner("gate+mpc")`` runs the shipped gate, ``gate-complete@real`` (one decision an episode, for
+``sdrl-complete@real``); another gate's files: ``make_planner("gate+mpc", gate=<path>)``, in a protocol
+``{ name = "gate+mpc", label = "gate-mine", gate = "<path>" }``. A gate is two files, ``<name>.pt`` (the
 policy's state dict) and ``<name>.json`` (its metadata: the agent it switches for, its period and hold, its features
 and its training); the shipped ones live in this package's ``weights`` folder.
 """
