@@ -50,6 +50,7 @@ from hybridnav.agents.train import (
     start_afresh,
     validation_conditions,
 )
+from hybridnav.settings import one_of, validate
 
 __all__ = [
     "GATE_RUN_FILES",
@@ -104,9 +105,7 @@ class GateEnv(gym.Env):
         reward: str = "agent",
         hold: str = "period",
     ) -> None:
-        if reward not in GATE_REWARDS:
-            raise ValueError(f"GateEnv reward={reward!r} is invalid; allowed: one of {list(GATE_REWARDS)}")
-        self.reward = reward
+        self.reward = validate("GateEnv reward", reward, one_of(GATE_REWARDS))
         self.parts = Parts(MPCPlanner(**dict(local or {})), agent, period=period, hold=hold)
         config = agent_config(self.parts.agent)
         stage = WORLDS[config.world].stages[-1]

@@ -52,18 +52,17 @@ def successes(rows: list[dict], planners: list[str]) -> dict[str, dict[tuple[str
 def pairs_markdown(rows: list[dict], planner: str, against: list[str]) -> str:
     wins = successes(rows, [planner, *against])
     cells = list(dict.fromkeys(r["cell"] for r in rows if (r["cell"], r["episode"]) in wins[planner]))
+    keys_of = {cell: [k for k in wins[planner] if k[0] == cell] for cell in cells}
     per_cell = {}
     for other in against:
         ps = []
-        for cell in cells:
-            keys = [k for k in wins[planner] if k[0] == cell]
+        for keys in keys_of.values():
             a, b = sum(wins[planner][k] for k in keys), sum(wins[other][k] for k in keys)
             ps.append(fisher_success(a, len(keys), b, len(keys))[1])
         per_cell[other] = dict(zip(cells, holm(ps), strict=True))
     header = ["cell", "episodes", planner, *against, *(f"p vs {o} (Holm)" for o in against)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for cell in cells:
-        keys = [k for k in wins[planner] if k[0] == cell]
+    for cell, keys in keys_of.items():
         counts = [str(sum(wins[p][k] for k in keys)) for p in (planner, *against)]
         tests = (f"{per_cell[o][cell]:.3g}" for o in against)
         lines.append("| " + " | ".join([cell, str(len(keys)), *counts, *tests]) + " |")

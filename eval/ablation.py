@@ -62,7 +62,7 @@ def planned_comparisons(planners: Sequence[str]) -> list[tuple[str, str]]:
     and, for each ``@<world>`` suffix there (``sdrl-complete@real``), the same pairs with it
     (``sdrl-complete@real`` against ``sdrl-raw@real``)."""
     agents = [agent_of(p) for p in planners]
-    suffixes = dict.fromkeys(["", *(agent.partition("@")[1] + agent.partition("@")[2] for agent in agents)])
+    suffixes = dict.fromkeys(["", *(agent[agent.index("@") :] for agent in agents if "@" in agent)])
     return [(a + suffix, b + suffix) for suffix in suffixes for a, b in COMPARISONS]
 
 
