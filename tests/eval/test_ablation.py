@@ -61,8 +61,8 @@ def test_the_planned_comparisons_hold_within_each_generation(rows):
     never across generations."""
     real = [r | {"planner": r["planner"].replace(".seed", "@real.seed")} for r in rows]
     md = ablation_markdown(rows + real)
-    assert sum(x.startswith("| random | sdrl-complete@real | sdrl-raw@real | 34/40 | 16/40 |") for x in md.splitlines())
-    assert sum(x.startswith("| random | sdrl-complete | sdrl-raw | 34/40 | 16/40 |") for x in md.splitlines())
+    assert any(x.startswith("| random | sdrl-complete@real | sdrl-raw@real | 34/40 | 16/40 |") for x in md.splitlines())
+    assert any(x.startswith("| random | sdrl-complete | sdrl-raw | 34/40 | 16/40 |") for x in md.splitlines())
     assert not re.search(r"\| sdrl-complete \| sdrl-raw@real \|", md)
     assert planned_comparisons(["mpc", "sdrl-complete@real"])[len(COMPARISONS)] == (
         "sdrl-complete@real",
