@@ -2,7 +2,7 @@
 
 Where the two parts fail in different places (benchmarks/README.md, ``hybrid_design.py``), a fixed blend of them
 (``baselines.hybrid``) or either alone leaves the difference unused; a gate can use it. The gate is a small policy
-(an SB3 ``MlpPolicy``, two actions: 0 the agent, 1 the MPC) over :data:`FEATURES`, a compact summary of what the
+(an SB3 ``MlpPolicy``, two actions: 0 the agent, 1 its partner, the MPC) over :data:`FEATURES`, a summary of what the
 robot sees (the task flag, the way to the subgoal, its own speed, the lidar by sector, the nearest people and the
 VIP in the robot's frame), what the agent proposes, and which part drives, since when and how far the robot got in
 the last period. It is trained by PPO on the agent's own training world (``baselines.gate_training``).
@@ -10,7 +10,9 @@ the last period. It is trained by PPO on the agent's own training world (``basel
 A gate decides every ``period`` seconds, or once at an episode's start (its ``hold``, ``"period"`` or
 ``"episode"``, :data:`~baselines.gate_config.GATE_HOLDS`): then the part it picks drives alone, exactly as it
 would without the gate, and the gate is a choice of planner by what the robot sees at the start (the task, the
-walls around it, the people near it).
+walls around it, the people near it). Deciding once, the partner may also be the hybrid of the agent and the
+MPC (``partner="sdrl+mpc"``, :data:`~baselines.gate_config.GATE_PARTNERS`): the gate ``gate-hybrid@real`` picks
+the agent or ``sdrl+mpc`` over the MPC it is given.
 
 Deciding every period, both parts keep their own state whoever drives (:class:`Parts`): the agent decides at
 every step, as it would alone, and the MPC's tracker takes every step's detections
@@ -20,8 +22,9 @@ fallback.
 
 ``make_planner("gate+mpc")`` runs the shipped gate, ``gate-complete@real`` (one decision an episode, for
 ``sdrl-complete@real``); another gate's files: ``make_planner("gate+mpc", gate=<path>)``, in a protocol
-``{ name = "gate+mpc", label = "gate-mine", gate = "<path>" }``. A gate is two files, ``<name>.pt`` (the
-policy's state dict) and ``<name>.json`` (its metadata: the agent it switches for, its period and hold, its features
+``{ name = "gate+mpc", label = "gate-mine", gate = "<path>" }``; the gate over the hybrid:
+``make_planner("gate+mpc", gate="gate-hybrid@real")``. A gate is two files, ``<name>.pt`` (the policy's state
+dict) and ``<name>.json`` (its metadata: the agent it switches for, its partner, period and hold, its features
 and its training); the shipped ones live in this package's ``weights`` folder.
 """
 
@@ -37,20 +40,33 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from baselines.gate_config import GATE_HOLDS
+from baselines.gate_config import GATE_HOLDS, GATE_PARTNERS, PARTNER_HOLD, partner_holds
+from baselines.hybrid import HybridPlanner
 from baselines.mpc import MPCPlanner
 from hybridnav.interface import Command, EpisodeInfo, Observation
 from hybridnav.settings import instance, number, one_of, validate
 from hybridnav.sim.robot import RobotConfig
 from hybridnav.tasks import TaskFlag
 
-__all__ = ["FEATURES", "GATES_DIR", "GatePlanner", "Parts", "gate_policy", "load_gate", "save_gate"]
+__all__ = [
+    "FEATURES",
+    "GATES_DIR",
+    "METADATA",
+    "GatePlanner",
+    "Parts",
+    "gate_policy",
+    "load_gate",
+    "partner_planner",
+    "save_gate",
+]
 
 GATES_DIR = Path(__file__).parent / "weights"
 """Where the shipped gates live."""
 
 AGENT, MPC = 0, 1
-"""The gate's actions: which part drives."""
+"""The gate's actions: which part drives (``MPC``: the partner, the MPC or the hybrid over it)."""
+METADATA = ("agent", "partner", "period", "hold")
+"""What a gate's metadata must hold beside its features."""
 N_SECTORS = 12  # lidar sectors, each its nearest return
 N_NEAREST = 4  # people, nearest first
 _POSITION, _SPEED, _DISTANCE, _SINCE = 5.0, 2.0, 10.0, 10.0  # [m], [m/s], [m], [s]: the features' scales
@@ -92,7 +108,7 @@ def gate_policy() -> ActorCriticPolicy:
 
 def save_gate(policy: ActorCriticPolicy, path: str | Path, metadata: dict[str, Any]) -> None:
     """Write ``path.pt`` (the policy's state dict) and ``path.json`` (``metadata`` and the features)."""
-    for key in ("agent", "period", "hold"):
+    for key in METADATA:
         if key not in metadata:
             raise ValueError(f"save_gate: metadata must contain {key!r}")
     path = Path(path)
@@ -108,16 +124,20 @@ def load_gate(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     Raises:
         FileNotFoundError: no such gate.
         ValueError: naming the file: as :func:`~hybridnav.agents.policy.read_files` refuses it, a metadata
-            ``period`` that is not a time > 0 or ``hold`` not of :data:`~baselines.gate_config.GATE_HOLDS`,
-            features other than :data:`FEATURES`, weights that do not fit.
+            ``period`` that is not a time > 0, ``hold`` not of :data:`~baselines.gate_config.GATE_HOLDS`,
+            ``partner`` not of :data:`~baselines.gate_config.GATE_PARTNERS` (or not with its hold), features other
+            than :data:`FEATURES`, weights that do not fit.
     """
     from hybridnav.agents.policy import load_state, read_files, shipped_path
 
     path = shipped_path(path, GATES_DIR)
-    needed = {"agent", "period", "hold", "features"}
-    state, meta = read_files(path, "gate", needed, GATES_DIR, "`hybridnav train-gate`")
-    validate(f"gate metadata {path.with_suffix('.json')}: period", meta["period"], number(gt=0), "s")
-    validate(f"gate metadata {path.with_suffix('.json')}: hold", meta["hold"], one_of(GATE_HOLDS))
+    state, meta = read_files(path, "gate", {*METADATA, "features"}, GATES_DIR, "`hybridnav train-gate`")
+    where = f"gate metadata {path.with_suffix('.json')}"
+    validate(f"{where}: period", meta["period"], number(gt=0), "s")
+    validate(f"{where}: hold", meta["hold"], one_of(GATE_HOLDS))
+    validate(f"{where}: partner", meta["partner"], one_of(GATE_PARTNERS))
+    if not partner_holds(meta["partner"], meta["hold"]):
+        raise ValueError(f"{where}: partner={meta['partner']!r} with hold={meta['hold']!r}; allowed: {PARTNER_HOLD}")
     if meta["features"] != list(FEATURES):
         raise ValueError(
             f"gate metadata {path.with_suffix('.json')}: features {meta['features']!r} are not this version's; "
@@ -129,8 +149,14 @@ def load_gate(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     return policy, meta
 
 
+def partner_planner(partner: str, local: MPCPlanner, agent: str | Path) -> MPCPlanner | HybridPlanner:
+    """The planner a gate's ``partner`` (:data:`~baselines.gate_config.GATE_PARTNERS`) names: ``local`` itself, or
+    the hybrid of ``agent`` over it (:class:`~baselines.hybrid.HybridPlanner`'s defaults otherwise)."""
+    return local if partner == "mpc" else HybridPlanner(local, agent=agent)
+
+
 class Parts:
-    """The agent and the MPC a gate switches between, each keeping its own state whoever drives.
+    """The agent and its partner a gate switches between, each keeping its own state whoever drives.
 
     Per step: :meth:`propose` (the agent decides, always), then :meth:`drive` (the command of the part that
     drives; the MPC only tracks while the agent drives). Per decision: :meth:`features`, then :meth:`switch`.
@@ -143,6 +169,12 @@ class Parts:
         lookahead: the agent's own check, as :class:`~hybridnav.agents.policy.SDRLPlanner` takes it.
         period: [s] how long a decision holds (``hold="period"``).
         hold: ``"period"`` (a decision every period) or ``"episode"`` (one, at step 0).
+        partner: ``"mpc"`` (``local`` itself) or ``"sdrl+mpc"`` (the hybrid of ``agent`` over ``local``, its
+            defaults otherwise; ``hold="episode"`` only), :data:`~baselines.gate_config.GATE_PARTNERS`.
+
+    Raises:
+        ValueError: naming the setting: a ``local`` that is not an MPC, a period that is not a time > 0, a hold or
+            partner unknown, or a partner other than the MPC with ``hold="period"``.
     """
 
     def __init__(
@@ -152,13 +184,18 @@ class Parts:
         lookahead: float | dict[str, Any] = 6.0,
         period: float = 1.0,
         hold: str = "period",
+        partner: str = "mpc",
     ) -> None:
         from hybridnav.agents.policy import SDRLPlanner  # torch: only where a gate is made
 
         self.local = validate("gate local", local, instance(MPCPlanner))
         self.period = float(validate("gate period", period, number(gt=0), "s"))
         self.once = validate("gate hold", hold, one_of(GATE_HOLDS)) == "episode"
+        validate("gate partner", partner, one_of(GATE_PARTNERS))
+        if not partner_holds(partner, hold):
+            raise ValueError(f"gate partner={partner!r} with hold={hold!r} is invalid; allowed: {PARTNER_HOLD}")
         self.agent = SDRLPlanner(agent=agent, lookahead=lookahead)
+        self.partner = partner_planner(partner, local, agent)
         self.period_steps = 1
         self.mpc_drives = False
         self._robot = RobotConfig()  # the episode's: reset
@@ -168,7 +205,7 @@ class Parts:
     def reset(self, info: EpisodeInfo) -> None:
         self.agent.reset(info)
         self.local.reference = None
-        self.local.reset(info)
+        self.partner.reset(info)
         self.period_steps = max(1, round(self.period / info.dt))
         self._robot = info.robot
         self.mpc_drives = False
@@ -181,7 +218,7 @@ class Parts:
 
     def alone(self, obs: Observation) -> Command:
         """The command of the part that drives, the other one idle (after a ``hold="episode"`` decision)."""
-        return self.local.act(obs) if self.mpc_drives else self.agent.act(obs)
+        return self.partner.act(obs) if self.mpc_drives else self.agent.act(obs)
 
     def propose(self, obs: Observation) -> Command:
         """The agent's command at this step (asked every step, so that its held action and history stay its own)."""
@@ -190,7 +227,7 @@ class Parts:
     def drive(self, obs: Observation, proposal: Command) -> Command:
         """The command of the part that drives now (``proposal``: the agent's at this step)."""
         if self.mpc_drives:
-            return self.local.act(obs)
+            return self.partner.act(obs)
         self.local.observe(obs)
         return proposal
 
@@ -246,8 +283,8 @@ class Parts:
 
 
 class GatePlanner:
-    """``gate+<local>``: a trained gate picks, every period or once an episode, the agent or the MPC to drive (see the
-    module docstring).
+    """``gate+<local>``: a trained gate picks, every period or once an episode, the agent or its partner (the MPC, or
+    the hybrid over it) to drive (see the module docstring).
 
     Args:
         local: the MPC (``make_planner`` builds it from ``local = {...}``); ``None``: one of the default settings
@@ -267,7 +304,7 @@ class GatePlanner:
         self.policy, self.metadata = load_gate(gate)
         local = MPCPlanner() if local is None else local
         meta = self.metadata
-        self.parts = Parts(local, agent or meta["agent"], lookahead, meta["period"], meta["hold"])
+        self.parts = Parts(local, agent or meta["agent"], lookahead, meta["period"], meta["hold"], meta["partner"])
 
     def reset(self, info: EpisodeInfo) -> None:
         self.parts.reset(info)

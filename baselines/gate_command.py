@@ -39,7 +39,7 @@ def add_train_gate(subparsers: argparse._SubParsersAction) -> None:
     p = add_parser(
         subparsers,
         "train-gate",
-        help="train a gate that picks, every period, the agent or the MPC to drive (PPO)",
+        help="train a gate that picks the agent or its partner (the MPC, the hybrid) to drive (PPO)",
         description="Train a gate (baselines.gate) with PPO in its agent's own training world "
         "(baselines.gate_training; the options are GateConfig's fields). A run resumes from its --out folder.",
     )

@@ -7,24 +7,38 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hybridnav.settings import Check, checked_init, integer, number, one_of, setting
+from hybridnav.settings import Check, Rule, checked_init, integer, number, one_of, setting
 
-__all__ = ["GATE_HOLDS", "GATE_REWARDS", "GateConfig"]
+__all__ = ["GATE_HOLDS", "GATE_PARTNERS", "GATE_REWARDS", "PARTNER_HOLD", "GateConfig", "partner_holds"]
 
 GATE_HOLDS = ("period", "episode")
 """How long a gate's decision holds: ``period`` seconds, decided again and again (``"period"``), or the whole
 episode, decided once at its start (``"episode"``: then the chosen part drives alone, as it would without the gate,
 and each training decision is an episode)."""
 
+GATE_PARTNERS = ("mpc", "sdrl+mpc")
+"""What a gate chooses against its agent: the MPC (``"mpc"``), or the hybrid of the agent and the MPC
+(``"sdrl+mpc"``, :class:`~baselines.hybrid.HybridPlanner` at its default weight, the agent's check off). The hybrid
+is chosen for a whole episode only (``hold="episode"``): its own agent instance decides from its first step."""
+
 GATE_REWARDS = ("agent", "outcome")
 """What a gate learns from: the agent's own training reward summed over each period (``"agent"``), or the
 episode's outcome alone (``"outcome"``: +1 at a success, -1 at a collision or a lost VIP, else 0), which is what
 the benchmark judges and favours neither part."""
 
+PARTNER_HOLD = "'mpc' where hold is 'period' (another partner drives whole episodes: hold 'episode')"
+"""What :func:`partner_holds` allows, as the error says it."""
+
+
+def partner_holds(partner: str, hold: str) -> bool:
+    """Whether a gate may choose ``partner`` with ``hold``: the MPC with either, another only once an episode."""
+    return partner == "mpc" or hold == "episode"
+
+
 _NAME = Check("an agent's name or the path of its files", lambda value: isinstance(value, str) and bool(value))
 
 
-@checked_init
+@checked_init(rules=[Rule("partner", PARTNER_HOLD, lambda c: partner_holds(c.partner, c.hold))])
 @dataclass(frozen=True)
 class GateConfig:
     """One gate's training run: PPO over which part drives, one decision per ``period`` or per episode (``hold``),
@@ -38,7 +52,10 @@ class GateConfig:
     """
 
     agent: str = setting(
-        "sdrl-complete@real", check=_NAME, doc="the agent the gate switches for (the MPC is the other)"
+        "sdrl-complete@real", check=_NAME, doc="the agent the gate switches for (the partner is the other)"
+    )
+    partner: str = setting(
+        "mpc", check=one_of(GATE_PARTNERS), doc="what the gate chooses against the agent (GATE_PARTNERS)"
     )
     seed: int = setting(0, check=integer(ge=0), doc="seed of the environments and of the network initialisation")
     decisions: int = setting(512, check=integer(ge=1), doc="gate decisions in total (environment steps)")

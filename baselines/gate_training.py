@@ -30,7 +30,17 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
-from baselines.gate import FEATURES, GATES_DIR, MPC, NET_ARCH, GatePlanner, Parts, load_gate, save_gate
+from baselines.gate import (
+    FEATURES,
+    GATES_DIR,
+    MPC,
+    NET_ARCH,
+    GatePlanner,
+    Parts,
+    load_gate,
+    partner_planner,
+    save_gate,
+)
 from baselines.gate_config import GATE_REWARDS, GateConfig
 from baselines.mpc import MPCPlanner
 from hybridnav.agents.config import VALIDATION_EPISODES, TrainConfig
@@ -89,9 +99,10 @@ def agent_config(agent: SDRLPlanner) -> TrainConfig:
 class GateEnv(gym.Env):
     """The gate's world: the last curriculum stage of the agent's training world, one gate decision per step.
 
-    An action (0: the agent, 1: the MPC) decides which part drives for ``period`` seconds (:class:`Parts`: the
-    agent proposes at every world step, the MPC solves only while it drives), or with ``hold="episode"`` for the
-    whole episode (the chosen part alone: a step is an episode); the reward is the agent's training
+    An action (0: the agent, 1: its partner, the MPC or the hybrid over it) decides which part drives for
+    ``period`` seconds (:class:`Parts`: the agent proposes at every world step, the MPC solves only while it
+    drives), or with ``hold="episode"`` for the whole episode (the chosen part alone: a step is an episode); the
+    reward is the agent's training
     reward (its config's, with the stage's smoothing) summed over the period (``reward="agent"``), or the episode's
     outcome alone (``"outcome"``, :data:`OUTCOME_REWARDS`), and the observation is the gate's
     :data:`~baselines.gate.FEATURES`. An episode that ends inside a period ends the step.
@@ -104,9 +115,10 @@ class GateEnv(gym.Env):
         local: Mapping[str, Any] | None = None,
         reward: str = "agent",
         hold: str = "period",
+        partner: str = "mpc",
     ) -> None:
         self.reward = validate("GateEnv reward", reward, one_of(GATE_REWARDS))
-        self.parts = Parts(MPCPlanner(**dict(local or {})), agent, period=period, hold=hold)
+        self.parts = Parts(MPCPlanner(**dict(local or {})), agent, period=period, hold=hold, partner=partner)
         config = agent_config(self.parts.agent)
         stage = WORLDS[config.world].stages[-1]
         self.crowd = CrowdEnv(
@@ -140,7 +152,7 @@ class GateEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = int(np.asarray(action).reshape(-1)[0])
         if a not in (0, MPC):
-            raise ValueError(f"GateEnv action {action!r} is invalid; allowed: 0 (the agent drives) or 1 (the MPC)")
+            raise ValueError(f"GateEnv action {action!r} is invalid; allowed: 0 (the agent drives) or 1 (its partner)")
         parts, episode = self.parts, self.crowd.running()
         parts.switch(self._obs, a == MPC)
         total = Held()
@@ -203,7 +215,12 @@ class _Progress(BaseCallback):
 def _envs(config: GateConfig, seed: int) -> VecMonitor:
     env = VecMonitor(
         DummyVecEnv(
-            [partial(GateEnv, config.agent, config.period, reward=config.reward, hold=config.hold)] * config.n_envs
+            [
+                partial(
+                    GateEnv, config.agent, config.period, reward=config.reward, hold=config.hold, partner=config.partner
+                )
+            ]
+            * config.n_envs
         )
     )
     env.seed(seed)
@@ -261,6 +278,7 @@ def train_gate(config: GateConfig, out: str | Path, resume: bool = True, progres
         model.save(checkpoint)
     metadata = {
         "agent": config.agent,
+        "partner": config.partner,
         "period": config.period,
         "hold": config.hold,
         "config": dataclasses.asdict(config),
@@ -273,9 +291,9 @@ def train_gate(config: GateConfig, out: str | Path, resume: bool = True, progres
     return out
 
 
-def _parts_alone(agent: str | Path) -> dict[str, Any]:
-    """The gate's two parts alone, as it runs them: the agent with its own check, and the MPC."""
-    return {"agent": SDRLPlanner(agent=agent), "mpc": MPCPlanner()}
+def _parts_alone(agent: str | Path, partner: str) -> dict[str, Any]:
+    """The gate's two parts alone, as it runs them: the agent with its own check, and its partner."""
+    return {"agent": SDRLPlanner(agent=agent), partner: partner_planner(partner, MPCPlanner(), agent)}
 
 
 def validate_gate(run: str | Path, episodes: int = VALIDATION_EPISODES) -> dict[str, float]:
@@ -315,12 +333,12 @@ def ship_gate(
     by_name = {r.name: r for r in paths}
     if len(by_name) != len(paths):
         raise ValueError(f"ship_gate: runs={[r.name for r in paths]} repeat a folder name; allowed: distinct folders")
-    agents = {run: load_gate(r / "final")[1]["agent"] for run, r in by_name.items()}
-    if len(set(agents.values())) > 1:
-        raise ValueError(f"ship_gate: runs of agents {agents}; allowed: the gates of one agent")
+    chooses = {run: tuple(load_gate(r / "final")[1][k] for k in ("agent", "partner")) for run, r in by_name.items()}
+    if len(set(chooses.values())) > 1:
+        raise ValueError(f"ship_gate: runs of (agent, partner) {chooses}; allowed: the gates of one agent and partner")
     scores = {run: validate_gate(r, episodes) for run, r in by_name.items()}
     median = median_run({run: s["success"] for run, s in scores.items()})
-    alone = _parts_alone(next(iter(agents.values())))
+    alone = _parts_alone(*next(iter(chooses.values())))
     conditions = validation_conditions(alone["agent"].metadata["config"])
     parts = {part: evaluate(planner, episodes, VALIDATION_SEED_OFFSET, conditions) for part, planner in alone.items()}
     success, better = scores[median]["success"], max(p["success"] for p in parts.values())

@@ -17,6 +17,7 @@ from baselines import gate_training
 from baselines.gate import FEATURES, GatePlanner, Parts, load_gate
 from baselines.gate_config import GateConfig
 from baselines.gate_training import OUTCOME_REWARDS, PROGRESS_COLUMNS, GateEnv, agent_config, ship_gate, train_gate
+from baselines.hybrid import HybridPlanner
 from baselines.mpc import MPCPlanner
 from hybridnav import run_episode, scenarios
 from hybridnav.agents.policy import SDRLPlanner
@@ -165,22 +166,44 @@ def test_a_trained_gate_drives_an_episode_and_switches_once_a_period(tiny: Path)
     assert result.steps > 0 and decisions[:3] == [0, 10, 20]
 
 
-@pytest.mark.parametrize("mpc_drives", [False, True])
-def test_a_gate_that_holds_for_the_episode_drives_as_its_choice_alone(tiny: Path, tmp_path: Path, mpc_drives):
-    """Decided once, at step 0: the episode is the chosen part's own, bit for bit."""
-    (tmp_path / "once.pt").write_bytes((tiny / "final.pt").read_bytes())
-    (tmp_path / "once.json").write_text(json.dumps(json.loads((tiny / "final.json").read_text()) | {"hold": "episode"}))
-    planner = GatePlanner(MPCPlanner(), gate=tmp_path / "once")
+def once_gate(tiny: Path, folder: Path, **metadata) -> Path:
+    """The tiny run's gate with its metadata changed (``hold="episode"`` and ``metadata``): ``folder/once``."""
+    (folder / "once.pt").write_bytes((tiny / "final.pt").read_bytes())
+    meta = json.loads((tiny / "final.json").read_text()) | {"hold": "episode"} | metadata
+    (folder / "once.json").write_text(json.dumps(meta))
+    return folder / "once"
+
+
+@pytest.mark.parametrize(("partner", "mpc_drives"), [("mpc", False), ("mpc", True), ("sdrl+mpc", True)])
+def test_a_gate_that_holds_for_the_episode_drives_as_its_choice_alone(tiny: Path, tmp_path: Path, partner, mpc_drives):
+    """Decided once, at step 0: the episode is the chosen part's own, bit for bit (the partner, the MPC or the
+    hybrid over it, or the agent)."""
+    planner = GatePlanner(MPCPlanner(), gate=once_gate(tiny, tmp_path, partner=partner))
     decisions = record_decisions(planner, force=mpc_drives)
 
     def scenario():
         return scenarios.make("random", seed=3, task="following", n_pedestrians=6, robot="walking")
 
     gated = run_episode(scenario(), planner, max_time=12)
-    alone = run_episode(scenario(), MPCPlanner() if mpc_drives else SDRLPlanner(AGENT), max_time=12)
+    alone = {"mpc": MPCPlanner(), "sdrl+mpc": HybridPlanner(MPCPlanner(), agent=AGENT)}[partner]
+    alone = run_episode(scenario(), alone if mpc_drives else SDRLPlanner(AGENT), max_time=12)
     assert decisions == [0] and gated.outcome == alone.outcome and gated.steps == alone.steps > 20
     for key in ("robot", "command", "peds"):
         np.testing.assert_array_equal(gated.trajectory[key], alone.trajectory[key], err_msg=key)
+
+
+def test_a_partner_other_than_the_mpc_is_chosen_for_whole_episodes_only(tiny: Path, tmp_path: Path):
+    says = r"partner='sdrl\+mpc' .*allowed: 'mpc' where hold is 'period'"
+    with pytest.raises(SettingError, match=says):
+        GateConfig(partner="sdrl+mpc", hold="period")
+    with pytest.raises(ValueError, match=says):
+        Parts(MPCPlanner(), AGENT, hold="period", partner="sdrl+mpc")
+    with pytest.raises(ValueError, match=r"partner='sdrl\+mpc' with hold='period'; allowed: 'mpc' where hold"):
+        load_gate(once_gate(tiny, tmp_path, partner="sdrl+mpc", hold="period"))
+    with pytest.raises(ValueError, match=r"partner='ompl' is invalid; allowed: one of \['mpc', 'sdrl\+mpc'\]"):
+        load_gate(once_gate(tiny, tmp_path, partner="ompl"))
+    parts = Parts(MPCPlanner(), AGENT, hold="episode", partner="sdrl+mpc")
+    assert isinstance(parts.partner, HybridPlanner) and parts.partner.local is parts.local
 
 
 def test_a_tiny_run_that_holds_for_the_episode_decides_once_an_episode(tmp_path: Path):
@@ -253,6 +276,12 @@ def test_ship_gate_validates_the_runs_beside_both_parts_and_refuses_a_median_bel
     assert shipped["name"] == "gate-test" and shipped["shipped_from"] == "run"
     better = max(p["success"] for p in meta["parts_validation"].values())
     assert ("shipped_despite" in shipped) == (meta["validation"]["success"] < better)
+    other = tmp_path / "other"
+    other.mkdir()
+    once_gate(tiny, other, partner="sdrl+mpc").with_suffix(".json").rename(other / "final.json")
+    (other / "once.pt").rename(other / "final.pt")
+    with pytest.raises(ValueError, match=r"runs of \(agent, partner\) .*allowed: the gates of one agent and partner"):
+        ship_gate([tiny, other], "gate-test", episodes=1, gates_dir=tmp_path)
     monkeypatch.setattr(gate_training, "validate_gate", lambda run, episodes: {"success": -1.0})
     with pytest.raises(ValueError, match=r"validates -1.000 on 1 validation episodes, below the better of its parts"):
         ship_gate([tiny], "gate-test", episodes=1, gates_dir=tmp_path)
