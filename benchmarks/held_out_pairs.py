@@ -9,7 +9,10 @@ Usage::
 The issue "The hybrid"'s test: in every cell, ``--planner``'s success against each of ``--against`` (default:
 every other planner of the run), two-sided Fisher exact tests Holm-adjusted over the cells of a comparison;
 pooled over the cells, the episodes paired by cell and episode index (the planners drove the same episodes),
-an exact McNemar test of the discordant pairs. Only episodes every compared planner ran are counted, so a run
+an exact McNemar test of the discordant pairs. Then the bounds of a chooser among ``--against``: the successes of
+the better of them in each cell (a choice by cell, as a gate that sees the task and the map could make at best)
+and in each episode (a choice that knew each episode's outcome), read off the same episodes, so upper bounds and
+not held-out numbers. Only episodes every compared planner ran are counted, so a run
 stopped midway compares like with like. The input is a results store (a ``hybridnav benchmark`` folder) or the
 compact outcomes CSV that ``--export`` writes from one (``cell,episode,planner,outcome``: what the tables of
 docs/results.md are computed from).
@@ -74,6 +77,13 @@ def pairs_markdown(rows: list[dict], planner: str, against: list[str]) -> str:
         only_b = sum(wins[other][k] and not wins[planner][k] for k in wins[planner])
         mine, theirs = sum(wins[planner].values()), sum(wins[other].values())
         lines.append(f"| {other} | {mine} | {theirs} | +{only_a} / −{only_b} | {mcnemar_exact(only_a, only_b):.3g} |")
+    best = max(sum(wins[o].values()) for o in against)
+    by_cell = sum(max(sum(wins[o][k] for k in keys) for o in against) for keys in keys_of.values())
+    by_episode = sum(any(wins[o][k] for o in against) for k in wins[planner])
+    lines += ["", f"A chooser among {', '.join(against)} (upper bounds, read off the same episodes):", ""]
+    lines += ["| choosing the better | successes | points above the best of them pooled |", "|---|---|---|"]
+    for how, k in (("in each cell", by_cell), ("in each episode", by_episode)):
+        lines.append(f"| {how} | {k} | {100 * (k - best) / n:+.1f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -33,7 +33,28 @@ def test_the_pairs_count_only_shared_episodes_and_pool_them_by_cell_and_episode(
     assert "| a | 10 | 9 | 5 |" in out and "| b | 9 | 8 | 8 |" in out
     assert "Pooled over the 2 cells (19 paired episodes)" in out
     assert f"| mpc | 17 | 13 | +4 / −0 | {mcnemar_exact(4, 0):.3g} |" in out
+    # Choosing among the mpc alone is the mpc: no gain by cell or by episode.
+    assert "| in each cell | 13 | +0.0 |" in out and "| in each episode | 13 | +0.0 |" in out
     bad = subprocess.run(
         [sys.executable, str(SCRIPT), str(source), "--planner", "nope"], capture_output=True, text=True
     )
     assert bad.returncode != 0 and "planners ['nope'] are not in the run; allowed: ['gate', 'mpc']" in bad.stderr
+
+
+def test_the_choosers_bounds_take_the_better_planner_per_cell_and_per_episode(tmp_path: Path):
+    # Two cells of 4 episodes: p1 succeeds in a's 0, 1 and b's 0; p2 in a's 2 and b's 1-3 (pooled 3 and 4).
+    wins = {("a", "p1"): {0, 1}, ("a", "p2"): {2}, ("b", "p1"): {0}, ("b", "p2"): {1, 2, 3}}
+    source = tmp_path / "outcomes.csv"
+    with source.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["cell", "episode", "planner", "outcome"])
+        for cell in "ab":
+            for k in range(4):
+                writer.writerow([cell, k, "x", "timeout"])
+                for p in ("p1", "p2"):
+                    writer.writerow([cell, k, p, "success" if k in wins[cell, p] else "collision"])
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), str(source), "--planner", "x"], capture_output=True, text=True, check=True
+    ).stdout
+    # By cell: a's p1 (2) + b's p2 (3) = 5, 1 above p2's 4 of 8; by episode: 3 + 4 = 7.
+    assert "| in each cell | 5 | +12.5 |" in out and "| in each episode | 7 | +37.5 |" in out
