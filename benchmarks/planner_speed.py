@@ -107,6 +107,23 @@ PLANNERS: dict[str, PlannerCase] = {
             baseline="mpc",
         ),
         PlannerCase(
+            "sdrl-complete@real",
+            note="the fourth generation's agent with its check; the policy on one torch thread (its default)",
+            baseline="sdrl-complete@real-threads",
+        ),
+        PlannerCase(
+            "sdrl-complete@real",
+            kwargs={"threads": None},
+            note="the same on the caller's torch threads (torch's default: one per core)",
+            label="sdrl-complete@real-threads",
+        ),
+        PlannerCase(
+            "gate+mpc",
+            targets_ms=(3.0, 15.0),
+            note="the shipped gate: one decision at step 0, then its chosen part's step",
+            baseline="mpc",
+        ),
+        PlannerCase(
             "mpc",
             kwargs={"tracker": {"detection_range": math.inf}},
             targets_ms=(10.0, 50.0),

@@ -22,10 +22,11 @@ as clipped) and the lookahead predicts that ramp.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -215,6 +216,9 @@ class SDRLPlanner:
             settings (``{"horizon": 6.0, "turn": 0.0}``; a protocol table: ``lookahead = { turn = 0 }``);
             0: the policy's decision alone, as in the paper. It predicts the people the variant's
             observation sees: none for ``raw`` (its lidar returns, people's included, count as static).
+        threads: torch's intra-op threads for the policy's forward pass, the caller's own restored after it;
+            ``None``: the caller's. One thread is the default: the network is small, and a second thread costs
+            more than it gains (``benchmarks/planner_speed.py``'s ``sdrl-complete@real-threads`` row).
     """
 
     agent: str | Path = "sdrl-complete"
@@ -226,6 +230,7 @@ class SDRLPlanner:
     action_repeat: int = 1
     robot_v_max: float = TABLE_SPEED
     lookahead: float | Mapping[str, Any] = 6.0
+    threads: int | None = 1
 
     def __post_init__(self) -> None:
         if self.policy is None:
@@ -238,6 +243,8 @@ class SDRLPlanner:
             raise ValueError("SDRLPlanner: a live policy needs its observation variant")
         if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
             raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
+        if self.threads is not None:
+            validate("SDRLPlanner.threads", self.threads, integer(ge=1))
         v_max = self.robot_v_max
         if isinstance(v_max, bool) or not isinstance(v_max, int | float) or not (math.isfinite(v_max) and v_max > 0):
             raise ValueError(f"SDRLPlanner robot_v_max={v_max!r} is invalid; allowed: a speed > 0 [m/s]")
@@ -277,7 +284,7 @@ class SDRLPlanner:
         # The policy's modules called directly: SB3's predict() costs ~2 ms of
         # bookkeeping per single observation, this path ~0.3 ms.
         p = self.policy
-        with torch.inference_mode():
+        with torch.inference_mode(), _torch_threads(self.threads):
             latent = p.mlp_extractor.forward_actor(p.extract_features(x, p.pi_features_extractor))
             logits = p.action_net(latent)[0]
             if not self.deterministic:  # the sampled action first, then the others in the policy's order
@@ -289,6 +296,20 @@ class SDRLPlanner:
         v, w = self._actions[action]
         self._held = Command(float(v), float(w))
         return self._held
+
+
+@contextlib.contextmanager
+def _torch_threads(threads: int | None) -> Iterator[None]:
+    """torch's intra-op threads set to ``threads`` inside, the caller's restored after (``None``: unchanged)."""
+    before = torch.get_num_threads()
+    if threads is None or threads == before:
+        yield
+        return
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def shipped_agent(name: str) -> Callable[..., SDRLPlanner]:
