@@ -333,3 +333,4 @@ sdrl_nosafe = shipped_agent("sdrl-nosafe")
 # The fourth generation: trained among people as they really move (TrainConfig.world = "real").
 sdrl_complete_real = shipped_agent("sdrl-complete@real")
 sdrl_safe_real = shipped_agent("sdrl-safe@real")
+sdrl_nosafe_real = shipped_agent("sdrl-nosafe@real")

@@ -396,7 +396,8 @@ def test_shipped_agent_rides_smoothly(name: str):
 # ------------------------------------------------------------------ the fourth generation on recorded people
 # Navigation in windows of the recordings' last 20 % (what neither training, 0-60 %, nor its validation, 60-80 %,
 # replayed), people blind to the robot and people giving way, on seeds of neither the validation nor the protocols.
-REAL_SEMANTIC = ("sdrl-complete@real", "sdrl-safe@real")  # the shipped fourth-generation agents that see people
+# The shipped fourth-generation agents that see people.
+REAL_SEMANTIC = ("sdrl-complete@real", "sdrl-safe@real", "sdrl-nosafe@real")
 RECORDED_HELD_OUT = [
     (recording, replay, seed)
     for recording in RECORDINGS
