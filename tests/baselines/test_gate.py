@@ -287,12 +287,18 @@ def test_ship_gate_validates_the_runs_beside_both_parts_and_refuses_a_median_bel
         ship_gate([tiny], "gate-test", episodes=1, gates_dir=tmp_path)
 
 
-def test_the_shipped_gate_gives_the_mpc_the_following_and_the_agent_navigation_on_held_out_windows():
-    """``gate+mpc`` (the shipped ``gate-complete@real``, one decision an episode): on windows of the recordings' last
-    20 %, which neither its training (0-60 %) nor its validation (60-80 %) saw, it picks the part each task
-    validated better with, the MPC for following and the agent for navigation (docs/results.md, "The gate")."""
-    planner = make_planner("gate+mpc")
-    assert planner.metadata["hold"] == "episode" and planner.metadata["agent"] == AGENT
+@pytest.mark.parametrize(
+    ("gate", "partner", "navigation"), [(None, "mpc", False), ("gate-hybrid@real", "sdrl+mpc", None)]
+)
+def test_the_shipped_gates_give_their_partner_the_following_on_held_out_windows(gate, partner, navigation):
+    """The shipped gates (one decision an episode): on windows of the recordings' last 20 %, which neither their
+    training (0-60 %) nor their validation (60-80 %) saw, they give following to the partner, which validated better
+    there; ``gate-complete@real`` (``gate+mpc``'s default) gives navigation to the agent (docs/results.md, "The
+    gate"); ``gate-hybrid@real`` is split on it, and is not tested there."""
+    planner = make_planner("gate+mpc", **({"gate": gate} if gate else {}))
+    meta = planner.metadata
+    assert (meta["hold"], meta["agent"], meta["partner"]) == ("episode", AGENT, partner)
+    assert isinstance(planner.parts.partner, HybridPlanner if partner == "sdrl+mpc" else MPCPlanner)
     picks = {}
     for task in ("following", "navigation"):
         for recording in RECORDINGS:
@@ -310,4 +316,6 @@ def test_the_shipped_gate_gives_the_mpc_the_following_and_the_agent_navigation_o
             planner.reset(episode.info)
             planner.act(episode.observe())
             picks[task, recording] = planner.parts.mpc_drives
-    assert all(picks["following", r] for r in RECORDINGS) and not any(picks["navigation", r] for r in RECORDINGS)
+    assert all(picks["following", r] for r in RECORDINGS)
+    if navigation is not None:
+        assert all(picks["navigation", r] == navigation for r in RECORDINGS)
