@@ -118,7 +118,10 @@ def test_agents_real_is_real_on_what_training_never_saw():
         assert dict(mine.params) == {**theirs.params, **(held_out if recorded else {})}, mine.label
         if recorded:
             scenarios.make("recorded", seed=test.base_seed, task=mine.task, **dict(mine.params))
-    assert {"sdrl-complete", "sdrl-safe", "sdrl-nosafe", "sdrl-raw", "mpc", "reference"} <= set(test.planners)
+    fourth = [f"sdrl-{variant}@real" for variant in ("complete", "safe", "nosafe", "raw")]
+    assert [*fourth, "mpc", "reference"] == list(test.planners)  # the fourth generation's agents, not the paper's
+    for cell in (c for c in test.cells if c.planners):  # the floors with walls: OMPL's path under each of them
+        assert {f"ompl+{p}" for p in [*fourth, "mpc"]} <= set(cell.planners), cell.label
 
 
 def test_builtin_names_and_paths_load_the_same(tmp_path: Path):
