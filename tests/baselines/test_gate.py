@@ -206,18 +206,22 @@ def test_a_partner_other_than_the_mpc_is_chosen_for_whole_episodes_only(tiny: Pa
     assert isinstance(parts.partner, HybridPlanner) and parts.partner.local is parts.local
 
 
-def test_a_tiny_run_that_holds_for_the_episode_decides_once_an_episode(tmp_path: Path):
-    once = dataclasses.replace(TINY, hold="episode", reward="outcome", decisions=2, n_envs=1, n_steps=2, batch_size=2)
+@pytest.mark.parametrize("partner", ["mpc", "sdrl+mpc"])
+def test_a_tiny_run_that_holds_for_the_episode_decides_once_an_episode(tmp_path: Path, partner: str):
+    once = dataclasses.replace(
+        TINY, hold="episode", partner=partner, reward="outcome", decisions=2, n_envs=1, n_steps=2, batch_size=2
+    )
     out = train_gate(once, tmp_path / "once", resume=False, progress=False)
-    assert load_gate(out / "final")[1]["hold"] == "episode"
+    assert {k: load_gate(out / "final")[1][k] for k in ("hold", "partner")} == {"hold": "episode", "partner": partner}
     with (out / "progress.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 and all(r["length"] == "1" and r["mpc_share"] in ("0.000", "1.000") for r in rows)
-    env = GateEnv(AGENT, reward="outcome", hold="episode")
+    env = GateEnv(AGENT, reward="outcome", hold="episode", partner=partner)
     env.reset(seed=5)
     _, reward, terminated, truncated, info = env.step(1)
     assert (terminated or truncated) and reward == OUTCOME_REWARDS.get(info["outcome"], 0.0)
     assert env.crowd.episode.done and info["mpc_drives"]
+    assert isinstance(env.parts.partner, HybridPlanner if partner == "sdrl+mpc" else MPCPlanner)
 
 
 def test_a_gate_of_other_features_or_missing_files_is_refused(tiny: Path, tmp_path: Path):
