@@ -40,7 +40,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from baselines.gate_config import GATE_HOLDS, GATE_PARTNERS, PARTNER_HOLD, partner_holds
+from baselines.gate_config import GATE_HOLDS, check_partner
 from baselines.hybrid import HybridPlanner
 from baselines.mpc import MPCPlanner
 from hybridnav.interface import Command, EpisodeInfo, Observation
@@ -135,9 +135,7 @@ def load_gate(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     where = f"gate metadata {path.with_suffix('.json')}"
     validate(f"{where}: period", meta["period"], number(gt=0), "s")
     validate(f"{where}: hold", meta["hold"], one_of(GATE_HOLDS))
-    validate(f"{where}: partner", meta["partner"], one_of(GATE_PARTNERS))
-    if not partner_holds(meta["partner"], meta["hold"]):
-        raise ValueError(f"{where}: partner={meta['partner']!r} with hold={meta['hold']!r}; allowed: {PARTNER_HOLD}")
+    check_partner(f"{where}: partner", meta["partner"], meta["hold"])
     if meta["features"] != list(FEATURES):
         raise ValueError(
             f"gate metadata {path.with_suffix('.json')}: features {meta['features']!r} are not this version's; "
@@ -191,9 +189,7 @@ class Parts:
         self.local = validate("gate local", local, instance(MPCPlanner))
         self.period = float(validate("gate period", period, number(gt=0), "s"))
         self.once = validate("gate hold", hold, one_of(GATE_HOLDS)) == "episode"
-        validate("gate partner", partner, one_of(GATE_PARTNERS))
-        if not partner_holds(partner, hold):
-            raise ValueError(f"gate partner={partner!r} with hold={hold!r} is invalid; allowed: {PARTNER_HOLD}")
+        check_partner("gate partner", partner, hold)
         self.agent = SDRLPlanner(agent=agent, lookahead=lookahead)
         self.partner = partner_planner(partner, local, agent)
         self.period_steps = 1

@@ -7,9 +7,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hybridnav.settings import Check, Rule, checked_init, integer, number, one_of, setting
+from hybridnav.settings import Check, Rule, checked_init, integer, number, one_of, setting, validate
 
-__all__ = ["GATE_HOLDS", "GATE_PARTNERS", "GATE_REWARDS", "PARTNER_HOLD", "GateConfig", "partner_holds"]
+__all__ = [
+    "GATE_HOLDS",
+    "GATE_PARTNERS",
+    "GATE_REWARDS",
+    "PARTNER_HOLD",
+    "GateConfig",
+    "check_partner",
+    "partner_holds",
+]
 
 GATE_HOLDS = ("period", "episode")
 """How long a gate's decision holds: ``period`` seconds, decided again and again (``"period"``), or the whole
@@ -33,6 +41,14 @@ PARTNER_HOLD = "'mpc' where hold is 'period' (another partner drives whole episo
 def partner_holds(partner: str, hold: str) -> bool:
     """Whether a gate may choose ``partner`` with ``hold``: the MPC with either, another only once an episode."""
     return partner == "mpc" or hold == "episode"
+
+
+def check_partner(name: str, partner: str, hold: str) -> None:
+    """``partner``, refused with ``ValueError`` naming it ``name`` where it is not of :data:`GATE_PARTNERS` or not
+    with ``hold`` (:func:`partner_holds`)."""
+    validate(name, partner, one_of(GATE_PARTNERS))
+    if not partner_holds(partner, hold):
+        raise ValueError(f"{name}={partner!r} with hold={hold!r} is invalid; allowed: {PARTNER_HOLD}")
 
 
 _NAME = Check("an agent's name or the path of its files", lambda value: isinstance(value, str) and bool(value))

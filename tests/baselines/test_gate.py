@@ -198,7 +198,8 @@ def test_a_partner_other_than_the_mpc_is_chosen_for_whole_episodes_only(tiny: Pa
         GateConfig(partner="sdrl+mpc", hold="period")
     with pytest.raises(ValueError, match=says):
         Parts(MPCPlanner(), AGENT, hold="period", partner="sdrl+mpc")
-    with pytest.raises(ValueError, match=r"partner='sdrl\+mpc' with hold='period'; allowed: 'mpc' where hold"):
+    held = r"partner='sdrl\+mpc' with hold='period' is invalid; allowed: 'mpc' where hold"
+    with pytest.raises(ValueError, match=held):
         load_gate(once_gate(tiny, tmp_path, partner="sdrl+mpc", hold="period"))
     with pytest.raises(ValueError, match=r"partner='ompl' is invalid; allowed: one of \['mpc', 'sdrl\+mpc'\]"):
         load_gate(once_gate(tiny, tmp_path, partner="ompl"))
