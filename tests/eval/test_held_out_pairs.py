@@ -12,49 +12,51 @@ from eval.stats import mcnemar_exact
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "held_out_pairs.py"
 
 
+def outcomes_csv(folder: Path, rows: list[tuple[str, int, str, str]]) -> Path:
+    """``rows`` (cell, episode, planner, outcome) as the compact outcomes CSV the script reads, in ``folder``."""
+    source = folder / "outcomes.csv"
+    with source.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["cell", "episode", "planner", "outcome"])
+        writer.writerows(rows)
+    return source
+
+
+def pairs(source: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPT), str(source), *args], capture_output=True, text=True)
+
+
 def test_the_pairs_count_only_shared_episodes_and_pool_them_by_cell_and_episode(tmp_path: Path):
     # Two cells of 10 episodes: "gate" succeeds in 9 and 8, "mpc" in 5 and 8 (the same 8 in b); "mpc" lacks b's last.
     rows = []
     for cell, gate_ok, mpc_ok in (("a", range(9), range(5)), ("b", range(8), range(8))):
         for k in range(10):
-            rows.append({"cell": cell, "episode": k, "planner": "gate", "outcome": "success" if k in gate_ok else "x"})
+            rows.append((cell, k, "gate", "success" if k in gate_ok else "x"))
             if (cell, k) != ("b", 9):
-                rows.append(
-                    {"cell": cell, "episode": k, "planner": "mpc", "outcome": "success" if k in mpc_ok else "x"}
-                )
-    source = tmp_path / "outcomes.csv"
-    with source.open("w", newline="") as f:
-        writer = csv.DictWriter(f, ["cell", "episode", "planner", "outcome"])
-        writer.writeheader()
-        writer.writerows(rows)
-    out = subprocess.run(
-        [sys.executable, str(SCRIPT), str(source), "--planner", "gate"], capture_output=True, text=True, check=True
-    ).stdout
+                rows.append((cell, k, "mpc", "success" if k in mpc_ok else "x"))
+    source = outcomes_csv(tmp_path, rows)
+    ran = pairs(source, "--planner", "gate")
+    assert ran.returncode == 0, ran.stderr
+    out = ran.stdout
     assert "| a | 10 | 9 | 5 |" in out and "| b | 9 | 8 | 8 |" in out
     assert "Pooled over the 2 cells (19 paired episodes)" in out
     assert f"| mpc | 17 | 13 | +4 / −0 | {mcnemar_exact(4, 0):.3g} |" in out
     # Choosing among the mpc alone is the mpc: no gain by cell or by episode.
     assert "| in each cell | 13 | +0.0 |" in out and "| in each episode | 13 | +0.0 |" in out
-    bad = subprocess.run(
-        [sys.executable, str(SCRIPT), str(source), "--planner", "nope"], capture_output=True, text=True
-    )
+    bad = pairs(source, "--planner", "nope")
     assert bad.returncode != 0 and "planners ['nope'] are not in the run; allowed: ['gate', 'mpc']" in bad.stderr
 
 
 def test_the_choosers_bounds_take_the_better_planner_per_cell_and_per_episode(tmp_path: Path):
     # Two cells of 4 episodes: p1 succeeds in a's 0, 1 and b's 0; p2 in a's 2 and b's 1-3 (pooled 3 and 4).
     wins = {("a", "p1"): {0, 1}, ("a", "p2"): {2}, ("b", "p1"): {0}, ("b", "p2"): {1, 2, 3}}
-    source = tmp_path / "outcomes.csv"
-    with source.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["cell", "episode", "planner", "outcome"])
-        for cell in "ab":
-            for k in range(4):
-                writer.writerow([cell, k, "x", "timeout"])
-                for p in ("p1", "p2"):
-                    writer.writerow([cell, k, p, "success" if k in wins[cell, p] else "collision"])
-    out = subprocess.run(
-        [sys.executable, str(SCRIPT), str(source), "--planner", "x"], capture_output=True, text=True, check=True
-    ).stdout
+    rows = []
+    for cell in "ab":
+        for k in range(4):
+            rows.append((cell, k, "x", "timeout"))
+            rows += [(cell, k, p, "success" if k in wins[cell, p] else "collision") for p in ("p1", "p2")]
+    ran = pairs(outcomes_csv(tmp_path, rows), "--planner", "x")
+    assert ran.returncode == 0, ran.stderr
+    out = ran.stdout
     # By cell: a's p1 (2) + b's p2 (3) = 5, 1 above p2's 4 of 8; by episode: 3 + 4 = 7.
     assert "| in each cell | 5 | +12.5 |" in out and "| in each episode | 7 | +37.5 |" in out
