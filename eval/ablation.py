@@ -7,7 +7,9 @@ answers the agents issue's questions:
 
 * success per cell, agent and seed, and pooled over the seeds (Wilson 95 %);
 * the planned comparisons :data:`COMPARISONS` on the pooled counts, Fisher's
-  exact test, Holm-adjusted over the comparisons of a cell;
+  exact test, Holm-adjusted over the comparisons of a cell; and pooled over the
+  cells (:func:`eval.stats.stratified_difference`: the difference in points with
+  its interval, and the difference the test finds with 80 % power);
 * each agent against the floor, the trivial reference planner (:data:`eval.report.REFERENCE`), when the run
   has it: the difference in points and Fisher's test, Holm over a cell's agents
   (an evaluation that cannot tell an agent from the floor says so here);
@@ -29,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from eval.report import REFERENCE, table
-from eval.stats import bootstrap_mean, fisher_success, holm, wilson
+from eval.stats import bootstrap_mean, fisher_success, holm, stratified_difference, wilson
 from eval.store import Store, StoreError
 from hybridnav.sim.pedestrians import PedType
 
@@ -119,6 +121,34 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
         for a, b, sa, na, sb, nb, odds, p, p_holm in tested(cell, planned_comparisons(agents))
     ]
     out += table(("cell", "a", "b", "success a", "success b", "odds ratio", "p", "p (Holm)"), body)
+
+    out += [
+        "",
+        "## Planned comparisons pooled over the cells (the difference of the cells' rates, weighted by their "
+        "episodes; 95 % interval; z-test, Holm over the comparisons; the difference found with 80 % power)",
+        "",
+    ]
+    pooled_tests = []
+    for a, b in planned_comparisons(agents):
+        strata = [(*_success(pooled(c, a)), *_success(pooled(c, b))) for c in cells]
+        strata = [s for s in strata if s[1] and s[3]]
+        if strata:
+            pooled_tests.append((a, b, strata, stratified_difference(strata)))
+    adjusted = holm([t["p"] for *_, t in pooled_tests])
+    body = [
+        (
+            a,
+            b,
+            len(strata),
+            _pct(sum(s[0] for s in strata), sum(s[1] for s in strata)),
+            _pct(sum(s[2] for s in strata), sum(s[3] for s in strata)),
+            f"{100 * t['difference']:+.1f} [{100 * t['lo']:+.1f}, {100 * t['hi']:+.1f}]",
+            f"{p_holm:.3g}",
+            f"{100 * t['detectable']:.1f}",
+        )
+        for (a, b, strata, t), p_holm in zip(pooled_tests, adjusted, strict=True)
+    ]
+    out += table(("a", "b", "cells", "success a", "success b", "points", "p (Holm)", "80 % power at"), body)
 
     if REFERENCE in agents:
         out += ["", f"## Against the floor, `{REFERENCE}` (pooled seeds; Fisher exact, Holm over a cell's agents)", ""]

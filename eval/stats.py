@@ -27,6 +27,7 @@ __all__ = [
     "holm",
     "mcnemar_exact",
     "pairwise_success",
+    "stratified_difference",
     "success_tests",
     "summarize",
     "wilson",
@@ -45,6 +46,7 @@ DEFAULT_METRICS = (
 """Metric columns :func:`summarize` averages unless told otherwise."""
 
 _Z95 = 1.959963984540054  # standard normal 97.5 % quantile
+_Z80 = 0.8416212335729143  # standard normal 80 % quantile (a test's power of 80 %)
 
 
 def wilson(successes: int, n: int, z: float = _Z95) -> tuple[float, float]:
@@ -112,6 +114,42 @@ def fisher_min_difference(n_a: int, n_b: int, alpha: float = 0.05) -> float:
         if difference.size:
             best = min(best, float(difference.min()))
     return best if math.isfinite(best) else math.nan
+
+
+def stratified_difference(strata: Iterable[tuple[int, int, int, int]]) -> dict[str, float]:
+    """The difference of two success rates pooled over strata (cells), each ``(k_a, n_a, k_b, n_b)``.
+
+    Each stratum's difference ``k_a / n_a - k_b / n_b`` is weighted by ``n_a n_b / (n_a + n_b)`` (the
+    Mantel–Haenszel weight), so that cells with more episodes of one side do not tilt it, and its variance is the
+    weighted sum of the strata's binomial variances. Returns ``difference``, its 95 % interval ``lo`` and
+    ``hi``, the two-sided ``p`` of the z-test of no difference, and ``detectable``: the difference such a test
+    finds with 80 % power at ``p < 0.05`` with these episodes. Strata without episodes of a side are skipped;
+    nan everywhere when none is left.
+    """
+    weight = weighted = variance = 0.0
+    for k_a, n_a, k_b, n_b in strata:
+        if not (0 <= k_a <= n_a and 0 <= k_b <= n_b):
+            raise ValueError(f"stratified_difference: a stratum must have 0 <= k <= n, got {(k_a, n_a, k_b, n_b)}")
+        if not (n_a and n_b):
+            continue
+        p_a, p_b, w = k_a / n_a, k_b / n_b, n_a * n_b / (n_a + n_b)
+        weight += w
+        weighted += w * (p_a - p_b)
+        variance += w**2 * (p_a * (1 - p_a) / n_a + p_b * (1 - p_b) / n_b)
+    if not weight:
+        return dict.fromkeys(("difference", "lo", "hi", "p", "detectable"), math.nan)
+    difference, se = weighted / weight, math.sqrt(variance) / weight
+    if se:
+        p = float(2 * sps.norm.sf(abs(difference) / se))
+    else:  # every stratum at a rate of 0 or 1 on both sides
+        p = 1.0 if difference == 0 else 0.0
+    return {
+        "difference": difference,
+        "lo": difference - _Z95 * se,
+        "hi": difference + _Z95 * se,
+        "p": p,
+        "detectable": (_Z95 + _Z80) * se,
+    }
 
 
 def mcnemar_exact(only_a: int, only_b: int) -> float:

@@ -11,6 +11,7 @@ import pytest
 from scipy import stats as sps
 
 from eval import protocol as protocols
+from eval import stats
 from eval.ablation import COMPARISONS, ablation_markdown, agent_of, main, planned_comparisons
 from hybridnav.agents.policy import load_policy
 
@@ -56,6 +57,17 @@ def test_seeds_are_pooled_and_the_planned_comparisons_tested(rows):
     assert not re.search(r"\| sdrl-safe \| sdrl-nosafe \|", md)
 
 
+def test_the_planned_comparisons_are_pooled_over_the_cells(rows):
+    """Complete against raw: 34/40 against 16/40 in random, 17/40 against 8/40 in guiding; as equally many
+    episodes each, the cells weigh the same: (45 + 22.5) / 2 points."""
+    md = ablation_markdown(rows)
+    line = next(x for x in md.splitlines() if x.startswith("| sdrl-complete | sdrl-raw | 2 |"))
+    assert "| 51/80 = 64 % [53, 73] | 24/80 = 30 % [21, 41] | +33.8 [" in line
+    expected = stats.stratified_difference([(34, 40, 16, 40), (17, 40, 8, 40)])
+    assert f"[{100 * expected['lo']:+.1f}, {100 * expected['hi']:+.1f}]" in line
+    assert line.endswith(f"| {100 * expected['detectable']:.1f} |")
+
+
 def test_the_planned_comparisons_hold_within_each_generation(rows):
     """The fourth generation's agents (``sdrl-complete@real``) are compared as the third generation's are, and
     never across generations."""
@@ -84,7 +96,8 @@ def test_each_agent_is_tested_against_the_floor_when_the_run_has_it(rows):
 
 def test_intrusion_per_type_and_vip_numbers_pool_the_seeds(rows):
     md = ablation_markdown(rows)
-    row = next(x for x in md.splitlines() if x.startswith("| sdrl-complete | ") and "[" in x)
+    intrusion = md[md.index("## Safety-zone intrusion") :]
+    row = next(x for x in intrusion.splitlines() if x.startswith("| sdrl-complete | ") and "[" in x)
     assert row.split(" | ")[2].startswith("0.150")  # children: mean of 0.1 (seed 0) and 0.2 (seed 1)
     assert "| guiding | sdrl-raw | 40/40 = 100 %" in md and "| 1.500 [1.500, 1.500] |" in md
 

@@ -65,6 +65,30 @@ def test_mcnemar_exact():
     assert stats.mcnemar_exact(0, 12) == pytest.approx(2 / 4096)
 
 
+def test_stratified_difference_of_one_stratum_is_the_two_sample_z_test():
+    # 60/100 against 45/100: difference 0.15, se = sqrt(0.6 * 0.4 / 100 + 0.45 * 0.55 / 100)
+    got = stats.stratified_difference([(60, 100, 45, 100)])
+    se = math.sqrt(0.6 * 0.4 / 100 + 0.45 * 0.55 / 100)
+    assert got["difference"] == pytest.approx(0.15)
+    assert (got["lo"], got["hi"]) == pytest.approx((0.15 - 1.959964 * se, 0.15 + 1.959964 * se))
+    assert got["p"] == pytest.approx(2 * sps.norm.sf(0.15 / se))
+    assert got["detectable"] == pytest.approx((1.959964 + 0.841621) * se)
+
+
+def test_stratified_difference_weighs_cells_not_episodes():
+    """Simpson's paradox: A is ahead in both cells, but ran most of its episodes in the harder one, so its
+    pooled rate is below B's. Weighted by cell, the difference is A's lead (+10 points in each)."""
+    strata = [(90, 100, 800, 1000), (300, 1000, 20, 100)]  # A 90 % vs B 80 %; A 30 % vs B 20 %
+    assert (90 + 300) / 1100 < (800 + 20) / 1100
+    got = stats.stratified_difference(strata)
+    assert got["difference"] == pytest.approx(0.10)
+    assert got["lo"] > 0 and got["p"] < 0.05
+    assert math.isnan(stats.stratified_difference([(3, 5, 0, 0)])["difference"])  # no stratum with both sides
+    assert stats.stratified_difference([(5, 5, 5, 5)])["p"] == 1.0
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        stats.stratified_difference([(6, 5, 1, 5)])
+
+
 def test_holm():
     assert stats.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
     assert stats.holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])
