@@ -14,14 +14,16 @@ the better of them in each cell (a choice by cell, as a gate that sees the task 
 and in each episode (a choice that knew each episode's outcome), read off the same episodes, so upper bounds and
 not held-out numbers. Only episodes every compared planner ran are counted, so a run
 stopped midway compares like with like. The input is a results store (a ``hybridnav benchmark`` folder) or the
-compact outcomes CSV that ``--export`` writes from one (``cell,episode,planner,outcome``: what the tables of
-docs/results.md are computed from).
+compact outcomes CSV that ``--export`` writes from one (``cell,episode,planner,outcome``, gzipped when its name
+ends in ``.gz``: what the tables of docs/results.md are computed from).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import gzip
+import io
 from collections import defaultdict
 from pathlib import Path
 
@@ -31,10 +33,22 @@ from eval.store import Store
 COLUMNS = ("cell", "episode", "planner", "outcome")
 
 
+def export(rows: list[dict], path: Path) -> None:
+    """``rows`` as the compact outcomes CSV at ``path``, gzipped where it ends in ``.gz``, without a name or a
+    timestamp in the gzip header (the same rows give the same bytes)."""
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, COLUMNS)
+    writer.writeheader()
+    writer.writerows(sorted(rows, key=lambda r: (r["cell"], r["episode"], r["planner"])))
+    data = text.getvalue().encode("utf-8")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(gzip.compress(data, mtime=0) if path.suffix == ".gz" else data)
+
+
 def read(source: Path) -> list[dict]:
-    """``COLUMNS`` of every stored episode, from a store folder or an exported CSV."""
-    if source.suffix == ".csv":
-        with source.open(newline="") as f:
+    """``COLUMNS`` of every stored episode, from a store folder or an exported CSV (``.csv`` or ``.csv.gz``)."""
+    if source.name.endswith((".csv", ".csv.gz")):
+        with gzip.open(source, "rt", newline="") if source.suffix == ".gz" else source.open(newline="") as f:
             return [{**r, "episode": int(r["episode"])} for r in csv.DictReader(f)]
     with Store.open(source) as store:
         return [{c: r[c] for c in COLUMNS} for r in store.rows()]
@@ -89,18 +103,18 @@ def pairs_markdown(rows: list[dict], planner: str, against: list[str]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("source", type=Path, help="a results store's folder, or an outcomes CSV (--export's)")
+    parser.add_argument(
+        "source", type=Path, help="a results store's folder, or an outcomes CSV (--export's: .csv, .csv.gz)"
+    )
     parser.add_argument("--planner", required=True, help="the planner tested")
     parser.add_argument("--against", default=None, help="comma-separated planners (default: every other one)")
-    parser.add_argument("--export", type=Path, default=None, help="write the compact outcomes CSV here")
+    parser.add_argument(
+        "--export", type=Path, default=None, help="write the compact outcomes CSV here (.csv.gz: gzipped)"
+    )
     args = parser.parse_args()
     rows = read(args.source)
     if args.export:
-        args.export.parent.mkdir(parents=True, exist_ok=True)
-        with args.export.open("w", newline="") as f:
-            writer = csv.DictWriter(f, COLUMNS)
-            writer.writeheader()
-            writer.writerows(sorted(rows, key=lambda r: (r["cell"], r["episode"], r["planner"])))
+        export(rows, args.export)
     others = list(dict.fromkeys(r["planner"] for r in rows if r["planner"] != args.planner))
     print(pairs_markdown(rows, args.planner, args.against.split(",") if args.against else others), end="")
 

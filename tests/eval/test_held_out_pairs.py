@@ -60,3 +60,22 @@ def test_the_choosers_bounds_take_the_better_planner_per_cell_and_per_episode(tm
     out = ran.stdout
     # By cell: a's p1 (2) + b's p2 (3) = 5, 1 above p2's 4 of 8; by episode: 3 + 4 = 7.
     assert "| in each cell | 5 | +12.5 |" in out and "| in each episode | 7 | +37.5 |" in out
+
+
+def test_the_export_gzipped_reads_back_the_same_and_is_the_same_bytes_each_time(tmp_path: Path):
+    rows = [
+        (cell, k, p, "success" if (k + len(p)) % 3 else "timeout")
+        for cell in "ab"
+        for k in range(5)
+        for p in ("p", "q")
+    ]
+    plain = outcomes_csv(tmp_path, rows)
+    exported = [tmp_path / "one.csv.gz", tmp_path / "two.csv.gz"]
+    for path in exported:
+        ran = pairs(plain, "--planner", "p", "--export", str(path))
+        assert ran.returncode == 0, ran.stderr
+    assert exported[0].read_bytes() == exported[1].read_bytes()
+    assert exported[0].read_bytes()[:2] == b"\x1f\x8b"  # gzip's magic
+    again = pairs(exported[0], "--planner", "p")
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == pairs(plain, "--planner", "p").stdout
