@@ -19,7 +19,8 @@ answers the agents issue's questions:
 * Fig. 4's claims as numbers: the robot–VIP distance standard deviation and
   the robot–VIP speed correlation in the guiding and following cells.
 
-Run: ``python -m eval.ablation runs/ablation`` writes ``runs/ablation/ablation.md``.
+Run: ``python -m eval.ablation runs/ablation`` writes ``runs/ablation/ablation.md`` (``--episodes N``: only each
+cell's first N episodes; ``--out``: elsewhere).
 """
 
 from __future__ import annotations
@@ -199,15 +200,26 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.ablation", description=__doc__.split("\n")[0])
     parser.add_argument("run", type=Path, help="a benchmark run folder (hybridnav benchmark --out)")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="only each cell's first N episodes (so that planners a run took further are counted alike)",
+    )
+    parser.add_argument("--out", type=Path, default=None, help="the report's path (default: RUN/ablation.md)")
     args = parser.parse_args(argv)
+    if args.episodes is not None and args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
     try:
         with Store.open(args.run) as store:
             rows = store.rows()
     except StoreError as err:
         parser.error(str(err))
+    if args.episodes is not None:
+        rows = [r for r in rows if r["episode"] < args.episodes]
     if not rows:
         parser.error(f"run {args.run}: no episodes stored")
-    path = args.run / "ablation.md"
+    path = args.out or args.run / "ablation.md"
     path.write_text(ablation_markdown(rows))
     sys.stdout.write(f"wrote {path}\n")
     return 0

@@ -108,6 +108,37 @@ def test_the_command_names_a_folder_without_results(tmp_path, capsys):
     assert "nothing: no results store there (expected a folder with results.sqlite)" in capsys.readouterr().err
 
 
+class StoredRows:
+    """A results store's stand-in: ``rows()`` gives the rows it was made with."""
+
+    def __init__(self, rows: list[dict]):
+        self._rows = rows
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def rows(self) -> list[dict]:
+        return self._rows
+
+
+def test_the_command_counts_each_cells_first_episodes_when_told(tmp_path, monkeypatch, capsys):
+    """A run that took one planner further (200 episodes) than the others (100) is compared on the first N."""
+    stored = [r | {"episode": k} for k, r in enumerate(rows_of("sdrl-complete.seed0", "random", "navigation", 12, 20))]
+    stored += [r | {"episode": k} for k, r in enumerate(rows_of("sdrl-raw.seed0", "random", "navigation", 3, 10))]
+    monkeypatch.setattr("eval.ablation.Store.open", lambda path: StoredRows(stored))
+    out = tmp_path / "first.md"
+    assert main([str(tmp_path), "--episodes", "10", "--out", str(out)]) == 0
+    assert "| random | sdrl-complete | seed0: 10/10 = 100 %" in out.read_text()
+    assert main([str(tmp_path)]) == 0  # every episode, into the run's folder
+    assert "| random | sdrl-complete | seed0: 12/20 = 60 %" in (tmp_path / "ablation.md").read_text()
+    with pytest.raises(SystemExit):
+        main([str(tmp_path), "--episodes", "0"])
+    assert "--episodes must be >= 1, got 0" in capsys.readouterr().err
+
+
 def test_seed_labels_are_valid_protocol_planner_labels(tmp_path):
     """A run of seeds is an ordinary protocol: ``<agent>.<seed>`` labels pass its validation."""
     path = tmp_path / "seeds.toml"
