@@ -9,7 +9,8 @@ answers the agents issue's questions:
 * the planned comparisons :data:`COMPARISONS` on the pooled counts, Fisher's
   exact test, Holm-adjusted over the comparisons of a cell; and pooled over the
   cells (:func:`eval.stats.stratified_difference`: the difference in points with
-  its interval, and the difference the test finds with 80 % power);
+  its interval, and the difference the test finds with 80 % power), and across
+  the training seeds (each seed's rate over the cells, Welch's t-test);
 * each agent against the floor, the trivial reference planner (:data:`eval.report.REFERENCE`), when the run
   has it: the difference in points and Fisher's test, Holm over a cell's agents
   (an evaluation that cannot tell an agent from the floor says so here);
@@ -26,10 +27,14 @@ cell's first N episodes; ``--out``: elsewhere).
 from __future__ import annotations
 
 import argparse
+import math
+import statistics
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from scipy import stats as sps
 
 from eval.report import REFERENCE, table
 from eval.stats import bootstrap_mean, fisher_success, holm, stratified_difference, wilson
@@ -79,6 +84,20 @@ def _mean(values: Sequence[float]) -> str:
     return "—" if mean != mean else f"{mean:.3f} [{lo:.3f}, {hi:.3f}]"
 
 
+def _welch(a: Sequence[float], b: Sequence[float]) -> str:
+    """Welch's t-test of two sets of seeds' rates; "—" where it is undefined (a side of one seed, or no spread)."""
+    if min(len(a), len(b)) < 2:
+        return "—"
+    shares = [statistics.variance(x) / len(x) for x in (a, b)]  # each mean's variance
+    if not sum(shares):
+        return "—"
+    t = (statistics.fmean(a) - statistics.fmean(b)) / math.sqrt(sum(shares))
+    dof = sum(shares) ** 2 / sum(
+        v**2 / (len(x) - 1) for v, x in zip(shares, (a, b), strict=True)
+    )  # Welch–Satterthwaite
+    return f"{2 * sps.t.sf(abs(t), dof):.3g}"
+
+
 def _success(rows: Sequence[Row]) -> tuple[int, int]:
     return sum(r.get("outcome") == "success" for r in rows), len(rows)
 
@@ -126,16 +145,24 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
     out += [
         "",
         "## Planned comparisons pooled over the cells (the difference of the cells' rates, weighted by their "
-        "episodes; 95 % interval; z-test, Holm over the comparisons; the difference found with 80 % power)",
+        "episodes; 95 % interval; z-test, Holm over the comparisons; the difference found with 80 % power; each "
+        "seed's rate over the cells and Welch's t-test across seeds: does the difference hold for other seeds?)",
         "",
     ]
+
+    def seed_rates(agent: str, shared: Sequence[str]) -> list[float]:
+        """Each seed's success rate over the cells ``shared``."""
+        counts = [[_success(by.get((c, p), [])) for c in shared] for p in labels if agent_of(p) == agent]
+        return [sum(k for k, _ in seed) / n for seed in counts if (n := sum(n for _, n in seed))]
+
     pooled_tests = []
     for a, b in planned_comparisons(agents):
-        strata = [(*_success(pooled(c, a)), *_success(pooled(c, b))) for c in cells]
-        strata = [s for s in strata if s[1] and s[3]]
-        if strata:
-            pooled_tests.append((a, b, strata, stratified_difference(strata)))
-    adjusted = holm([t["p"] for *_, t in pooled_tests])
+        shared = [c for c in cells if pooled(c, a) and pooled(c, b)]
+        if shared:
+            strata = [(*_success(pooled(c, a)), *_success(pooled(c, b))) for c in shared]
+            seeds = seed_rates(a, shared), seed_rates(b, shared)
+            pooled_tests.append((a, b, strata, stratified_difference(strata), seeds))
+    adjusted = holm([t["p"] for _, _, _, t, _ in pooled_tests])
     body = [
         (
             a,
@@ -146,10 +173,14 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
             f"{100 * t['difference']:+.1f} [{100 * t['lo']:+.1f}, {100 * t['hi']:+.1f}]",
             f"{p_holm:.3g}",
             f"{100 * t['detectable']:.1f}",
+            " / ".join(f"{100 * r:.1f}" for r in seeds[0]),
+            " / ".join(f"{100 * r:.1f}" for r in seeds[1]),
+            _welch(*seeds),
         )
-        for (a, b, strata, t), p_holm in zip(pooled_tests, adjusted, strict=True)
+        for (a, b, strata, t, seeds), p_holm in zip(pooled_tests, adjusted, strict=True)
     ]
-    out += table(("a", "b", "cells", "success a", "success b", "points", "p (Holm)", "80 % power at"), body)
+    header = ("a", "b", "cells", "success a", "success b", "points", "p (Holm)", "80 % power at")
+    out += table((*header, "seeds a [%]", "seeds b [%]", "p (seeds, Welch)"), body)
 
     if REFERENCE in agents:
         out += ["", f"## Against the floor, `{REFERENCE}` (pooled seeds; Fisher exact, Holm over a cell's agents)", ""]

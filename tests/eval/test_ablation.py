@@ -59,13 +59,16 @@ def test_seeds_are_pooled_and_the_planned_comparisons_tested(rows):
 
 def test_the_planned_comparisons_are_pooled_over_the_cells(rows):
     """Complete against raw: 34/40 against 16/40 in random, 17/40 against 8/40 in guiding; as equally many
-    episodes each, the cells weigh the same: (45 + 22.5) / 2 points."""
+    episodes each, the cells weigh the same: (45 + 22.5) / 2 points. And across the seeds, Welch's test."""
     md = ablation_markdown(rows)
     line = next(x for x in md.splitlines() if x.startswith("| sdrl-complete | sdrl-raw | 2 |"))
     assert "| 51/80 = 64 % [53, 73] | 24/80 = 30 % [21, 41] | +33.8 [" in line
     expected = stats.stratified_difference([(34, 40, 16, 40), (17, 40, 8, 40)])
     assert f"[{100 * expected['lo']:+.1f}, {100 * expected['hi']:+.1f}]" in line
-    assert line.endswith(f"| {100 * expected['detectable']:.1f} |")
+    assert f"| {100 * expected['detectable']:.1f} |" in line
+    # Each seed over both cells: complete (18 + 9) / 40 and (16 + 8) / 40, raw (10 + 5) / 40 and (6 + 3) / 40.
+    welch = sps.ttest_ind([0.675, 0.6], [0.375, 0.225], equal_var=False).pvalue
+    assert line.endswith(f"| 67.5 / 60.0 | 37.5 / 22.5 | {welch:.3g} |")
 
 
 def test_the_planned_comparisons_hold_within_each_generation(rows):
