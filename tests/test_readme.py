@@ -4,6 +4,8 @@ docstrings (no dated measurements, no citation of a records folder: they point t
 
 from __future__ import annotations
 
+import csv
+import gzip
 import json
 import re
 import subprocess
@@ -91,6 +93,39 @@ def test_the_readme_and_docs_results_show_the_table_computed_from_the_stored_cou
     table = results_table()
     assert table in readme(), "README.md's results table differs from benchmarks/results/held_out.json"
     assert table in RESULTS.read_text(encoding="utf-8"), "docs/results.md's table differs from held_out.json"
+
+
+def real_table() -> str:
+    """The table of the agents among recorded people and the fitted crowd, computed from the outcomes CSV that
+    held_out.json's ``"real"`` names (README.md and docs/results.md show it)."""
+    real = json.loads(HELD_OUT.read_text(encoding="utf-8"))["real"]
+    episodes = real["episodes"]
+    columns = {name: set(cells) for name, cells in real["columns"].items()}
+    counts: dict[tuple[str, str], list[int]] = {}
+    with gzip.open(ROOT / real["record"], "rt", encoding="utf-8", newline="") as f:
+        for row in csv.DictReader(f):
+            if int(row["episode"]) < episodes:
+                tally = counts.setdefault((row["cell"], row["planner"]), [0, 0])
+                tally[0] += row["outcome"] == "success"
+                tally[1] += 1
+    lines = ["| success, held-out | " + " | ".join([*columns, "all"]) + " |", "|---" * (len(columns) + 2) + "|"]
+    for row, label in real["rows"].items():
+        shown, total = [], [0, 0]
+        for cells in columns.values():
+            tallies = [counts[(cell, label)] for cell in sorted(cells)]
+            assert all(n == episodes for _, n in tallies), (row, cells)  # what the footnote says
+            s, n = sum(t[0] for t in tallies), sum(t[1] for t in tallies)
+            shown.append(percent(s, n))
+            total = [total[0] + s, total[1] + n]
+        lines.append(f"| {row} | " + " | ".join([*shown, percent(*total)]) + " |")
+    lines += ["", f"{episodes} episodes per planner and cell; {real['note']}"]
+    return "\n".join(lines)
+
+
+def test_the_readme_and_docs_results_show_the_real_table_computed_from_the_stored_outcomes():
+    table = real_table()
+    assert table in readme(), "README.md's table of recorded people differs from its stored outcomes"
+    assert table in RESULTS.read_text(encoding="utf-8"), "docs/results.md's table of recorded people differs"
 
 
 def ablation_counts(path: Path) -> dict[tuple[str, str], tuple[int, int]]:
