@@ -92,9 +92,8 @@ def _welch(a: Sequence[float], b: Sequence[float]) -> str:
     if not sum(shares):
         return "—"
     t = (statistics.fmean(a) - statistics.fmean(b)) / math.sqrt(sum(shares))
-    dof = sum(shares) ** 2 / sum(
-        v**2 / (len(x) - 1) for v, x in zip(shares, (a, b), strict=True)
-    )  # Welch–Satterthwaite
+    # Welch–Satterthwaite degrees of freedom
+    dof = sum(shares) ** 2 / sum(v**2 / (len(x) - 1) for v, x in zip(shares, (a, b), strict=True))
     return f"{2 * sps.t.sf(abs(t), dof):.3g}"
 
 
@@ -144,9 +143,11 @@ def ablation_markdown(rows: Sequence[Row]) -> str:
 
     out += [
         "",
-        "## Planned comparisons pooled over the cells (the difference of the cells' rates, weighted by their "
-        "episodes; 95 % interval; z-test, Holm over the comparisons; the difference found with 80 % power; each "
-        "seed's rate over the cells and Welch's t-test across seeds: does the difference hold for other seeds?)",
+        "## Planned comparisons pooled over the cells, and across the seeds",
+        "",
+        "The difference of the cells' rates weighted by their episodes, its 95 % interval, a z-test (Holm over the "
+        "comparisons) and the difference it finds with 80 % power; then each seed's rate over the cells and "
+        "Welch's t-test across the seeds (does the difference hold for other training seeds?).",
         "",
     ]
 
