@@ -124,6 +124,29 @@ def test_agents_real_is_real_on_what_training_never_saw():
         assert {f"ompl+{p}" for p in [*fourth, "mpc"]} <= set(cell.planners), cell.label
 
 
+def test_agents_real_vip_has_the_vip_tasks_on_what_training_never_saw():
+    """agents-real-vip.toml: guiding among agents-real.toml's recorded people (the same held-out span and window)
+    and guiding and following in its fitted open room, on seeds of its own, with agents-real.toml's planners."""
+    from hybridnav import scenarios
+
+    folder = Path(protocols.__file__).parent / "protocols"
+    test, vip = protocols.load(folder / "agents-real.toml"), protocols.load(folder / "agents-real-vip.toml")
+    assert vip.base_seed not in (test.base_seed, protocols.load("real").base_seed)
+    assert vip.planners == test.planners and vip.timeout == test.timeout
+    reactive = {
+        c.params["recording"]: c for c in test.cells if c.label.endswith("-reactive") and c.task == "navigation"
+    }
+    recorded = [c for c in vip.cells if c.scenario == "recorded"]
+    assert sorted(c.params["recording"] for c in recorded) == sorted(reactive)
+    for cell in recorded:
+        assert cell.task == "guiding" and dict(cell.params) == dict(reactive[cell.params["recording"]].params)
+        scenarios.make("recorded", seed=vip.base_seed, task=cell.task, **dict(cell.params))
+    (open_room,) = [c for c in test.cells if c.label == "fitted-open"]
+    fitted = [c for c in vip.cells if c.scenario == "crowd"]
+    assert sorted(c.task for c in fitted) == ["following", "guiding"]
+    assert all(dict(c.params) == dict(open_room.params) for c in fitted)
+
+
 def test_builtin_names_and_paths_load_the_same(tmp_path: Path):
     by_name = protocols.load("quick")
     by_path = protocols.load(protocols.builtin_path("quick"))
