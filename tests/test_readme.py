@@ -100,7 +100,7 @@ def real_table() -> str:
     held_out.json's ``"real"`` names (README.md and docs/results.md show it)."""
     real = json.loads(HELD_OUT.read_text(encoding="utf-8"))["real"]
     episodes = real["episodes"]
-    columns = {name: set(cells) for name, cells in real["columns"].items()}
+    columns: dict[str, list[str]] = real["columns"]
     counts: dict[tuple[str, str], list[int]] = {}
     with gzip.open(ROOT / real["record"], "rt", encoding="utf-8", newline="") as f:
         for row in csv.DictReader(f):
@@ -112,7 +112,7 @@ def real_table() -> str:
     for row, label in real["rows"].items():
         shown, total = [], [0, 0]
         for cells in columns.values():
-            tallies = [counts[(cell, label)] for cell in sorted(cells)]
+            tallies = [counts[(cell, label)] for cell in cells]
             assert all(n == episodes for _, n in tallies), (row, cells)  # what the footnote says
             s, n = sum(t[0] for t in tallies), sum(t[1] for t in tallies)
             shown.append(percent(s, n))
