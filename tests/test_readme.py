@@ -4,12 +4,12 @@ docstrings (no dated measurements, no citation of a records folder: they point t
 
 from __future__ import annotations
 
-import csv
-import gzip
+import importlib.util
 import json
 import re
 import subprocess
 from pathlib import Path
+from types import ModuleType
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -95,6 +95,14 @@ def test_the_readme_and_docs_results_show_the_table_computed_from_the_stored_cou
     assert table in RESULTS.read_text(encoding="utf-8"), "docs/results.md's table differs from held_out.json"
 
 
+def held_out_pairs() -> ModuleType:
+    """``benchmarks/held_out_pairs.py`` as a module: its ``read`` knows the outcomes CSV's format."""
+    spec = importlib.util.spec_from_file_location("held_out_pairs", ROOT / "benchmarks" / "held_out_pairs.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def real_table() -> str:
     """The table of the agents among recorded people and the fitted crowd, computed from the outcomes CSV that
     held_out.json's ``"real"`` names (README.md and docs/results.md show it)."""
@@ -102,12 +110,11 @@ def real_table() -> str:
     episodes = real["episodes"]
     columns: dict[str, list[str]] = real["columns"]
     counts: dict[tuple[str, str], list[int]] = {}
-    with gzip.open(ROOT / real["record"], "rt", encoding="utf-8", newline="") as f:
-        for row in csv.DictReader(f):
-            if int(row["episode"]) < episodes:
-                tally = counts.setdefault((row["cell"], row["planner"]), [0, 0])
-                tally[0] += row["outcome"] == "success"
-                tally[1] += 1
+    for row in held_out_pairs().read(ROOT / real["record"]):
+        if row["episode"] < episodes:
+            tally = counts.setdefault((row["cell"], row["planner"]), [0, 0])
+            tally[0] += row["outcome"] == "success"
+            tally[1] += 1
     lines = ["| success, held-out | " + " | ".join([*columns, "all"]) + " |", "|---" * (len(columns) + 2) + "|"]
     for row, label in real["rows"].items():
         shown, total = [], [0, 0]
