@@ -61,7 +61,11 @@ Solvers (``MPCConfig.solver``):
   0.01) an iterate that fails, would collide or violates a keep-out distance
   by more than that is solved again by ipopt on the same NLP, from the
   iterate: ipopt's time where the real-time iteration is in doubt, the QP's
-  time elsewhere.
+  time elsewhere. With ``rescue_reversal`` (a turn rate in rad/s) an
+  iterate that reverses the last command's turn is rescued the same way:
+  one undamped QP step per control step swings the turn rate back and
+  forth around the converged plan where the turn is marginal, and ipopt's
+  converged plan (and the next step's warm start from it) does not.
 
 Real-time iterations alone (``rescue=None``) are the weaker MPC; rescued they
 succeed as often as ipopt on the same episodes at a fraction of its time,
@@ -330,7 +334,8 @@ class MPCPlanner:
             clock), ``solve_cpu_time`` [s] (the same, process CPU time),
             ``tracker_time`` [s], ``iterations`` (both attempts), ``restarted`` (the warm
             start failed and a cold solve followed), ``rescued`` (ipopt's solution drove in place of a real-time
-            iterate in doubt, ``MPCConfig.rescue``), ``status`` (the solver's return
+            iterate in doubt, ``MPCConfig.rescue``), ``reversed`` (the iterate reversed the turn rate,
+            ``MPCConfig.rescue_reversal``), ``status`` (the solver's return
             status, ``"exception: ..."`` or ``"non-finite input"``), ``fallback`` (bool), ``reason``
             (``""``, ``"solver"``, ``"budget"``, ``"collision"``),
             ``slack_max`` and ``n_tracks``.
@@ -444,8 +449,8 @@ class MPCPlanner:
             sol, status, more, ok = _solve(nlp.cold, args, nlp.rti)
             iterations += more
         reason, w, slack_max = self._judge(sol, ok, time.perf_counter() - t_solve, x0, discs, bodies)
-        rescued = False
-        if nlp.rescue is not None and reason != "budget" and (reason or slack_max > c.rescue):
+        rescued, reversed_turn = False, not reason and self._reverses(w, u_prev)
+        if nlp.rescue is not None and reason != "budget" and (reason or slack_max > c.rescue or reversed_turn):
             # A real-time iterate in doubt: ipopt on the same NLP, from that iterate (or the guess it started from).
             guess = {"x0": w if w is not None else args["x0"]}
             again = {key: value for key, value in args.items() if key not in ("lam_x0", "lam_g0")} | guess
@@ -475,6 +480,7 @@ class MPCPlanner:
                 "iterations": iterations,
                 "restarted": restarted,
                 "rescued": rescued,
+                "reversed": reversed_turn,
                 "status": status,
                 "fallback": bool(reason),
                 "reason": reason,
@@ -507,6 +513,14 @@ class MPCPlanner:
         u_plan, _, slacks = self._nlp.split(w)
         slack_max = float(slacks.max()) if len(slacks) else 0.0
         return ("collision" if self._collides(x0, u_plan[0], discs, bodies) else ""), w, slack_max
+
+    def _reverses(self, w: np.ndarray | None, u_prev: np.ndarray) -> bool:
+        """Whether plan ``w``'s first turn rate reverses the last command's, both at least ``rescue_reversal``."""
+        least = self.config.rescue_reversal
+        if least is None or w is None:
+            return False
+        turn, last = float(self._nlp.split(w)[0][0, 1]), float(u_prev[1])
+        return min(abs(turn), abs(last)) >= least and turn * last < 0
 
     def _perceive(self, obs: Observation) -> TrackSet:
         if self.config.perception == "truth":

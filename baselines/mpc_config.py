@@ -170,6 +170,15 @@ class MPCConfig:
         "ipopt's solution drives where it passes the checks. ``None``: never (the real-time iterate or a fallback). "
         'With ``solver="ipopt"`` it has no effect (ipopt solves every step)',
     )
+    rescue_reversal: float | None = setting(
+        None,
+        unit="rad/s",
+        check=optional(number(ge=0)),
+        doc='with ``solver="rti"`` and ``rescue`` set: a real-time iterate whose first turn rate reverses the last '
+        "command's, both at least this in size, is solved again by ipopt as ``rescue`` solves one in doubt (one "
+        "undamped QP step per control step swings the turn rate around the converged plan where the turn is "
+        "marginal). ``None``: never",
+    )
     slacks: str | None = setting(
         None,
         check=optional(one_of(SLACKS)),

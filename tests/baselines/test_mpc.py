@@ -12,13 +12,15 @@ import pytest
 from baselines.mpc import MPCPlanner, casadi_step
 from baselines.mpc_config import SOLVERS, MPCConfig
 from baselines.tracking import TrackerConfig
+from eval.metrics import turn_flips
 from hybridnav import run_episode, scenarios
+from hybridnav.agents.train import VALIDATION_SEED_OFFSET, held_out
 from hybridnav.episode import Episode
 from hybridnav.planners import Command, Humans, make_planner
 from hybridnav.sim.pedestrians import PedType, SocialForceConfig, SocialState
 from hybridnav.sim.robot import ROBOT_PROFILES, Robot, RobotConfig, unicycle_step, wrap_angle
 from hybridnav.sim.world import WorldConfig
-from hybridnav.tasks import OUTCOMES
+from hybridnav.tasks import OUTCOMES, TASKS
 
 
 @pytest.fixture(
@@ -132,6 +134,23 @@ def test_rti_with_a_rescue_hands_iterates_in_doubt_to_ipopt():
     assert rescued and all(s["status"] == "Solve_Succeeded" and not s["fallback"] for s in rescued)
     assert len(rescued) < len(rescuing.stats)  # an iterate within its limits (no slack at all) drives itself
     assert MPCConfig().solver == "rti" and MPCConfig().rescue == 0.01  # the default: rescued real-time iterations
+
+
+def test_rti_with_a_reversal_rescue_hands_turn_reversals_to_ipopt():
+    """``rescue_reversal``: a real-time iterate that reverses the last command's turn rate is solved again by
+    ipopt; in a walking-pace episode where the real-time MPC wavers left and right, that halves its reversals."""
+    open_room = next(c for c in held_out(TASKS, "real") if c.label == "fitted-open")
+    plain, reversing = MPCPlanner(), MPCPlanner(rescue_reversal=0.01)
+    flips = {}
+    for p in (plain, reversing):
+        result = run_episode(open_room.make(VALIDATION_SEED_OFFSET + 14), p)
+        assert result.outcome == "success"
+        flips[p] = turn_flips(result.trajectory)
+    assert not any(s["reversed"] for s in plain.stats)  # off by default: not even looked for
+    reversals = [s for s in reversing.stats if s["reversed"]]
+    assert reversals and sum(s["rescued"] for s in reversals) > len(reversals) / 2  # ipopt's plan passed its checks
+    assert flips[reversing] < 0.5 * flips[plain]
+    assert MPCConfig().rescue_reversal is None
 
 
 # ------------------------------------------------------------------ closed loop
