@@ -4,12 +4,15 @@ Usage::
 
     python benchmarks/planner_speed.py [--planners reference,mpc] [--episodes 3] [--max-steps 600]
                                        [--pedestrians 20] [--seed 0] [--tracker-frames 3000] [--tracker-walkers 20]
-                                       [--clock cpu|wall] [--json out.json]
+                                       [--world paper|real] [--clock cpu|wall] [--json out.json]
 
 Each planner (made by name with :func:`hybridnav.planners.make_planner`,
 once, then reset for every episode) drives ``--episodes`` episodes of the
 ``random`` scenario with ``--pedestrians`` pedestrians (seeds ``seed``,
-``seed + 1``, ...), each until it ends or for ``--max-steps`` steps. Timed is
+``seed + 1``, ...), each until it ends or for ``--max-steps`` steps; with ``--world real``, episodes of the
+real world's held-out conditions instead (episode ``e`` is condition ``e mod 6`` of
+:func:`hybridnav.agents.train.held_out` with the validation seed ``1,100,000 + seed + e``, as
+``benchmarks/hybrid_design.py`` runs them: the walking-pace robot among recorded and fitted people). Timed is
 ``planner.act(obs)`` alone, every step, including the first (a cold start);
 building the planner is reported apart. Planners with a ``stats`` list (the
 MPC) also report their own numbers: ipopt's solve time and iterations, the
@@ -47,8 +50,10 @@ from typing import Any
 import numpy as np
 
 from hybridnav import scenarios
+from hybridnav.agents.train import VALIDATION_SEED_OFFSET, held_out
 from hybridnav.episode import Episode
 from hybridnav.planners import Humans, make_planner
+from hybridnav.tasks import TASKS
 
 DT = 0.1  # [s] the world's control period
 
@@ -104,6 +109,38 @@ PLANNERS: dict[str, PlannerCase] = {
             "sdrl+mpc",
             targets_ms=(3.0, 15.0),
             note="the hybrid: the shipped sdrl-complete's command as the MPC's reference",
+            baseline="mpc",
+        ),
+        PlannerCase(
+            "sdrl+mpc",
+            kwargs={"agent": "sdrl-complete@real"},
+            targets_ms=(3.0, 15.0),
+            note="the hybrid on the fourth generation's agent (``--world real``'s)",
+            label="hybrid@real",
+            baseline="mpc",
+        ),
+        PlannerCase(
+            "sdrl+mpc",
+            kwargs={"agent": "sdrl-complete@real", "local": {"rescue_reversal": 0.01}},
+            targets_ms=(3.0, 15.0),
+            note="the same, its MPC's turn reversals rescued by ipopt",
+            label="hybrid-rev@real",
+            baseline="hybrid@real",
+        ),
+        PlannerCase(
+            "sdrl+mpc",
+            kwargs={"agent": "sdrl-complete@real", "local": {"solver": "ipopt"}},
+            targets_ms=(3.0, 15.0),
+            note="the same on ipopt to convergence every step",
+            label="hybrid-ipopt@real",
+            baseline="hybrid@real",
+        ),
+        PlannerCase(
+            "mpc",
+            kwargs={"rescue_reversal": 0.01},
+            targets_ms=(2.0, 15.0),
+            note="the MPC, its turn reversals rescued by ipopt",
+            label="mpc-rev",
             baseline="mpc",
         ),
         PlannerCase(
@@ -163,14 +200,23 @@ def timed(fn: Callable[[], Any]) -> tuple[Any, float, float]:
 
 
 # ------------------------------------------------------------------ planners
-def bench_planner(case: PlannerCase, episodes: int, max_steps: int, n_peds: int, seed: int) -> dict[str, Any]:
-    """Per-step ``act`` times of one planner over ``episodes`` random-scenario episodes."""
+def scenario(world: str, e: int, n_peds: int, seed: int) -> scenarios.Scenario:
+    """Episode ``e``'s scenario: the random one (``"paper"``), or a real-world held-out condition (``"real"``)."""
+    if world == "paper":
+        return scenarios.make("random", seed=seed + e, n_pedestrians=n_peds)
+    conditions = held_out(TASKS, "real")
+    return conditions[e % len(conditions)].make(VALIDATION_SEED_OFFSET + seed + e)
+
+
+def bench_planner(
+    case: PlannerCase, episodes: int, max_steps: int, n_peds: int, seed: int, world: str = "paper"
+) -> dict[str, Any]:
+    """Per-step ``act`` times of one planner over ``episodes`` episodes of ``world`` (:func:`scenario`)."""
     planner, build_wall, _ = timed(lambda: make_planner(case.name, **case.kwargs))
     wall, cpu, outcomes = [], [], []
     stats: list[dict[str, Any]] = []
     for e in range(episodes):
-        sc = scenarios.make("random", seed=seed + e, n_pedestrians=n_peds)
-        ep = Episode(sc, perception_range=case.perception_range)
+        ep = Episode(scenario(world, e, n_peds, seed), perception_range=case.perception_range)
         planner.reset(ep.info)
         while not ep.done and ep.world.steps < max_steps:
             obs = ep.observe()
@@ -179,7 +225,7 @@ def bench_planner(case: PlannerCase, episodes: int, max_steps: int, n_peds: int,
             cpu.append(c_ms)
             ep.step(float(cmd.v), float(cmd.w))
         outcomes.append(ep.outcome or "running")
-        own = getattr(planner, "stats", [])
+        own = getattr(getattr(planner, "local", planner), "stats", [])  # a hybrid's: its MPC's
         stats.extend(own if isinstance(own, list) else [])  # the OMPL planners' stats are a dict of counts
     result: dict[str, Any] = {
         "planner": case.key,
@@ -196,6 +242,7 @@ def bench_planner(case: PlannerCase, episodes: int, max_steps: int, n_peds: int,
             "solve_ms": percentiles(1e3 * np.array([s["solve_time"] for s in stats])),
             "solve_cpu_ms": percentiles(1e3 * np.array([s.get("solve_cpu_time", np.nan) for s in stats])),
             "restarts": int(sum(bool(s.get("restarted", False)) for s in stats)),
+            "rescues": int(sum(bool(s.get("rescued", False)) for s in stats)),
             "tracker_ms": percentiles(1e3 * np.array([s.get("tracker_time", 0.0) for s in stats])),
             "iterations": percentiles(np.array([s["iterations"] for s in stats], dtype=float)),
             "fallbacks": int(sum(bool(s["fallback"]) for s in stats)),
@@ -289,7 +336,7 @@ def table(planners: list[dict[str, Any]], tracker: dict[str, Any] | None, clock:
                 f"solver median {fmt(s['solve_ms'].get('median'))} ms (wall), tracker median "
                 f"{fmt(s['tracker_ms'].get('median'))} ms (wall), iterations median "
                 f"{fmt(s['iterations'].get('median'), 0)} max {fmt(s['iterations'].get('max'), 0)}, "
-                f"cold restarts {s['restarts']}, fallbacks {s['fallbacks']}, "
+                f"cold restarts {s['restarts']}, ipopt rescues {s['rescues']}, fallbacks {s['fallbacks']}, "
                 f"tracks median {fmt(s['tracks'].get('median'), 0)} max {fmt(s['tracks'].get('max'), 0)}"
             )
         if "horizon_s" in r:
@@ -364,6 +411,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--tracker-walkers", type=int, default=20, help="pedestrians of the tracker's timing (default 20)"
     )
+    parser.add_argument(
+        "--world",
+        choices=("paper", "real"),
+        default="paper",
+        help="paper: the random scenario (default); real: the real world's held-out conditions",
+    )
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu", help="clock of the table (default cpu)")
     parser.add_argument("--json", type=Path, help="write the numbers to this file")
     args = parser.parse_args(argv)
@@ -377,17 +430,22 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         case = PLANNERS.get(name, PlannerCase(name))
         print(f"{name}: {args.episodes} episodes ...", file=sys.stderr, flush=True)
-        results.append(bench_planner(case, args.episodes, args.max_steps, args.pedestrians, args.seed))
+        results.append(bench_planner(case, args.episodes, args.max_steps, args.pedestrians, args.seed, args.world))
     tracker = None
     if args.tracker_frames:
         print(f"tracker: {args.tracker_frames} frames ...", file=sys.stderr, flush=True)
         tracker = bench_tracker(args.tracker_frames, args.tracker_walkers)
 
     print(table(results, tracker, args.clock))
+    where = (
+        f"random scenario, {args.pedestrians} pedestrians"
+        if args.world == "paper"
+        else "the real world's held-out conditions (validation seeds)"
+    )
+    first = args.seed + (VALIDATION_SEED_OFFSET if args.world == "real" else 0)
     print(
-        f"\nrandom scenario, {args.pedestrians} pedestrians, {args.episodes} episodes (seeds {args.seed}.."
-        f"{args.seed + args.episodes - 1}), at most {args.max_steps} steps each; per step act() time, first "
-        "(cold) step included."
+        f"\n{where}, {args.episodes} episodes (seeds {first}..{first + args.episodes - 1}), at most "
+        f"{args.max_steps} steps each; per step act() time, first (cold) step included."
     )
     for line in targets(results, tracker, args.clock):
         print(line)
