@@ -3,13 +3,14 @@
 Usage::
 
     python benchmarks/hybrid_design.py --planners 'mpc,sdrl-complete,{ name = "sdrl+mpc", label = "w3", weight = 3 }'
-        [--world paper|real] [--episodes 60] [--out runs/hybrid_design.jsonl] [--summary]
+        [--world paper|real] [--episodes 60] [--conditions crowd,running] [--out runs/hybrid_design.jsonl] [--summary]
 
 Each planner (a name or a protocol table with settings, as ``--planners`` takes them) drives the same
 episodes: episode ``k`` is condition ``k mod 6`` of the world's held-out conditions
 (:func:`hybridnav.agents.train.held_out`) with seed ``1,100,000 + k``, the seeds the agents' validation
 uses (:data:`~hybridnav.agents.train.VALIDATION_SEED_OFFSET`): neither training's nor the benchmark's, so
-a design chosen on them is tested afresh by ``eval/protocols/hybrid.toml``. One JSON line per episode is
+a design chosen on them is tested afresh by ``eval/protocols/hybrid.toml``. ``--conditions`` runs only the
+episodes of the conditions named (the others keep their indices and seeds). One JSON line per episode is
 appended to ``--out`` (a rerun skips those there: resumable); ``--summary`` prints successes per condition
 and planner, each planner's paired exact McNemar p against the first, and its smoothness (turn-rate sign
 flips, jerk_w) and time to goal.
@@ -43,6 +44,8 @@ def run(args: argparse.Namespace) -> None:
     made = {planner.label: planner.make() for planner in args.planners}  # a planner resets for every episode
     for k in range(args.episodes):
         condition = conditions[k % len(conditions)]
+        if args.conditions and condition.label not in args.conditions:
+            continue
         for planner in args.planners:
             if (planner.label, k) in done:
                 continue
@@ -106,10 +109,18 @@ def main() -> None:
     parser.add_argument("--planners", default="mpc,sdrl-complete,sdrl+mpc", help="as hybridnav benchmark takes them")
     parser.add_argument("--world", choices=("paper", "real"), default="paper")
     parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--conditions", default="", help="comma-separated condition labels to run (default: all)")
     parser.add_argument("--out", type=Path, default=Path("runs/hybrid_design.jsonl"))
     parser.add_argument("--summary", action="store_true", help="only print the summary of --out")
     args = parser.parse_args()
     if not args.summary:
+        labels_known = [c.label for c in held_out(TASKS, args.world)]
+        args.conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
+        unknown = [c for c in args.conditions if c not in labels_known]
+        if unknown:
+            parser.error(
+                f"--conditions {','.join(unknown)} is unknown in the {args.world} world; allowed: {labels_known}"
+            )
         known: dict[str, protocols.PlannerDef] = {}  # the tables' definitions, by label
         labels = protocols.planner_defs(protocols.parse_planners_text(args.planners), "planners", known, "--planners")
         args.planners = [known.get(label, protocols.PlannerDef(label, label)) for label in labels]
