@@ -15,6 +15,12 @@ moved less than a quarter of what its top speed would cover in ``patience`` seco
 ``patience`` seconds. The MPC alone is stuck at walls it cannot see round, where the agent
 follows its route's corners; elsewhere the MPC keeps its own plan.
 
+Made by name, the hybrid's MPC rescues its real-time iterates that reverse the turn
+(:attr:`HybridPlanner.LOCAL_DEFAULTS`: ``rescue_reversal`` 0.01 rad/s, where the MPC alone has none): the
+real-time iteration can swing the turn rate left and right around the converged plan, which ipopt's solve at
+those steps gives; ``local = { rescue_reversal = ... }`` overrides it (``inf``: off, as the MPC alone).
+What it changes is measured in docs/results.md, "The hybrid".
+
 ``make_planner("sdrl+mpc", agent="sdrl-safe", weight=5.0, local={"solver": "rti"})``; behind OMPL's path:
 ``ompl+sdrl+mpc``; in a protocol: ``{ name = "sdrl+mpc", label = "hybrid-w5", weight = 5 }``.
 """
@@ -23,8 +29,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from baselines.mpc import MPCPlanner, Reference
 from hybridnav.interface import Command, EpisodeInfo, Observation, Planner
@@ -45,6 +52,8 @@ class HybridPlanner:
             (0: the agent pulls at every step).
     """
 
+    LOCAL_DEFAULTS: ClassVar[Mapping[str, Mapping[str, Any]]] = {"mpc": {"rescue_reversal": 0.01}}
+    """Settings :func:`~hybridnav.planners.make_planner` gives the local planner of that name (``local`` overrides)."""
     STALL_PROGRESS = 0.25  # of the distance the top speed covers in ``patience``: moving less is a stall
     STALL_NEAR = 1.0  # [m] within this of the subgoal the robot waits or arrives: no stall
 

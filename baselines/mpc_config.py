@@ -173,11 +173,11 @@ class MPCConfig:
     rescue_reversal: float | None = setting(
         None,
         unit="rad/s",
-        check=optional(number(ge=0)),
+        check=optional(number(ge=0, inf=True)),
         doc='with ``solver="rti"`` and ``rescue`` set: a real-time iterate whose first turn rate reverses the last '
         "command's, both at least this in size, is solved again by ipopt as ``rescue`` solves one in doubt (one "
         "undamped QP step per control step swings the turn rate around the converged plan where the turn is "
-        "marginal). ``None``: never",
+        "marginal). ``None`` or ``inf`` (a protocol's spelling: TOML has no None): never",
     )
     slacks: str | None = setting(
         None,

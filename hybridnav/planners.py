@@ -180,7 +180,8 @@ def make_planner(name: str, **kwargs: Any) -> Planner:
     """A planner by name (see the module docstring), constructed with ``kwargs``.
 
     For ``"<global>+<local>"``, ``kwargs`` go to the global planner but ``local``, a mapping of the local
-    planner's settings.
+    planner's settings, over the defaults the global planner's factory sets for a local planner of that name (its
+    ``LOCAL_DEFAULTS``, a mapping of local names to settings, where it has one).
     """
     outer, inner = composition(name)
     if inner:
@@ -190,7 +191,11 @@ def make_planner(name: str, **kwargs: Any) -> Planner:
                 f"planner {name!r}: setting 'local' = {local!r} is invalid; allowed: a table of settings of the "
                 f'local planner {inner!r} (e.g. local = {{ solver = "ipopt" }})'
             )
-        return _factory(outer + "+")(local=make_planner(inner, **local), **kwargs)
+        factory = _factory(outer + "+")
+        # A global planner may set defaults of the local planners it names (HybridPlanner.LOCAL_DEFAULTS); local
+        # overrides them.
+        defaults = getattr(factory, "LOCAL_DEFAULTS", {}).get(inner, {})
+        return factory(local=make_planner(inner, **({**defaults, **local})), **kwargs)
     planner = _factory(name)(**kwargs)
     if not isinstance(planner, Planner):
         raise ValueError(f"planner {name!r} does not have reset(info) and act(obs) methods")

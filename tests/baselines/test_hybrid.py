@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -68,8 +69,12 @@ def test_the_hybrid_takes_its_settings_and_refuses_bad_ones():
     h = make_planner("sdrl+mpc", agent="sdrl-safe", weight=3, lookahead=6.0, local={"solver": "ipopt"})
     assert isinstance(h, HybridPlanner) and h.weight == 3.0 and h.local.config.solver == "ipopt"
     assert h.policy.variant == "safe" and h.policy._lookahead is not None
+    assert h.local.config.rescue_reversal == 0.01  # the hybrid's default for its MPC (the MPC alone: None)
+    assert make_planner("sdrl+mpc", local={"rescue_reversal": math.inf}).local.config.rescue_reversal == math.inf
+    assert make_planner("mpc").config.rescue_reversal is None
     behind = make_planner("ompl+sdrl+mpc", local={"weight": 5.0})
     assert isinstance(behind.local, HybridPlanner) and behind.local.weight == 5.0
+    assert behind.local.local.config.rescue_reversal == 0.01
     with pytest.raises(SettingError, match=r"HybridPlanner.weight=-1 is invalid; allowed: .*>= 0"):
         make_planner("sdrl+mpc", weight=-1)
     with pytest.raises(SettingError, match=r"HybridPlanner\.local"):
