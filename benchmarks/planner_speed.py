@@ -233,7 +233,7 @@ def bench_planner(
             cpu.append(c_ms)
             ep.step(float(cmd.v), float(cmd.w))
         outcomes.append(ep.outcome or "running")
-        own = getattr(getattr(planner, "local", planner), "stats", [])  # a hybrid's: its MPC's
+        own = getattr(getattr(planner, "local", planner), "stats", [])  # a composition's: its local planner's
         stats.extend(own if isinstance(own, list) else [])  # the OMPL planners' stats are a dict of counts
     result: dict[str, Any] = {
         "planner": case.key,
