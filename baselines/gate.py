@@ -149,8 +149,9 @@ def load_gate(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
 
 def partner_planner(partner: str, local: MPCPlanner, agent: str | Path) -> MPCPlanner | HybridPlanner:
     """The planner a gate's ``partner`` (:data:`~baselines.gate_config.GATE_PARTNERS`) names: ``local`` itself, or
-    the hybrid of ``agent`` over it (:class:`~baselines.hybrid.HybridPlanner`'s defaults otherwise)."""
-    return local if partner == "mpc" else HybridPlanner(local, agent=agent)
+    the hybrid of ``agent`` over it (:class:`~baselines.hybrid.HybridPlanner`'s defaults otherwise, but as the
+    shipped gate was trained with it: without ``route``)."""
+    return local if partner == "mpc" else HybridPlanner(local, agent=agent, route=False)
 
 
 class Parts:

@@ -15,6 +15,12 @@ moved less than a quarter of what its top speed would cover in ``patience`` seco
 ``patience`` seconds. The MPC alone is stuck at walls it cannot see round, where the agent
 follows its route's corners; elsewhere the MPC keeps its own plan.
 
+With ``route`` (the default), the MPC heads where the agent heads: an agent that sees the next waypoint of a
+route on the map in place of a subgoal that walls hide (the fourth generation, ``waypoints`` in its metadata;
+:class:`~hybridnav.sim.routing.Waypoints`) hands that waypoint to the MPC as its subgoal. The MPC alone aims
+straight at the subgoal and stalls behind the walls in between, where the agent turns at the route's corners;
+an agent without waypoints (the paper's third generation) leaves the subgoal as it is.
+
 Made by name, the hybrid's MPC rescues its real-time iterates that reverse the turn
 (:attr:`HybridPlanner.LOCAL_DEFAULTS`: ``rescue_reversal`` 0.01 rad/s, where the MPC alone has none): the
 real-time iteration can swing the turn rate left and right around the converged plan, which ipopt's solve at
@@ -27,6 +33,7 @@ What it changes is measured in docs/results.md, "The hybrid".
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping
@@ -35,7 +42,7 @@ from typing import Any, ClassVar
 
 from baselines.mpc import MPCPlanner, Reference
 from hybridnav.interface import Command, EpisodeInfo, Observation, Planner
-from hybridnav.settings import instance, number, validate
+from hybridnav.settings import boolean, instance, number, validate
 
 __all__ = ["HybridPlanner"]
 
@@ -50,6 +57,7 @@ class HybridPlanner:
         lookahead: the agent's own check, as :class:`~hybridnav.agents.policy.SDRLPlanner` takes it (0: off).
         patience: [s] how long the MPC may stall before the agent pulls, and for how long it then pulls
             (0: the agent pulls at every step).
+        route: the MPC's subgoal is the agent's waypoint, where the agent has one (``False``: the task's subgoal).
     """
 
     LOCAL_DEFAULTS: ClassVar[Mapping[str, Mapping[str, Any]]] = {"mpc": {"rescue_reversal": 0.01}}
@@ -64,12 +72,14 @@ class HybridPlanner:
         weight: float = 3.0,
         lookahead: float | dict[str, Any] = 0.0,
         patience: float = 0.0,
+        route: bool = True,
     ) -> None:
         from hybridnav.agents.policy import SDRLPlanner  # torch: only where a hybrid is made
 
         self.local = validate("HybridPlanner.local", local, instance(MPCPlanner))
         self.weight = float(validate("HybridPlanner.weight", weight, number(ge=0)))
         self.patience = float(validate("HybridPlanner.patience", patience, number(ge=0)))
+        self.route = validate("HybridPlanner.route", route, boolean())
         self.policy = SDRLPlanner(agent=agent, lookahead=lookahead)
         self._poses: deque[tuple[float, float, float]] = deque()  # (time, x, y) over the last patience s
         self._pull_until = -math.inf
@@ -86,6 +96,8 @@ class HybridPlanner:
     def act(self, obs: Observation) -> Command:
         command = self.policy.act(obs)  # every step, so that the agent's held action and history stay its own
         self.local.reference = Reference(command, self.weight) if self._pulls(obs) else None
+        if self.route and self.policy.waypoints:  # the waypoint the agent heads for (the subgoal in clear view)
+            obs = dataclasses.replace(obs, subgoal=self.policy.encoder.subgoal)
         return self.local.act(obs)
 
     def _pulls(self, obs: Observation) -> bool:

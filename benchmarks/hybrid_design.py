@@ -3,17 +3,19 @@
 Usage::
 
     python benchmarks/hybrid_design.py --planners 'mpc,sdrl-complete,{ name = "sdrl+mpc", label = "w3", weight = 3 }'
-        [--world paper|real] [--episodes 60] [--conditions crowd,running] [--out runs/hybrid_design.jsonl] [--summary]
+        [--world paper|real] [--episodes 60] [--conditions crowd,running] [--timeout 180]
+        [--out runs/hybrid_design.jsonl] [--summary]
 
 Each planner (a name or a protocol table with settings, as ``--planners`` takes them) drives the same
 episodes: episode ``k`` is condition ``k mod 6`` of the world's held-out conditions
 (:func:`hybridnav.agents.train.held_out`) with seed ``1,100,000 + k``, the seeds the agents' validation
 uses (:data:`~hybridnav.agents.train.VALIDATION_SEED_OFFSET`): neither training's nor the benchmark's, so
 a design chosen on them is tested afresh by ``eval/protocols/hybrid.toml``. ``--conditions`` runs only the
-episodes of the conditions named (the others keep their indices and seeds). One JSON line per episode is
-appended to ``--out`` (a rerun skips those there: resumable); ``--summary`` prints successes per condition
-and planner, each planner's paired exact McNemar p against the first, and its smoothness (turn-rate sign
-flips, jerk_w) and time to goal.
+episodes of the conditions named (the others keep their indices and seeds); ``--timeout`` is an
+episode's time limit (simulated; ``agents-real.toml`` gives 30 s, its recorded windows' length). One JSON
+line per episode is appended to ``--out`` (a rerun skips those there: resumable); ``--summary`` prints
+successes per condition and planner, each planner's paired exact McNemar p against the first, and its
+smoothness (turn-rate sign flips, jerk_w) and time to goal.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from eval import protocol as protocols
 from eval.metrics import jerk, time_to_goal, turn_flips
 from eval.stats import mcnemar_exact
 from hybridnav.agents.train import VALIDATION_SEED_OFFSET, held_out
-from hybridnav.episode import run_episode
+from hybridnav.episode import MAX_TIME, run_episode
 from hybridnav.tasks import TASKS
 
 
@@ -51,7 +53,7 @@ def run(args: argparse.Namespace) -> None:
                 continue
             scenario = condition.make(VALIDATION_SEED_OFFSET + k)
             t0 = time.perf_counter()
-            result = run_episode(scenario, made[planner.label])
+            result = run_episode(scenario, made[planner.label], max_time=args.timeout)
             wall = time.perf_counter() - t0
             success = result.outcome == "success"
             row = {
@@ -110,6 +112,7 @@ def main() -> None:
     parser.add_argument("--world", choices=("paper", "real"), default="paper")
     parser.add_argument("--episodes", type=int, default=60)
     parser.add_argument("--conditions", default="", help="comma-separated condition labels to run (default: all)")
+    parser.add_argument("--timeout", type=float, default=MAX_TIME, help="an episode's time limit [s] (simulated)")
     parser.add_argument("--out", type=Path, default=Path("runs/hybrid_design.jsonl"))
     parser.add_argument("--summary", action="store_true", help="only print the summary of --out")
     args = parser.parse_args()

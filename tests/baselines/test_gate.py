@@ -185,7 +185,7 @@ def test_a_gate_that_holds_for_the_episode_drives_as_its_choice_alone(tiny: Path
         return scenarios.make("random", seed=3, task="following", n_pedestrians=6, robot="walking")
 
     gated = run_episode(scenario(), planner, max_time=12)
-    alone = {"mpc": MPCPlanner(), "sdrl+mpc": HybridPlanner(MPCPlanner(), agent=AGENT)}[partner]
+    alone = {"mpc": MPCPlanner(), "sdrl+mpc": HybridPlanner(MPCPlanner(), agent=AGENT, route=False)}[partner]
     alone = run_episode(scenario(), alone if mpc_drives else SDRLPlanner(AGENT), max_time=12)
     assert decisions == [0] and gated.outcome == alone.outcome and gated.steps == alone.steps > 20
     for key in ("robot", "command", "peds"):

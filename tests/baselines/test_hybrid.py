@@ -39,7 +39,7 @@ def test_a_reference_pulls_the_mpcs_first_commands_and_a_zero_weight_changes_not
 def test_the_mpc_keeps_a_reckless_agent_off_a_walker_coming_at_it():
     """The agent's command (here: straight ahead, whatever comes) is a wish; the MPC's keep-out constraints win."""
     assert run_episode(head_on(0), _Straight(), max_time=30).outcome == "collision"
-    hybrid = make_planner("sdrl+mpc", weight=10.0)
+    hybrid = make_planner("sdrl+mpc", weight=10.0, route=False)  # (a stand-in agent has no route to share)
     hybrid.policy = _Straight()
     res = run_episode(head_on(0), hybrid, max_time=70)
     assert res.outcome == "success", res.reason
@@ -134,3 +134,30 @@ def test_with_patience_the_agent_pulls_only_while_the_robot_stalls_away_from_its
     assert make_planner("sdrl+mpc")._pulls(obs)  # without patience: always
     with pytest.raises(SettingError, match=r"HybridPlanner.patience=-1 is invalid"):
         make_planner("sdrl+mpc", patience=-1)
+
+
+def test_with_route_the_mpc_heads_for_the_agents_waypoint_round_the_walls():
+    """An indoor floor whose goal a wall hides: the fourth generation's agent sees the next corner of its route;
+    the hybrid's MPC heads there too and arrives, where it stalls aiming straight at the goal."""
+
+    def floor():
+        return scenarios.make("crowd", seed=1, map="indoor", n_pedestrians=0, robot="walking")
+
+    routed = make_planner("sdrl+mpc", agent="sdrl-complete@real")
+    episode = Episode(floor())
+    routed.reset(episode.info)
+    seen = []
+    act = routed.local.act
+    routed.local.act = lambda obs: seen.append(obs.subgoal) or act(obs)
+    obs = episode.observe()
+    routed.act(obs)
+    np.testing.assert_array_equal(seen[0], routed.policy.encoder.subgoal)
+    assert math.dist(seen[0], obs.subgoal) > 1.0  # a corner of the route, not the hidden goal
+
+    assert run_episode(floor(), make_planner("mpc"), max_time=40).outcome == "timeout"
+    straight = make_planner("sdrl+mpc", agent="sdrl-complete@real", route=False)
+    assert run_episode(floor(), straight, max_time=40).outcome == "timeout"
+    result = run_episode(floor(), make_planner("sdrl+mpc", agent="sdrl-complete@real"), max_time=40)
+    assert result.outcome == "success", result.reason
+    with pytest.raises(SettingError, match=r"HybridPlanner.route=1 is invalid; allowed: True or False"):
+        make_planner("sdrl+mpc", route=1)
