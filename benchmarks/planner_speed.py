@@ -123,9 +123,18 @@ PLANNERS: dict[str, PlannerCase] = {
             "sdrl+mpc",
             kwargs={"agent": "sdrl-complete@real"},
             targets_ms=(3.0, 15.0),
-            note="the hybrid on the fourth generation's agent (``--world real``'s), its MPC's turn reversals rescued",
+            note="the hybrid on the fourth generation's agent (``--world real``'s), its MPC heading for the agent's "
+            "waypoint, its turn reversals rescued",
             label="hybrid@real",
             baseline="mpc",
+        ),
+        PlannerCase(
+            "sdrl+mpc",
+            kwargs={"agent": "sdrl-complete@real", "route": False},
+            targets_ms=(3.0, 15.0),
+            note="the same, its MPC aiming at the task's subgoal",
+            label="hybrid-straight@real",
+            baseline="hybrid@real",
         ),
         PlannerCase(
             "sdrl+mpc",

@@ -147,6 +147,24 @@ def test_agents_real_vip_has_the_vip_tasks_on_what_training_never_saw():
     assert all(dict(c.params) == dict(open_room.params) for c in fitted)
 
 
+def test_hybrid_real_runs_agents_reals_floors_with_walls_behind_ompl():
+    """hybrid-real.toml: agents-real.toml's station and indoor floors, the same episodes, with the MPC, the agent and
+    the blend on it each behind OMPL's path."""
+    folder = Path(protocols.__file__).parent / "protocols"
+    test, walls = protocols.load(folder / "agents-real.toml"), protocols.load(folder / "hybrid-real.toml")
+    assert (walls.base_seed, walls.timeout) == (test.base_seed, test.timeout)
+    theirs = {c.label: c for c in test.cells}
+    for cell in walls.cells:
+        mine = theirs[cell.label]
+        assert (cell.scenario, cell.task, dict(cell.params)) == (mine.scenario, mine.task, dict(mine.params))
+        assert "ompl+mpc" in mine.planners and "ompl+sdrl-complete@real" in mine.planners
+    seeds = {(s.cell, s.episode): s.seed for s in protocols.select(test)}
+    assert all(seeds[s.cell, s.episode] == s.seed for s in protocols.select(walls))
+    assert [(d.label, d.name, dict(d.settings)) for d in walls.configured] == [
+        ("ompl+sdrl+mpc@real", "ompl+sdrl+mpc", {"local": {"agent": "sdrl-complete@real"}})
+    ]
+
+
 def test_builtin_names_and_paths_load_the_same(tmp_path: Path):
     by_name = protocols.load("quick")
     by_path = protocols.load(protocols.builtin_path("quick"))
