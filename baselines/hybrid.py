@@ -16,10 +16,10 @@ moved less than a quarter of what its top speed would cover in ``patience`` seco
 follows its route's corners; elsewhere the MPC keeps its own plan.
 
 With ``route`` (the default), the MPC heads where the agent heads: an agent that sees the next waypoint of a
-route on the map in place of a subgoal that walls hide (the fourth generation, ``waypoints`` in its metadata;
-:class:`~hybridnav.sim.routing.Waypoints`) hands that waypoint to the MPC as its subgoal. The MPC alone aims
-straight at the subgoal and stalls behind the walls in between, where the agent turns at the route's corners;
-an agent without waypoints (the paper's third generation) leaves the subgoal as it is.
+route on the map in place of a subgoal that walls hide (``waypoints`` in its metadata, as every shipped agent
+does; :class:`~hybridnav.sim.routing.Waypoints`) hands that waypoint to the MPC as its subgoal. The MPC alone
+aims straight at the subgoal and stalls behind the walls in between, where the agent turns at the route's
+corners; an agent without waypoints leaves the subgoal as it is.
 
 Made by name, the hybrid's MPC rescues its real-time iterates that reverse the turn
 (:attr:`HybridPlanner.LOCAL_DEFAULTS`: ``rescue_reversal`` 0.01 rad/s, where the MPC alone has none): the
