@@ -108,7 +108,8 @@ PLANNERS: dict[str, PlannerCase] = {
         PlannerCase(
             "sdrl+mpc",
             targets_ms=(3.0, 15.0),
-            note="the hybrid: the shipped sdrl-complete's command as the MPC's reference, its turn reversals rescued",
+            note="the hybrid: the shipped sdrl-complete's command as the MPC's reference, its MPC heading for the "
+            "agent's waypoint, its turn reversals rescued",
             baseline="mpc",
         ),
         PlannerCase(
