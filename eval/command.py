@@ -73,6 +73,7 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             backend=args.backend,
             address=args.address,
             episodes=args.episodes,
+            first_episode=args.first_episode,
             planners=planners,
             episode_wall_limit=args.episode_wall_limit,
             force=args.force,
@@ -82,6 +83,8 @@ def _benchmark(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     except ValueError as e:
         if str(e).startswith(("planner", protocols.SELECTED)):
             parser.error(f"argument --planners: {e}")
+        if str(e).startswith("first_episode"):
+            parser.error(f"argument --first-episode: {e}")
         parser.error(f"argument --protocol: {e}" if str(e).startswith(protocol.path) else str(e))
     except StoreError as e:
         parser.error(f"argument --out: {e}")
@@ -150,6 +153,13 @@ def add_benchmark(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--episodes", type=int_at_least(1), default=None, help="at most N episodes per cell (default: the protocol's)"
+    )
+    p.add_argument(
+        "--first-episode",
+        type=int_at_least(0),
+        default=0,
+        help="start each cell at episode N (default 0): every episode keeps its seed, so a run from 100 on "
+        "extends one of the first 100",
     )
     p.add_argument("--workers", type=int_at_least(1), default=None, help="worker processes (default: CPU count)")
     p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0], help="local process pool or Ray")

@@ -718,26 +718,26 @@ class Episodes:
     cell, episode by episode, planner by planner.
     """
 
-    def __init__(self, protocol: Protocol, plan: Sequence[tuple[Cell, tuple[str, ...], int]]):
+    def __init__(self, protocol: Protocol, plan: Sequence[tuple[Cell, tuple[str, ...], range]]):
         self.protocol = protocol
-        self._plan = tuple(plan)  # (cell, its selected planners, its episode count)
-        self._by_label = {cell.label: (set(names), count) for cell, names, count in self._plan}
+        self._plan = tuple(plan)  # (cell, its selected planners, its episode indices)
+        self._by_label = {cell.label: (set(names), indices) for cell, names, indices in self._plan}
 
     def __len__(self) -> int:
-        return sum(len(names) * count for _, names, count in self._plan)
+        return sum(len(names) * len(indices) for _, names, indices in self._plan)
 
     def __contains__(self, key: object) -> bool:
         parts = str(key).rsplit("|", 2)
         if len(parts) != 3:
             return False
         planner, cell, index = parts
-        names, count = self._by_label.get(cell, (set(), 0))
-        return planner in names and index.isdigit() and int(index) < count
+        names, indices = self._by_label.get(cell, (set(), range(0)))
+        return planner in names and index.isdigit() and int(index) in indices
 
     def __iter__(self) -> Iterator[EpisodeSpec]:
         p = self.protocol
-        for cell, names, count in self._plan:
-            for index in range(count):
+        for cell, names, indices in self._plan:
+            for index in indices:
                 seed = episode_seed(p.base_seed, cell.label, index)
                 for planner in names:
                     yield EpisodeSpec(
@@ -758,14 +758,21 @@ class Episodes:
     @property
     def planners(self) -> list[str]:
         """The planners of these episodes, in first-use order."""
-        return list(dict.fromkeys(name for _, names, count in self._plan if count for name in names))
+        return list(dict.fromkeys(name for _, names, indices in self._plan if indices for name in names))
 
 
-def select(protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None) -> Episodes:
+def select(
+    protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None, first: int = 0
+) -> Episodes:
     """The protocol's episodes (or a selection of them), generated lazily; see :class:`Episodes`.
 
     Args:
-        episodes: at most this many episodes per cell (the first ones: same seeds as the full protocol).
+        episodes: at most this many episodes per cell (the first ones from ``first`` on: same seeds as the
+            full protocol).
+        first: the index of each cell's first episode to run (0: from the start). Episode ``i`` has the same
+            seed and key whatever ``first`` is, so a selection from 100 on adds to a store of the first 100
+            and pairs with other stores' episodes 100 and up; a cell with no more than ``first`` episodes
+            runs none.
         planners: run only these of each cell's planners (``None``: all of them); a planner that no cell
             lists (a planner of your own, ``"package.module:ClassName"``, ``"ompl+my_planners:MyPlanner"``, a
             table with settings) joins every cell, those with a planner list of their own too: it is compared
@@ -773,24 +780,26 @@ def select(protocol: Protocol, *, episodes: int | None = None, planners: Sequenc
     """
     if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1):
         raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1 or None")
+    validate("first", first, integer(ge=0))
     chosen = None if planners is None else list(dict.fromkeys(planners))
     extra = [] if chosen is None else [p for p in chosen if p not in protocol.all_planners]
     plan = []
     for cell in protocol.cells:
         names = [p for p in protocol.cell_planners(cell) if chosen is None or p in chosen] + extra
-        plan.append((cell, tuple(names), cell.episodes if episodes is None else min(episodes, cell.episodes)))
+        stop = cell.episodes if episodes is None else min(first + episodes, cell.episodes)
+        plan.append((cell, tuple(names), range(min(first, stop), stop)))
     return Episodes(protocol, plan)
 
 
 def expand(
-    protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None
+    protocol: Protocol, *, episodes: int | None = None, planners: Sequence[str] | None = None, first: int = 0
 ) -> list[EpisodeSpec]:
     """The protocol's episodes as a list: ``list(select(...))`` (arguments as :func:`select`).
 
     Builds every spec at once; :func:`eval.runner.run_protocol` iterates
     :func:`select` instead, so that a large protocol never is in memory whole.
     """
-    return list(select(protocol, episodes=episodes, planners=planners))
+    return list(select(protocol, episodes=episodes, planners=planners, first=first))
 
 
 def _tuples(params: Mapping[str, Any]) -> dict[str, Any]:

@@ -473,8 +473,9 @@ def reproduce_command(meta: Mapping[str, Any], out_dir: str | Path) -> str:
     """The ``hybridnav benchmark`` command that runs what the store of ``out_dir`` holds (``meta``: its metadata).
 
     Every run into the store is recorded (``meta["runs"]``, :func:`eval.runner.run_protocol`); the command
-    selects their union: ``--planners`` unless no run selected planners, ``--episodes`` (the
-    largest) unless a run ran the protocol's counts, and ``--episode-wall-limit`` when one was given.
+    selects their union: ``--planners`` unless no run selected planners, ``--first-episode`` (the
+    smallest) unless every run started at 0, ``--episodes`` (up to the last episode any run ran) unless
+    a run ran the protocol's counts, and ``--episode-wall-limit`` when one was given.
     Run into the same folder it resumes and adds nothing; into a new one it reruns the same episodes.
     """
     protocol = meta.get("protocol") or {}
@@ -488,8 +489,12 @@ def reproduce_command(meta: Mapping[str, Any], out_dir: str | Path) -> str:
             for entry in o["planners"] if o.get("planners") is not None else run.get("planners", []):
                 entries.setdefault(entry if isinstance(entry, str) else entry["label"], entry)
         words += ["--planners", protocols.planners_text(list(entries.values()))]
+    first = min((int(o.get("first_episode") or 0) for o in options), default=0)
+    if first:
+        words += ["--first-episode", str(first)]
     if options and all(o.get("episodes") is not None for o in options):
-        words += ["--episodes", str(max(int(o["episodes"]) for o in options))]
+        stop = max(int(o.get("first_episode") or 0) + int(o["episodes"]) for o in options)
+        words += ["--episodes", str(stop - first)]
     limits = [o["episode_wall_limit"] for o in options if o.get("episode_wall_limit") is not None]
     if limits:
         words += ["--episode-wall-limit", f"{limits[-1]:g}"]

@@ -129,6 +129,7 @@ def run_protocol(
     backend: str = "local",
     address: str | None = None,
     episodes: int | None = None,
+    first_episode: int = 0,
     planners: Sequence[str] | None = None,
     progress: bool = True,
     episode_wall_limit: float | None = None,
@@ -142,7 +143,10 @@ def run_protocol(
         workers: worker processes (local) or CPUs of the local Ray instance; default: this machine's CPUs.
         backend: ``"local"`` (process pool) or ``"ray"``.
         address: Ray cluster address (``"auto"``, ``"ray://host:10001"``); ``None``: a local Ray instance.
-        episodes: at most this many episodes per cell (the first ones of the protocol).
+        episodes: at most this many episodes per cell (the first ones of the protocol from ``first_episode`` on).
+        first_episode: the index of each cell's first episode to run (0: from the start); episode ``i``
+            keeps its seed and key, so a later run from 100 on extends a store of the first 100 (or fills
+            a new one that pairs with it; :func:`eval.protocol.select`).
         planners: run only these planners: names, labels of the protocol, or tables with settings as in a
             protocol file (``{"name": "mpc", "label": "mpc-h12", "horizon": 12}``). Planners a cell does not
             list join the cells that use the protocol's planner list. ``None``: every planner of the protocol
@@ -181,8 +185,14 @@ def run_protocol(
     payload = _pickled(factories) if backend == "local" else b""
     for name, why in skipped.items():
         log(f"note: skipping planner {name!r}: {why}")
-    specs = protocols.select(proto, episodes=episodes, planners=chosen)  # generated as they are handed out
+    specs = protocols.select(proto, episodes=episodes, planners=chosen, first=first_episode)  # generated lazily
     total = len(specs)
+    if not total and first_episode and any(len(proto.cell_planners(c)) for c in proto.cells):
+        most = max(c.episodes for c in proto.cells)
+        raise ValueError(
+            f"first_episode={first_episode} selects nothing: protocol {proto.name!r} has at most {most} episodes "
+            f"per cell; allowed: 0..{most - 1}"
+        )
     if not total:
         raise ValueError(f"nothing to run: no cell of protocol {proto.name!r} has any of the planners {chosen}")
 
@@ -208,6 +218,7 @@ def run_protocol(
                 # what was asked for (eval.report.reproduce_command rebuilds the command from these)
                 "options": {
                     "episodes": episodes,
+                    "first_episode": first_episode,
                     "planners": None if planners is None else [proto.definition(p).to_data() for p in planners],
                     "episode_wall_limit": episode_wall_limit,
                     "retries": retries,

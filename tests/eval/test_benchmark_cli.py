@@ -55,6 +55,28 @@ def test_benchmark_quick_reference(tmp_path: Path, capsys: pytest.CaptureFixture
     check_outputs(out, len(expected))
 
 
+def test_benchmark_from_a_later_episode_extends_the_store(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "run"
+    argv = ["benchmark", "--protocol", "quick", "--out", str(out), "--planners", "reference", "--no-progress"]
+    assert cli.main([*argv, "--episodes", "1"]) == 0
+    assert cli.main([*argv, "--episodes", "1", "--first-episode", "1"]) == 0
+    capsys.readouterr()
+    quick = protocols.load("quick")
+    expected = [s.key for s in protocols.expand(quick, episodes=2, planners=["reference"])]
+    assert sorted(r["key"] for r in check_outputs(out, len(expected))) == sorted(expected)
+    # The report's command reruns both runs' episodes: from 0, two per cell.
+    report = (out / "report.md").read_text()
+    assert "--planners reference --episodes 2" in report and "--first-episode" not in report
+    # From beyond every cell: nothing to run, said so, and the store keeps what it has.
+    err = run_error(capsys, [*argv, "--first-episode", "100000"])
+    assert "argument --first-episode: first_episode=100000 selects nothing" in err and "allowed: 0.." in err
+    assert len(check_outputs(out, len(expected))) == len(expected)
+    # Started at 1 alone, the command says so.
+    later = tmp_path / "later"
+    assert cli.main([*argv[:4], str(later), *argv[5:], "--episodes", "1", "--first-episode", "1"]) == 0
+    assert "--first-episode 1 --episodes 1" in (later / "report.md").read_text()
+
+
 @pytest.mark.slow
 def test_benchmark_quick_mpc(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     out = tmp_path / "run"

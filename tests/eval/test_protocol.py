@@ -226,6 +226,25 @@ def test_episode_override_and_planner_subset_keep_the_seeds(tmp_path: Path):
         expand(p, episodes=0)
 
 
+def test_a_selection_from_a_later_episode_keeps_the_seeds_and_keys(tmp_path: Path):
+    p = protocols.load(write(tmp_path, GOOD))  # cell a: 3 episodes, cell b: 2
+    full = {s.key: s for s in expand(p)}
+    later = protocols.select(p, first=1, planners=["reference"])
+    specs = list(later)
+    assert [s.key for s in specs] == ["reference|a|1", "reference|a|2", "reference|b|1"]
+    assert all(s == full[s.key] for s in specs) and len(later) == 3
+    assert "reference|a|2" in later and "reference|a|0" not in later and "reference|a|3" not in later
+    # episodes counts from the first one; a cell too short for the offset runs nothing.
+    assert [s.key for s in expand(p, first=1, episodes=1, planners=["reference"])] == ["reference|a|1", "reference|b|1"]
+    assert [s.key for s in expand(p, first=2, planners=["reference"])] == ["reference|a|2"]
+    assert len(protocols.select(p, first=3)) == 0
+    # The selections from 0 and from 1 together are the whole protocol, each episode once.
+    assert sorted(s.key for s in expand(p, episodes=1) + expand(p, first=1)) == sorted(full)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="first"):
+            expand(p, first=bad)
+
+
 def test_specs_make_their_scenario(tmp_path: Path):
     spec = expand(protocols.load(write(tmp_path, GOOD)))[-1]
     sc = spec.make_scenario()
