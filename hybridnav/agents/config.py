@@ -120,6 +120,13 @@ class TrainConfig:
     n_steps: int = setting(128, unit="steps", check=integer(ge=1), doc="rollout length per sub-environment")
     batch_size: int = setting(512, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")
     learning_rate: float = setting(3e-4, check=number(gt=0), doc="Adam learning rate")
+    lr_anneal: float = setting(
+        0.0,
+        check=number(ge=0, le=1),
+        doc="beyond the paper: the last fraction of `steps` over which the learning rate (PPO's and the "
+        "rehearsal's) falls linearly to zero, so that the final weights settle (hybridnav.agents.train."
+        "learning_rate); 0: constant",
+    )
     gamma: float = setting(0.98, check=number(gt=0, le=1), doc="discount factor per step")
     gae_lambda: float = setting(0.95, check=number(ge=0, le=1), doc="GAE lambda")
     clip_range: float = setting(0.2, check=number(gt=0), doc="PPO clip range of the probability ratio")

@@ -19,7 +19,7 @@ import shutil
 import time
 from collections import Counter, deque
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import VecMonitor
 
 from hybridnav import scenarios
@@ -142,6 +143,15 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         lookahead=config.lookahead,
     )
     return VecMonitor(env)
+
+
+def learning_rate(config: TrainConfig, steps: int) -> float:
+    """The learning rate after ``steps`` of the run: ``config.learning_rate``, falling linearly to zero over
+    the last ``config.lr_anneal`` of ``config.steps`` (constant with ``lr_anneal`` 0)."""
+    if not config.lr_anneal:
+        return config.learning_rate
+    anneal = config.lr_anneal * config.steps
+    return config.learning_rate * min(1.0, max(0.0, (config.steps - steps) / anneal))
 
 
 def make_model(config: TrainConfig, env) -> PPO:
@@ -333,9 +343,14 @@ class CurriculumCallback(BaseCallback):
         weight = c.imitation_weight * (max(0.0, 1 - self.num_timesteps / c.imitation_decay) if c.imitation_decay else 1)
         if weight > 0:
             batches = c.n_epochs * -(-c.n_envs * c.n_steps // c.batch_size)
-            loss = self.rehearsal.step(batches, c.batch_size, weight * c.learning_rate)
+            loss = self.rehearsal.step(batches, c.batch_size, weight * learning_rate(c, self.num_timesteps))
             self.logger.record("imitation/loss", loss)
         self.logger.record("imitation/weight", weight)
+
+    def _on_rollout_end(self) -> None:
+        """Before each PPO update: its learning rate (:func:`learning_rate`; SB3 logs it as train/learning_rate)."""
+        if self.config.lr_anneal:
+            self.model.lr_schedule = ConstantSchedule(learning_rate(self.config, self.num_timesteps))
 
     def _on_step(self) -> bool:
         if self.frozen and self.num_timesteps > self.config.critic_warmup:
@@ -435,7 +450,8 @@ RUN_FILES = (
 def check_resume(config: Any, out: Path, resumable: tuple[str, ...] = RESUMABLE) -> None:
     """Refuse to resume the run in ``out`` with ``config`` (a :class:`TrainConfig`, or another run's settings
     dataclass) if any setting but ``resumable`` differs from the run's (``out/config.json``), naming the setting,
-    both values and what to do."""
+    both values and what to do. A setting the run's file lacks (one added after the run started) counts as
+    its default."""
     stored_file = out / "config.json"
     advice = f"rerun with --force (train(..., resume=False)) to start afresh in {out}, or choose a new --out"
     try:
@@ -445,8 +461,10 @@ def check_resume(config: Any, out: Path, resumable: tuple[str, ...] = RESUMABLE)
     except (OSError, ValueError) as err:
         raise ValueError(f"{out}: the run cannot be resumed: {stored_file} is unreadable ({err}); {advice}") from None
     current = json.loads(json.dumps(asdict(config), default=str))  # as config.json holds it (tuples as lists)
+    defaults = {f.name: f.default for f in fields(config) if f.default is not MISSING}
+    defaults = json.loads(json.dumps(defaults, default=str))
     for key in current:
-        if key not in resumable and stored.get(key) != current[key]:
+        if key not in resumable and stored.get(key, defaults.get(key)) != current[key]:
             raise SettingError(
                 f"{type(config).__name__}.{key}={getattr(config, key)!r} is invalid; allowed: {stored.get(key)!r}, "
                 f"the setting of the run being resumed in {out} ({stored_file}): a resumed run keeps every setting "

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from stable_baselines3 import PPO
 
 from hybridnav import cli, run_episode, scenarios
 from hybridnav.agents import train as training
@@ -218,6 +219,20 @@ def test_resume_continues_the_step_count(tiny_run: Path):
     kept = list((tiny_run / "logs").glob("progress-*.csv"))
     assert len(kept) == 1 and list(csv.DictReader(kept[0].open())) == before
     assert (tiny_run / "logs" / "progress.csv").exists()
+
+
+def test_the_learning_rate_anneals_to_zero_over_the_runs_last_fraction(tmp_path: Path):
+    config = dataclasses.replace(TINY, steps=1024, n_steps=128, lr_anneal=0.5)  # 4 updates of 256 steps
+    assert [training.learning_rate(config, s) for s in (0, 512, 768, 1024, 2000)] == [3e-4, 3e-4, 1.5e-4, 0, 0]
+    assert training.learning_rate(TINY, 10**9) == TINY.learning_rate  # lr_anneal 0: constant
+    run = train(config, tmp_path / "run", resume=False, progress=False)
+    rows = list(csv.DictReader((run / "logs" / "progress.csv").open()))
+    rates = [float(r["train/learning_rate"]) for r in rows if r.get("train/learning_rate")]
+    assert rates == pytest.approx([3e-4, 3e-4, 1.5e-4])  # SB3 logs an update's rate with the next rollout
+    last = PPO.load(run / "checkpoint.zip", device="cpu")  # the last update's, in the checkpoint's optimiser
+    assert last.policy.optimizer.param_groups[0]["lr"] == 0.0 and last.num_timesteps == 1024
+    with pytest.raises(ValueError, match="lr_anneal"):
+        TrainConfig(lr_anneal=1.5)
 
 
 def test_weights_are_plain_tensors(tiny_run: Path):
@@ -458,6 +473,11 @@ def test_a_resume_with_other_settings_is_refused_and_force_starts_afresh(
         with pytest.raises(ValueError, match=rf"TrainConfig\.{setting}=.* is invalid; allowed: .*--force"):
             train(dataclasses.replace(TINY, **change), run, progress=False)
     assert (run / "config.json").read_text() == stored  # refused before anything was written
+    # A setting added after the run started (absent from its config.json) counts as its default: it resumes.
+    older = {k: v for k, v in json.loads(stored).items() if k != "lr_anneal"}
+    (run / "config.json").write_text(json.dumps(older))
+    train(dataclasses.replace(TINY, steps=older["steps"]), run, progress=False)  # the copied run's budget
+    assert json.loads((run / "config.json").read_text()) == json.loads(stored)
     options = ["--n-envs", "2", "--n-steps", "128", "--batch-size", "128", "--eval-every", "256"]
     options += ["--eval-episodes", "3", "--stage-steps", "256", "--steps", "512", "--no-progress"]
     with pytest.raises(SystemExit) as exit_:
