@@ -161,6 +161,10 @@ def stored_count(record: dict, sources: dict) -> tuple[int, int]:
             and (x.get("settings") or {}) == record["settings"]
         ]  # fmt: skip
         return round(line["success"] * line["episodes"]), line["episodes"]
+    if kind == "hybrid-outcomes":  # the outcomes CSV: the cell's first episodes of the label
+        rows = [r for r in held_out_pairs().read(path) if (r["cell"], r["planner"]) == (record["protocol_cell"],
+                record["label"]) and r["episode"] < record["episodes"]]  # fmt: skip
+        return sum(r["outcome"] == "success" for r in rows), len(rows)
     if kind == "agents-ompl-turn":
         text = " ".join(path.read_text().split())
         found = re.search(rf"`{re.escape(record['label'])}` [\d.]+ % \((\d+) of (\d+) indoors", text)
