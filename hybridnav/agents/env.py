@@ -30,7 +30,7 @@ from gymnasium import spaces
 from hybridnav import scenarios
 from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.observation import N_BEAMS, VARIANTS, ObservationEncoder, encode_batch
-from hybridnav.agents.reward import TERMS, Reward, RewardConfig, outcome_code, reward_batch
+from hybridnav.agents.reward import TERMS, Reward, RewardConfig, follow_distance, outcome_code, reward_batch
 from hybridnav.episode import MAX_TIME, Episode
 from hybridnav.sim.batch import Stacks
 from hybridnav.sim.lidar import cast_rays_batch
@@ -533,6 +533,7 @@ class EnvBatch:
         self._steps = np.zeros(n, dtype=np.int64)
         self._outcome = np.zeros(n, dtype=np.int64)
         self._vip = np.full(n, -1, dtype=np.int64)
+        self._follow = np.full(n, np.inf)  # the task's follow distance (reward.follow_distance)
         self._max_steps = np.ones(n, dtype=np.int64)  # the episode's
         self._encoder_steps = np.ones(n, dtype=np.int64)  # the encoder's (time = step / this)
         self._perception = np.zeros(n)
@@ -565,6 +566,7 @@ class EnvBatch:
         s.bind("prev", i, env.reward_function, "_prev")
         s.bind("prev_command", i, env.reward_function, "_prev_command")
         self._vip[i] = -1 if episode.task.vip is None else episode.task.vip
+        self._follow[i] = follow_distance(episode.task.config)
         self._max_steps[i] = episode.max_steps
         self._encoder_steps[i] = env.encoder.max_steps
         self._perception[i] = episode.perception_range
@@ -686,6 +688,7 @@ class EnvBatch:
             self._subgoal,
             self._flag,
             self._vip,
+            self._follow,
             self._steps,
             self._max_steps,
         )

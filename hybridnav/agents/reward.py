@@ -62,7 +62,12 @@ Per step, after ``episode.step(...)``,
 Task conditions of the positive progress reward (paper Sec. III-D):
 guiding — ρ_vip ≥ 3 m while approaching the VIP (flag 1), ρ_vip ≤ 4 m while
 leading it (flag 2); following — ρ_vip ≥ 4 m (flags 3, 4, 5: approach,
-follow, let it clear the goal).
+follow, let it clear the goal). Where the task tells the robot to wait closer
+to the VIP than that (``TaskConfig.follow_distance``: a recorded VIP, who does
+not wait for its follower, is followed within 1.5 m), approaching and
+following (flags 3, 4) pay down to that distance: the paper's 4 m would
+charge every metre the robot closes on such a VIP, and teach it to fall
+behind.
 
 Progress is measured by the robot's own motion towards the *current*
 subgoal: ``|p_{t-1} − g_t| − |p_t − g_t|``, both distances to the same
@@ -87,9 +92,9 @@ from hybridnav.episode import Episode
 from hybridnav.settings import boolean, checked_init, number, one_of, setting
 from hybridnav.sim.awareness import AwarenessConfig
 from hybridnav.sim.pedestrians import SAFETY_RADIUS, STATE_FACTOR, PedType, SocialState
-from hybridnav.tasks import TaskFlag
+from hybridnav.tasks import TaskConfig, TaskFlag
 
-__all__ = ["TERMS", "Reward", "RewardConfig", "outcome_code", "reward_batch", "reward_terms"]
+__all__ = ["TERMS", "Reward", "RewardConfig", "follow_distance", "outcome_code", "reward_batch", "reward_terms"]
 
 TERMS = ("goal", "collision", "too_close", "safety", "progress", "smooth")
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
@@ -210,7 +215,8 @@ class RewardConfig:
         4.0,
         unit="m",
         check=number(gt=0),
-        doc="following flags 3–5: positive progress only while ρ_vip ≥ this (paper: 4)",
+        doc="following flags 3–5: positive progress only while ρ_vip ≥ this (paper: 4); flags 3–4: or ≥ the task's "
+        "follow distance where that is smaller (``TaskConfig.follow_distance``, a recorded VIP's 1.5 m)",
     )
     smooth_w: float = setting(
         0.05, check=number(ge=0), doc="weight of the turn-rate change, per ``w_max`` of change (paper: 0)"
@@ -259,6 +265,12 @@ def _params(c: RewardConfig) -> np.ndarray:
             *zone_factors(c.safety_zone),
         ]
     )
+
+
+def follow_distance(task: TaskConfig) -> float:
+    """[m] the distance within which ``task`` tells a follower to wait, where it sets one of its own
+    (``TaskConfig.follow_distance``); ``inf`` otherwise (the reward's ``follow_min`` holds)."""
+    return math.inf if task.follow_distance is None else float(task.follow_distance)
 
 
 def outcome_code(outcome: str | None) -> int:
@@ -312,6 +324,7 @@ def reward_terms(
     subgoal: np.ndarray,
     flag: int,
     vip: int,
+    follow_distance: float,
     steps: int,
     max_steps: int,
 ) -> float:
@@ -320,7 +333,8 @@ def reward_terms(
     ``c``: :attr:`Reward.params`; ``robot``: ``(x, y, theta, v, w)``;
     ``prev``/``prev_command``: the robot's position and command at the last
     call, updated here; ``pos``/``vel``/``radius``/``kind``/``state``: the pedestrians; ``vip``:
-    the VIP's row (-1: none); ``outcome``: :func:`outcome_code`.
+    the VIP's row (-1: none); ``follow_distance``: the task's (:func:`follow_distance`); ``outcome``:
+    :func:`outcome_code`.
     """
     x, y, v, w = robot[0], robot[1], robot[3], robot[4]
     terms[0] = c[_GOAL] if outcome == 1 else 0.0
@@ -356,6 +370,8 @@ def reward_terms(
                 condition = rho >= c[_GUIDE_MIN]
             elif flag == _FOLLOWING_GUIDE:
                 condition = rho <= c[_LEAD_MAX]
+            elif flag == _WAIT_FLAGS[0] or flag == _WAIT_FLAGS[1]:
+                condition = rho >= min(c[_FOLLOW_MIN], follow_distance)
             else:
                 condition = rho >= c[_FOLLOW_MIN]
         gained = change > c[_TOL] and condition
@@ -397,6 +413,7 @@ def reward_batch(
     subgoal: np.ndarray,
     flag: np.ndarray,
     vip: np.ndarray,
+    follow_distance: np.ndarray,
     steps: np.ndarray,
     max_steps: np.ndarray,
 ) -> None:
@@ -422,6 +439,7 @@ def reward_batch(
             subgoal[b],
             flag[b],
             vip[b],
+            follow_distance[b],
             steps[b],
             max_steps[b],
         )
@@ -484,6 +502,7 @@ class Reward:
             np.asarray(episode.subgoal if subgoal is None else subgoal, dtype=float),
             int(episode.flag),
             -1 if task.vip is None else task.vip,
+            follow_distance(task.config),
             world.steps,
             episode.max_steps,
         )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -151,6 +152,30 @@ def test_following_conditions(flag, subgoal, vip_xy, positive):
     place(episode, (5.0 + STEP, 5.0), flag, subgoal, vip_xy)
     episode.world.steps = 1
     assert reward(episode)[1]["progress"] == pytest.approx(FIRST if positive else -0.014)
+
+
+@pytest.mark.parametrize(
+    ("flag", "subgoal", "positive"),
+    [
+        (3, (8.0, 5.0), True),  # approaching the requesting VIP, 1.5 ≤ ρ = 3 < 4
+        (4, (8.0, 5.0), True),  # following it
+        (5, (15.0, 5.0), False),  # it clears the goal: still 4 m or more behind it
+    ],
+)
+def test_a_task_that_has_the_robot_follow_closer_pays_approaching_down_to_its_distance(flag, subgoal, positive):
+    """A recorded VIP, who does not wait, is followed within 1.5 m (``TaskConfig.follow_distance``): closing from
+    3 m on it pays, where the paper's 4 m charges it (the first case of ``test_following_conditions`` at ρ = 3)."""
+    episode = navigation(n=1, task="following")
+    away_from_the_robot(episode)
+    rewards = []
+    for follow in (None, 1.5):
+        episode.task.config = dataclasses.replace(episode.task.config, follow_distance=follow)
+        place(episode, (5.0, 5.0), flag, subgoal, vip_xy=(8.0, 5.0))
+        reward = started(episode)
+        place(episode, (5.0 + STEP, 5.0), flag, subgoal, vip_xy=(8.0, 5.0))
+        episode.world.steps = 1
+        rewards.append(reward(episode)[1]["progress"])
+    assert rewards == pytest.approx([-0.014, FIRST if positive else -0.014])
 
 
 @pytest.mark.parametrize("flag", [3, 4])
