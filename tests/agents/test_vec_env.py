@@ -225,3 +225,19 @@ def test_the_random_cases_cover_every_variant_task_and_map():
     assert {c["action_repeat"] for c in cases} == {1, 3}
     assert {c["lookahead"] for c in cases} == {False, True}
     assert any(c["waypoints"] and c["maps"] for c in cases)  # waypoints where there are walls
+
+
+def test_batched_equals_single_envs_following_recorded_people():
+    """A recorded VIP's follow distance (1.5 m, the task's) reaches the batch's reward as the single env's: the
+    episodes close on the VIP from within 4 m, where the paper's condition and the task's differ."""
+    params = {"crowd_model": "fitted", "robot": "walking", "replay": "reactive", "window": 20.0}
+    reward = {"progress_per_metre": 1.5, "progress_away_per_metre": 3.0}
+    kwargs = dict(scenario="recorded", task="following", max_time=8.0, scenario_params=params, reward_config=reward)
+    venv = CrowdVecEnv(3, seed=5, **kwargs)
+    try:
+        obs = venv.reset()
+        assert [env.episode.task.config.follow_distance for env in venv.envs] == [1.5] * 3
+        compare_with_singles(venv, [5, 6, 7], np.zeros((60, 3), dtype=int), obs)  # forward: towards the VIP
+        assert venv._batch._follow.tolist() == [1.5] * 3
+    finally:
+        venv.close()
