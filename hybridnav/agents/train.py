@@ -141,6 +141,7 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         maps=stage.maps,
         waypoints=config.waypoints,
         lookahead=config.lookahead,
+        turns=config.turns,
     )
     return VecMonitor(env)
 
@@ -383,6 +384,7 @@ class CurriculumCallback(BaseCallback):
             waypoints=self.config.waypoints,
             action_repeat=self.config.action_repeat,
             robot_v_max=WORLDS[self.config.world].robot_v_max,
+            turns=self.config.turns,
             lookahead=checked(self.config.lookahead),
         )
         self.model.policy.set_training_mode(False)
@@ -415,6 +417,7 @@ class CurriculumCallback(BaseCallback):
             "action_repeat": self.config.action_repeat,
             "world": self.config.world,
             "robot_v_max": WORLDS[self.config.world].robot_v_max,
+            "turns": self.config.turns,
             "network": self.config.network,
             "steps": self.num_timesteps,
             "wall_time_s": round(time.time() - self.started, 1),
@@ -546,6 +549,12 @@ def train(
     fresh = model.num_timesteps == 0
     if config.demonstrations and (fresh or config.imitation_weight):
         fit = Demonstrations.load(config.demonstrations)  # once: 600 episodes are ~0.9 GB of observations
+        if fit.turns != config.turns:
+            env.close()
+            raise ValueError(
+                f"TrainConfig.turns={config.turns!r} does not match the demonstrations {config.demonstrations}, "
+                f"recorded with turns={fit.turns!r}; allowed: the same (`hybridnav demonstrate --turns {config.turns}`)"
+            )
         if fresh:
             imitate(config, model, callback, out, fit)
         if config.imitation_weight:
