@@ -66,8 +66,7 @@ follow, let it clear the goal). Where the task tells the robot to wait closer
 to the VIP than that (``TaskConfig.follow_distance``: a recorded VIP, who does
 not wait for its follower, is followed within 1.5 m), approaching and
 following (flags 3, 4) pay down to that distance: the paper's 4 m would
-charge every metre the robot closes on such a VIP, and teach it to fall
-behind.
+charge every metre the robot closes on such a VIP.
 
 Progress is measured by the robot's own motion towards the *current*
 subgoal: ``|p_{t-1} − g_t| − |p_t − g_t|``, both distances to the same
