@@ -437,7 +437,6 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         workers=args.workers,
         progress=not args.no_progress,
         params=world.params,
-        turns=args.turns,
     )
     demonstrations.save(args.out)
     outcomes = Counter(demonstrations.outcomes)
@@ -457,7 +456,6 @@ def _demonstrate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 
 def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
     from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER, TRAINING_WORLDS  # no torch
-    from hybridnav.agents.env import TURNS
 
     p = add_parser(
         subparsers,
@@ -490,13 +488,6 @@ def _add_demonstrate(subparsers: argparse._SubParsersAction) -> None:
         default="paper",
         help="the training world whose last curriculum stage the episodes are of, with its robot and crowd "
         "(`hybridnav train --world`)",
-    )
-    p.add_argument(
-        "--turns",
-        choices=TURNS,
-        default="kept",
-        help="the discrete actions' turn rates on a robot faster than the paper's (`hybridnav train --turns`: the "
-        "same for the runs that clone these demonstrations)",
     )
     p.add_argument(
         "--workers", type=option_type(int, integer(ge=1, le=1024)), default=1, help="processes to run the episodes on"

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridnav import scenarios
-from hybridnav.agents.env import TURNS
 from hybridnav.agents.observation import HISTORY, OBS_SIZE, VARIANTS
 from hybridnav.settings import Check, Rule, boolean, checked_init, integer, names, number, one_of, setting
 from hybridnav.tasks import TASKS
@@ -117,13 +116,6 @@ class TrainConfig:
         check=integer(ge=1),
         doc="beyond the paper: world steps (0.1 s) each action is held for (hybridnav.agents.env.CrowdEnv; the "
         "shipped agent holds its commands as long; the shipped agents': 3); 1: the paper's, an action every 0.1 s",
-    )
-    turns: str = setting(
-        "kept",
-        check=one_of(TURNS),
-        doc="beyond the paper: the discrete actions' turn rates on a robot faster than the paper's (the walking "
-        "robot's): kept as the paper's, or spot-scaled: the turns on the spot scaled with the speeds within the "
-        "robot's w_max (hybridnav.agents.env.TURNS; the demonstrations must be recorded with the same)",
     )
     n_steps: int = setting(128, unit="steps", check=integer(ge=1), doc="rollout length per sub-environment")
     batch_size: int = setting(512, unit="transitions", check=integer(ge=1), doc="PPO minibatch size")

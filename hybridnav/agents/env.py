@@ -44,7 +44,6 @@ __all__ = [
     "DISCRETE_ACTIONS",
     "ENV_ID",
     "NEAREST_ACTIONS",
-    "TURNS",
     "CrowdEnv",
     "EnvBatch",
     "action_table",
@@ -70,23 +69,11 @@ TABLE_SPEED = float(DISCRETE_ACTIONS[:, 0].max())
 """[m/s] the table's top speed: the paper robot's ``v_max``."""
 
 
-TURNS = ("kept", "spot-scaled")
-"""How :func:`action_table` carries the paper's turn rates to a faster robot: ``kept`` as they are (its speeds
-alone scaled), or ``spot-scaled``: the turns on the spot (strong left and right) scaled with the speeds, within
-the robot's ``w_max`` (the walking robot turns about at 2.09 rad/s instead of 1), the turns while driving kept
-(scaled too, they would leave no gentle arc to steer by at speed; ``docs/results.md``)."""
-
-
-def action_table(robot: RobotConfig, turns: str = "kept") -> np.ndarray:
+def action_table(robot: RobotConfig) -> np.ndarray:
     """The ``(v [m/s], w [rad/s])`` of each discrete action on ``robot`` (read-only): the paper's table with its
-    speeds scaled by ``robot.v_max / 0.22`` and its turn rates as ``turns`` says (:data:`TURNS`), both within the
-    robot's bounds. The paper's robot gets :data:`DISCRETE_ACTIONS` itself."""
-    if turns not in TURNS:
-        raise ValueError(f"action_table turns={turns!r} is invalid; allowed: one of {list(TURNS)}")
-    scale = robot.v_max / TABLE_SPEED
-    spot = DISCRETE_ACTIONS[:, 0] == 0.0
-    v = DISCRETE_ACTIONS[:, 0] * scale
-    w = DISCRETE_ACTIONS[:, 1] * np.where(spot & (turns == "spot-scaled"), scale, 1.0)
+    speeds scaled by ``robot.v_max / 0.22``, its turn rates as they are, both within the robot's bounds. The
+    paper's robot gets :data:`DISCRETE_ACTIONS` itself."""
+    v, w = DISCRETE_ACTIONS[:, 0] * (robot.v_max / TABLE_SPEED), DISCRETE_ACTIONS[:, 1]
     if np.array_equal(v, DISCRETE_ACTIONS[:, 0]) and np.abs(w).max() <= robot.w_max:
         return DISCRETE_ACTIONS
     table = np.column_stack([np.clip(v, robot.v_min, robot.v_max), np.clip(w, -robot.w_max, robot.w_max)])
@@ -153,9 +140,8 @@ class CrowdEnv(gym.Env):
     ===  ============  ======  ======
 
     On another robot (``scenario_params={"robot": "walking"}``) their speeds are scaled by its ``v_max / 0.22``
-    and their turn rates kept, or those on the spot scaled too with ``turns="spot-scaled"``
-    (:func:`action_table`; the env's :attr:`actions`), as :class:`~hybridnav.agents.policy.SDRLPlanner` scales
-    them.
+    and their turn rates kept (:func:`action_table`; the env's :attr:`actions`), as
+    :class:`~hybridnav.agents.policy.SDRLPlanner` scales them.
 
     ``actions="continuous"``: ``Box([v_min, -w_max], [v_max, w_max])`` from
     the robot's :class:`~hybridnav.sim.robot.RobotConfig` (defaults
@@ -228,8 +214,6 @@ class CrowdEnv(gym.Env):
       the observation variant sees: none for ``raw``, as :class:`~hybridnav.agents.policy.SDRLPlanner` does)
       replaces one it would not take by the nearest one it takes (:data:`NEAREST_ACTIONS`); the learner is
       trained in the world its planner acts in. ``info["overridden"]`` says when. Off by default.
-    * ``turns``: the discrete actions' turn rates on a robot faster than the paper's, ``"kept"`` (default) or
-      ``"spot-scaled"``: those on the spot scaled with its speeds (:data:`TURNS`, :func:`action_table`).
 
     ``reset(options=...)`` takes ``"scenario"``, ``"task"`` and
     ``"scenario_seed"`` to run one particular episode (evaluation).
@@ -256,7 +240,6 @@ class CrowdEnv(gym.Env):
         maps: Sequence[str] | None = None,
         waypoints: bool = False,
         lookahead: bool = False,
-        turns: str = "kept",
     ) -> None:
         self.scenarios = _names(scenario, scenarios.SCENARIOS, "scenario", scenarios.PAPER_SCENARIOS)
         self.tasks = _names(task, TASKS, "task")
@@ -274,8 +257,6 @@ class CrowdEnv(gym.Env):
             raise ValueError(
                 f"CrowdEnv lookahead={lookahead!r} is invalid; allowed: True (with discrete actions) or False"
             )
-        if turns not in TURNS:
-            raise ValueError(f"CrowdEnv turns={turns!r} is invalid; allowed: one of {list(TURNS)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"CrowdEnv render_mode={render_mode!r} is invalid; allowed: None or {self.metadata['render_modes']}"
@@ -306,7 +287,7 @@ class CrowdEnv(gym.Env):
         self.render_mode = render_mode
         self.robot_config = world.robot
         #: The ``(v, w)`` of each discrete action on this robot (:func:`action_table`).
-        self.actions = action_table(world.robot, turns)
+        self.actions = action_table(world.robot)
         self._commands = tuple((float(v), float(w)) for v, w in self.actions)  # the same, for a fast lookup
         #: The observation encoder and the reward (reset with every episode).
         self.encoder = ObservationEncoder(

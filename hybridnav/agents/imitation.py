@@ -32,7 +32,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybridnav import scenarios
 from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER
-from hybridnav.agents.env import DISCRETE_ACTIONS, TURNS, action_table
+from hybridnav.agents.env import DISCRETE_ACTIONS, action_table
 from hybridnav.agents.observation import INVALID, ObservationEncoder
 from hybridnav.episode import run_episode
 from hybridnav.interface import Command, EpisodeInfo, Observation
@@ -55,15 +55,13 @@ def nearest_action(v: float, w: float, actions: np.ndarray = DISCRETE_ACTIONS) -
 
 @dataclass(frozen=True)
 class Demonstrations:
-    """A teacher's steps: ``complete`` observation vectors ``(N, 504)`` float32, actions ``(N,)`` (rows of the
-    robot's :func:`~hybridnav.agents.env.action_table` with ``turns``), and one outcome per episode;
-    ``failures``, the reason of each episode that ended in ``error`` (not saved)."""
+    """A teacher's steps: ``complete`` observation vectors ``(N, 504)`` float32, actions ``(N,)``, and one
+    outcome per episode; ``failures``, the reason of each episode that ended in ``error`` (not saved)."""
 
     observations_complete: np.ndarray
     actions: np.ndarray
     outcomes: tuple[str, ...]
     failures: tuple[str, ...] = ()
-    turns: str = "kept"
 
     def observations(self, variant: str) -> np.ndarray:
         """The vectors as ``variant`` sees them (its masked fields :data:`INVALID`), a copy."""
@@ -76,21 +74,15 @@ class Demonstrations:
         without it)."""
         with open(path, "wb") as f:
             np.savez_compressed(
-                f,
-                observations=self.observations_complete,
-                actions=self.actions,
-                outcomes=np.array(self.outcomes),
-                turns=np.array(self.turns),
+                f, observations=self.observations_complete, actions=self.actions, outcomes=np.array(self.outcomes)
             )
 
     @classmethod
     def load(cls, path: str | Path) -> Demonstrations:
-        """The demonstrations :meth:`save` wrote (a file without ``turns``: ``"kept"``, the only table before
-        there was a choice); ``ValueError`` naming the file for one that is not such a file."""
+        """The demonstrations :meth:`save` wrote; ``ValueError`` naming the file for one that is not such a file."""
         try:
             with np.load(path, allow_pickle=False) as f:
                 x, actions, outcomes = f["observations"], f["actions"], tuple(str(o) for o in f["outcomes"])
-                turns = str(f["turns"]) if "turns" in f else "kept"
         except Exception as err:  # numpy and zipfile raise many kinds of error for a damaged file
             raise ValueError(f"demonstrations {path}: cannot be read ({type(err).__name__}: {err})") from None
         size = ObservationEncoder("complete").size
@@ -99,15 +91,15 @@ class Demonstrations:
                 f"demonstrations {path}: observations {x.shape} and actions {actions.shape} do not match; "
                 f"allowed: (N, {size}) observations and (N,) actions, as `hybridnav demonstrate` writes"
             )
-        return cls(x, actions, outcomes, turns=turns)
+        return cls(x, actions, outcomes)
 
 
 class _Recorder:
     """A planner that asks the teacher and records the nearest discrete action; it executes that action, or with
     probability ``noise`` a uniformly random one (``rng``)."""
 
-    def __init__(self, teacher, waypoints: bool, noise: float, rng: np.random.Generator, turns: str) -> None:
-        self.teacher, self.noise, self.rng, self.turns = teacher, noise, rng, turns
+    def __init__(self, teacher, waypoints: bool, noise: float, rng: np.random.Generator) -> None:
+        self.teacher, self.noise, self.rng = teacher, noise, rng
         self.encoder = ObservationEncoder("complete", waypoints=waypoints)
         self.observations: list[np.ndarray] = []
         self.actions: list[int] = []
@@ -116,7 +108,7 @@ class _Recorder:
     def reset(self, info: EpisodeInfo) -> None:
         self.teacher.reset(info)
         self.encoder.reset(info)
-        self.table = action_table(info.robot, self.turns)
+        self.table = action_table(info.robot)
 
     def act(self, obs: Observation) -> Command:
         x = self.encoder.encode(obs).astype(np.float32)
@@ -134,7 +126,7 @@ class _Recorder:
 
 
 def _episode(
-    scenario: scenarios.Scenario, teacher: str, waypoints: bool, noise: float, turns: str
+    scenario: scenarios.Scenario, teacher: str, waypoints: bool, noise: float
 ) -> tuple[np.ndarray, np.ndarray, str, str]:
     """The recorded observations and actions of one episode, its outcome and reason."""
     torch.set_num_threads(1)
@@ -144,7 +136,7 @@ def _episode(
     except Exception as err:  # the teacher cannot be made in this process: the episode is an error
         reason = f"teacher {teacher!r} cannot be made: {type(err).__name__}: {err}"
         return np.zeros((0, size), np.float32), np.zeros(0, np.int64), "error", reason
-    recorder = _Recorder(planner, waypoints, noise, np.random.default_rng(scenario.seed), turns)
+    recorder = _Recorder(planner, waypoints, noise, np.random.default_rng(scenario.seed))
     result = run_episode(scenario, recorder)
     x = np.array(recorder.observations, dtype=np.float32).reshape(-1, size)
     return x, np.array(recorder.actions, dtype=np.int64), result.outcome, result.reason
@@ -162,20 +154,16 @@ def demonstrate(
     workers: int = 1,
     progress: bool = False,
     params: Mapping[str, Any] | None = None,
-    turns: str = "kept",
 ) -> Demonstrations:
     """The discretised ``teacher``'s steps on ``episodes`` episodes of :func:`~hybridnav.scenarios.rotation`
     from seed ``seed0`` with the scenario parameters ``params`` (a training world's: its robot, its crowd; a new
     teacher planner per episode), a random action executed instead of the teacher's
-    on a share ``noise`` of the steps (the label stays the teacher's), the actions those of the robot's
-    :func:`~hybridnav.agents.env.action_table` with ``turns``, over ``workers`` processes; the result
+    on a share ``noise`` of the steps (the label stays the teacher's), over ``workers`` processes; the result
     does not depend on their number. A teacher that raises, returns a non-finite command or cannot be made
     ends its episode with outcome ``error``, as in the benchmark (its steps before are kept; the reasons are
     :attr:`Demonstrations.failures`)."""
     runs = list(scenarios.rotation(episodes, seed0, scenario_names, tasks, map_names, params))
-    if turns not in TURNS:
-        raise ValueError(f"demonstrate turns={turns!r} is invalid; allowed: one of {list(TURNS)}")
-    work = partial(_episode, teacher=teacher, waypoints=waypoints, noise=noise, turns=turns)
+    work = partial(_episode, teacher=teacher, waypoints=waypoints, noise=noise)
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) if workers > 1 else nullcontext() as pool:
         results = pool.map(work, runs) if pool is not None else map(work, runs)
         if progress:
@@ -192,7 +180,6 @@ def demonstrate(
             for k, (*_, o, r) in enumerate(parts)
             if r and o == "error"
         ),
-        turns=turns,
     )
 
 

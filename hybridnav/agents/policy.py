@@ -37,7 +37,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from hybridnav.agents.config import NETWORKS
-from hybridnav.agents.env import DISCRETE_ACTIONS, TABLE_SPEED, TURNS, action_table
+from hybridnav.agents.env import DISCRETE_ACTIONS, TABLE_SPEED, action_table
 from hybridnav.agents.lookahead import Lookahead
 from hybridnav.agents.network import SARLExtractor
 from hybridnav.agents.observation import HISTORY, VARIANTS, ObservationEncoder
@@ -172,7 +172,7 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     Raises:
         FileNotFoundError: the ``.json`` or the ``.pt`` file is missing.
         ValueError: naming the file: metadata that is not a readable JSON object, lacks ``variant``,
-            ``history`` or ``network`` or misstates one of them (or ``waypoints``, ``action_repeat``, ``turns``);
+            ``history`` or ``network`` or misstates one of them (or ``waypoints``, ``action_repeat``);
             weights that cannot be read (truncated, not a state dict) or do not fit the network the
             metadata describes; a weight that is not finite (NaN or infinite).
     """
@@ -184,7 +184,6 @@ def load_policy(path: str | Path) -> tuple[ActorCriticPolicy, dict[str, Any]]:
         "network": (one_of(NETWORKS), None),
         "waypoints": (boolean(), None),
         "action_repeat": (integer(ge=1), "world steps"),
-        "turns": (one_of(TURNS), None),
     }
     for key, (check, unit) in fields.items():
         if key in meta:
@@ -211,9 +210,7 @@ class SDRLPlanner:
             metadata, absent meaning no); ``action_repeat``: the policy decides on
             the steps ``0, k, 2k, ...`` of the episode (``obs.step``) and holds its command in between, as in training
             (:class:`~hybridnav.agents.env.CrowdEnv`; an agent file says, absent meaning 1). Every call's
-            observation is encoded, held or not, as the env encodes every world step. ``turns``: the action
-            table's turn rates on a robot faster than the paper's (:data:`~hybridnav.agents.env.TURNS`; an agent
-            file says, absent meaning ``"kept"``).
+            observation is encoded, held or not, as the env encodes every world step.
         lookahead: the horizon [s] of the :class:`~hybridnav.agents.lookahead.Lookahead` that replaces a
             decision predicted to run into a person or an obstacle (beyond the paper), or a mapping of its
             settings (``{"horizon": 6.0, "turn": 0.0}``; a protocol table: ``lookahead = { turn = 0 }``);
@@ -232,7 +229,6 @@ class SDRLPlanner:
     waypoints: bool = False
     action_repeat: int = 1
     robot_v_max: float = TABLE_SPEED
-    turns: str = "kept"
     lookahead: float | Mapping[str, Any] = 6.0
     threads: int | None = 1
 
@@ -243,13 +239,10 @@ class SDRLPlanner:
             self.waypoints = bool(self.metadata.get("waypoints", False))
             self.action_repeat = int(self.metadata.get("action_repeat", 1))
             self.robot_v_max = float(self.metadata.get("robot_v_max", TABLE_SPEED))
-            self.turns = str(self.metadata.get("turns", "kept"))
         elif self.variant is None:
             raise ValueError("SDRLPlanner: a live policy needs its observation variant")
         if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int) or self.action_repeat < 1:
             raise ValueError(f"SDRLPlanner action_repeat={self.action_repeat!r} is invalid; allowed: an integer >= 1")
-        if self.turns not in TURNS:
-            raise ValueError(f"SDRLPlanner turns={self.turns!r} is invalid; allowed: one of {list(TURNS)}")
         if self.threads is not None:
             validate("SDRLPlanner.threads", self.threads, integer(ge=1))
         v_max = self.robot_v_max
@@ -277,7 +270,7 @@ class SDRLPlanner:
     def reset(self, info: EpisodeInfo) -> None:
         self.encoder.reset(info)
         self._limits = info.robot
-        self._actions = action_table(info.robot, self.turns)
+        self._actions = action_table(info.robot)
         self._speed_scale = info.robot.v_max / self.robot_v_max
 
     def act(self, obs: Observation) -> Command:

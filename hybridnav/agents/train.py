@@ -141,7 +141,6 @@ def make_env(config: TrainConfig, stage: Stage) -> VecMonitor:
         maps=stage.maps,
         waypoints=config.waypoints,
         lookahead=config.lookahead,
-        turns=config.turns,
     )
     return VecMonitor(env)
 
@@ -384,7 +383,6 @@ class CurriculumCallback(BaseCallback):
             waypoints=self.config.waypoints,
             action_repeat=self.config.action_repeat,
             robot_v_max=WORLDS[self.config.world].robot_v_max,
-            turns=self.config.turns,
             lookahead=checked(self.config.lookahead),
         )
         self.model.policy.set_training_mode(False)
@@ -417,7 +415,6 @@ class CurriculumCallback(BaseCallback):
             "action_repeat": self.config.action_repeat,
             "world": self.config.world,
             "robot_v_max": WORLDS[self.config.world].robot_v_max,
-            "turns": self.config.turns,
             "network": self.config.network,
             "steps": self.num_timesteps,
             "wall_time_s": round(time.time() - self.started, 1),
@@ -549,12 +546,6 @@ def train(
     fresh = model.num_timesteps == 0
     if config.demonstrations and (fresh or config.imitation_weight):
         fit = Demonstrations.load(config.demonstrations)  # once: 600 episodes are ~0.9 GB of observations
-        if fit.turns != config.turns:
-            env.close()
-            raise ValueError(
-                f"TrainConfig.turns={config.turns!r} does not match the demonstrations {config.demonstrations}, "
-                f"recorded with turns={fit.turns!r}; allowed: the same (`hybridnav demonstrate --turns {config.turns}`)"
-            )
         if fresh:
             imitate(config, model, callback, out, fit)
         if config.imitation_weight:

@@ -360,22 +360,3 @@ def test_the_walking_robot_gets_the_scaled_table():
     v = env.episode.observe().robot_velocity[0]
     assert 0.0 < v <= 0.5 + 1e-9  # 5 steps at 1 m/s² from standing: the ramp, not the table's 1.2 m/s
     assert CrowdEnv().actions is DISCRETE_ACTIONS
-
-
-def test_spot_scaled_turns_turn_the_walking_robot_on_the_spot_at_its_top_rate():
-    from hybridnav.agents.env import action_table
-    from hybridnav.sim.robot import ROBOT_PROFILES
-
-    walking = ROBOT_PROFILES["walking"]
-    kept, spot = action_table(walking), action_table(walking, "spot-scaled")
-    assert np.array_equal(spot[:4], kept[:4])  # forward, stop and the arcs as before
-    assert spot[4:].tolist() == [[0.0, walking.w_max], [0.0, -walking.w_max]]  # 1 rad/s × 1.2/0.22, within w_max
-    assert np.array_equal(action_table(RobotConfig(), "spot-scaled"), DISCRETE_ACTIONS)  # the paper's robot: as is
-    env = CrowdEnv(scenario="recorded", scenario_params={"robot": "walking"}, turns="spot-scaled")
-    assert np.array_equal(env.actions, spot) and env.command(4) == (0.0, walking.w_max)
-    with pytest.raises(
-        ValueError, match=r"CrowdEnv turns='fast' is invalid; allowed: one of \['kept', 'spot-scaled'\]"
-    ):
-        CrowdEnv(turns="fast")
-    with pytest.raises(ValueError, match="action_table turns='fast'"):
-        action_table(walking, "fast")

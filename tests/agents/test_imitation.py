@@ -71,14 +71,14 @@ def test_noise_executes_random_actions_and_keeps_the_teachers_labels():
 class _Replay:
     """Drives the recorded actions and encodes what it sees, as the recorder does."""
 
-    def __init__(self, actions: np.ndarray, turns: str = "kept") -> None:
-        self.actions, self.seen, self.turns = iter(actions), [], turns
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions, self.seen = iter(actions), []
         self.encoder = ObservationEncoder("complete", waypoints=True)
         self.table = DISCRETE_ACTIONS
 
     def reset(self, info) -> None:
         self.encoder.reset(info)
-        self.table = action_table(info.robot, self.turns)
+        self.table = action_table(info.robot)
 
     def act(self, obs):
         self.seen.append(self.encoder.encode(obs).astype(np.float32))
@@ -226,32 +226,3 @@ def test_demonstrations_in_the_real_world_label_the_walking_robots_actions():
     assert result.outcome == d.outcomes[0] and np.array_equal(
         np.array(replay.seen), d.observations_complete[: result.steps]
     )
-
-
-def test_demonstrations_keep_the_turns_of_the_table_they_were_labelled_with(tmp_path: Path):
-    from hybridnav.agents.train import WORLDS
-    from hybridnav.sim.robot import ROBOT_PROFILES
-
-    world = WORLDS["real"]
-    d = demonstrate(1, ("crowd",), ("open",), teacher="reference", params=world.params, turns="spot-scaled")
-    assert d.turns == "spot-scaled"
-    d.save(tmp_path / "spot.npz")
-    back = Demonstrations.load(tmp_path / "spot.npz")
-    assert back.turns == "spot-scaled" and np.array_equal(back.actions, d.actions)
-    # A file from before the choice (no turns in it) was labelled with the turns kept.
-    with open(tmp_path / "old.npz", "wb") as f:
-        np.savez_compressed(f, observations=d.observations_complete, actions=d.actions, outcomes=np.array(d.outcomes))
-    assert Demonstrations.load(tmp_path / "old.npz").turns == "kept"
-    # The labels are rows of that table: driven with it, they give the recorded observations again (an episode
-    # whose robot turns on the spot, at the walking robot's w_max).
-    seed0 = DEMONSTRATION_SEED_OFFSET + 3
-    quiet = demonstrate(
-        1, ("crowd",), ("open",), seed0, teacher="reference", params=world.params, noise=0.0, turns="spot-scaled"
-    )
-    assert {4, 5} & set(quiet.actions.tolist())
-    replay = _Replay(quiet.actions, turns="spot-scaled")
-    result = run_episode(next(scenarios.rotation(1, seed0, ("crowd",), TASKS, ("open",), world.params)), replay)
-    assert np.array_equal(np.array(replay.seen), quiet.observations_complete[: result.steps])
-    assert action_table(ROBOT_PROFILES["walking"], "spot-scaled")[4, 1] == ROBOT_PROFILES["walking"].w_max
-    with pytest.raises(ValueError, match="demonstrate turns='fast' is invalid"):
-        demonstrate(1, ("crowd",), ("open",), turns="fast")

@@ -531,25 +531,3 @@ def test_a_run_in_the_real_world_trains_among_recorded_and_fitted_people_determi
     assert json.loads((runs[0] / "final.json").read_text())["steps"] >= 384
     with pytest.raises(ValueError, match="world"):
         train(dataclasses.replace(config, world="paper", steps=512), runs[0], progress=False)
-
-
-def test_a_run_with_spot_scaled_turns_records_them_and_refuses_demonstrations_of_another_table(tmp_path: Path):
-    from hybridnav.agents.imitation import demonstrate
-
-    params = training.WORLDS["real"].params
-    demonstrate(1, ("crowd",), ("open",), teacher="reference", params=params, turns="spot-scaled").save(
-        tmp_path / "spot.npz"
-    )
-    config = TrainConfig(
-        world="real", turns="spot-scaled", demonstrations=str(tmp_path / "spot.npz"), imitation_epochs=1,
-        steps=128, n_envs=2, n_steps=64, batch_size=64, eval_every=128, eval_episodes=1, max_time=10.0,
-    )  # fmt: skip
-    run = train(config, tmp_path / "run", resume=False, progress=False)
-    assert json.loads((run / "final.json").read_text())["turns"] == "spot-scaled"
-    planner = SDRLPlanner(run / "final", lookahead=0)
-    planner.reset(Episode(held_out(TASKS, "real")[0].make(training.VALIDATION_SEED_OFFSET), 5.0).info)
-    assert planner.turns == "spot-scaled" and planner._actions[4].tolist() == pytest.approx([0.0, 2.0944], abs=1e-4)
-    with pytest.raises(
-        ValueError, match=r"TrainConfig.turns='kept' does not match the demonstrations .*turns='spot-scaled'"
-    ):
-        train(dataclasses.replace(config, turns="kept"), tmp_path / "other", resume=False, progress=False)
