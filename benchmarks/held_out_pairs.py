@@ -116,7 +116,13 @@ def main() -> None:
     if args.export:
         export(rows, args.export)
     others = list(dict.fromkeys(r["planner"] for r in rows if r["planner"] != args.planner))
-    print(pairs_markdown(rows, args.planner, args.against.split(",") if args.against else others), end="")
+    against = args.against.split(",") if args.against else others
+    if not against:  # a store of one planner: nothing to compare it with here (its export may be merged)
+        if not args.export:
+            parser.error(f"{args.source} holds no planner but {args.planner!r} to compare it with; use --against")
+        print(f"{len(rows)} episodes written to {args.export}; no other planner to compare {args.planner!r} with")
+        return
+    print(pairs_markdown(rows, args.planner, against), end="")
 
 
 if __name__ == "__main__":

@@ -79,3 +79,13 @@ def test_the_export_gzipped_reads_back_the_same_and_is_the_same_bytes_each_time(
     again = pairs(exported[0], "--planner", "p")
     assert again.returncode == 0, again.stderr
     assert again.stdout == pairs(plain, "--planner", "p").stdout
+
+
+def test_a_store_of_one_planner_is_exported_and_a_comparison_refused_by_name(tmp_path: Path):
+    source = outcomes_csv(tmp_path, [("a", k, "p", "success") for k in range(3)])
+    exported = pairs(source, "--planner", "p", "--export", str(tmp_path / "p.csv"))
+    assert exported.returncode == 0 and "no other planner to compare 'p' with" in exported.stdout
+    assert (tmp_path / "p.csv").read_text() == source.read_text()
+    refused = pairs(source, "--planner", "p")
+    assert refused.returncode == 2 and "holds no planner but 'p' to compare it with; use --against" in refused.stderr
+    assert "Traceback" not in refused.stderr
