@@ -40,6 +40,7 @@ import os
 import signal
 import sys
 import time
+import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from functools import partial
@@ -366,6 +367,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from hybridnav.agents.train import train
 
     settings = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if hasattr(args, f.name)}
+    settings["reward"] = {**TrainConfig().reward, **args.reward}
     try:
         config = TrainConfig(**settings)
     except ValueError as e:
@@ -381,6 +383,30 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     return 0
 
 
+def _reward_table(text: str) -> dict[str, Any]:
+    """``hybridnav train --reward``: a TOML inline table of :class:`~hybridnav.agents.reward.RewardConfig`
+    settings, each checked as ``RewardConfig`` checks it (with the training's other overrides)."""
+    from hybridnav.agents.config import TrainConfig
+    from hybridnav.agents.reward import RewardConfig
+
+    example = "allowed: a TOML inline table of RewardConfig settings, e.g. '{ lost = -4.0 }'"
+    try:
+        table = tomllib.loads(f"reward = {text}")["reward"]
+    except tomllib.TOMLDecodeError as e:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid ({e}); {example}") from None
+    if not isinstance(table, dict):
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid; {example}")
+    names = [f.name for f in dataclasses.fields(RewardConfig)]
+    unknown = [key for key in table if key not in names]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"RewardConfig has no setting {unknown[0]!r}; allowed: {names}")
+    try:
+        RewardConfig(**{**TrainConfig().reward, **table})
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return table
+
+
 def _add_train(subparsers: argparse._SubParsersAction) -> None:
     from hybridnav.agents.config import TrainConfig  # no torch: that is imported when training
 
@@ -393,6 +419,14 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     )
     plain = [f.name for f in dataclasses.fields(TrainConfig) if f.name != "reward"]
     add_fields(p, TrainConfig, plain)
+    p.add_argument(
+        "--reward",
+        type=_reward_table,
+        default={},
+        metavar="TABLE",
+        help="RewardConfig settings on top of TrainConfig.reward's, a TOML inline table such as "
+        "'{ lost = -4.0, progress_still = -0.06 }' (hybridnav.agents.reward; docs/settings.md lists them)",
+    )
     p.add_argument("--out", default=None, help="run folder (default: runs/train/<agent>__seed<seed>)")
     p.add_argument(
         "--force",

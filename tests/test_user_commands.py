@@ -127,8 +127,11 @@ def test_a_60_s_gif_stays_under_2_mb(tmp_path: Path):
 
 def test_train_command_with_its_progress_bar(tmp_path: Path):
     """Items 1 and 11: `hybridnav train` with SB3's progress bar on (needs rich), its new options, TensorBoard logs."""
+    from hybridnav.agents.config import TrainConfig
+
     argv = ["train", "--steps", "256", "--n-envs", "2", "--n-steps", "64", "--batch-size", "64", "--max-time", "5"]
     argv += ["--eval-every", "128", "--eval-episodes", "5", "--scenarios", "crowd", "--tasks", "navigation,guiding"]
+    argv += ["--reward", "{ lost = -4.0, progress_still = -0.06 }"]
     done = run(*argv, "--out", "run", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr and "trained complete for 256 steps" in done.stdout
@@ -136,6 +139,7 @@ def test_train_command_with_its_progress_bar(tmp_path: Path):
     config = json.loads((out / "config.json").read_text())
     assert config["scenarios"] == ["crowd"] and config["tasks"] == ["navigation", "guiding"]
     assert config["eval_every"] == 128 and config["steps"] == 256
+    assert config["reward"] == {**TrainConfig().reward, "lost": -4.0, "progress_still": -0.06}  # on top of the default
     with (out / "eval.csv").open() as f:
         evaluations = list(csv.DictReader(f))
     assert [int(r["steps"]) for r in evaluations] == [128, 256]
@@ -152,6 +156,13 @@ def test_train_command_names_the_option_of_a_bad_value(tmp_path: Path):
     assert done.returncode == 2 and "--tasks" in done.stderr and "navigation" in done.stderr
     done = run("train", "--batch-size", "0", cwd=tmp_path)
     assert done.returncode == 2 and "argument --batch-size: TrainConfig.batch_size=0" in done.stderr
+    for table, said in (
+        ("{ lost = 1.0 }", "RewardConfig.lost=1.0 is invalid; allowed: a finite number <= 0"),
+        ("{ lots = -1.0 }", "RewardConfig has no setting 'lots'; allowed: ['goal', "),
+        ("lost = -1.0", "'lost = -1.0' is invalid (Invalid value"),
+    ):
+        done = run("train", "--reward", table, cwd=tmp_path)
+        assert done.returncode == 2 and f"argument --reward: {said}" in done.stderr, done.stderr
 
 
 def test_train_defaults_and_choices_have_one_source():

@@ -4,7 +4,11 @@ Per step, after ``episode.step(...)``,
 ``R = r_goal + r_collision + r_too_close + r_safety + r_progress + r_smooth``:
 
 * ``goal``: +2 once, when the episode ends in success (the task decides:
-  the end goal reached, with the VIP delivered or following).
+  the end goal reached, with the VIP delivered or following); ``lost``
+  (beyond the paper, 0 by default) once when it ends with the VIP lost. The
+  paper prices a collision and nothing else that ends an episode, so that
+  letting a VIP walk away, which fails the task as a collision does, ends it
+  for free.
 * ``collision``: −4 once, when the episode ends in a collision (the world's
   exact disc test; the authors test ``min(lidar) <= robot radius``).
 * ``too_close``: −0.15 while the smallest lidar range is below
@@ -137,6 +141,9 @@ class RewardConfig:
     collision: float = setting(
         -4.0, check=number(le=0), doc="reward when the episode ends in a collision (paper r_c = -4)"
     )
+    lost: float = setting(
+        0.0, check=number(le=0), doc="reward when the episode ends with the VIP lost (beyond the paper; paper: 0)"
+    )
     too_close: float = setting(
         -0.15,
         check=number(le=0),
@@ -228,11 +235,11 @@ class RewardConfig:
     )
 
 
-_OUTCOME_CODES = {"success": 1, "collision": 2}  # the outcomes the reward reads, as the kernels' codes
+_OUTCOME_CODES = {"success": 1, "collision": 2, "vip_lost": 3}  # the outcomes the reward reads, as the kernels' codes
 # Indices of the constants in Reward.params (the order of _params); the per-state zone factors from _ZONE on.
 (_GOAL, _COLLISION, _TOO_CLOSE, _TOO_CLOSE_FACTOR, _SW, _SW_M, _SW_V, _SW_ROBOTS, _PROGRESS, _STILL, _AWAY, _TOL,
  _WAIT, _GUIDE_MIN, _LEAD_MAX, _FOLLOW_MIN, _SMOOTH_W, _SMOOTH_V, _PER_METRE, _AWAY_PER_METRE,
- _FLIP, _CONTACT_W, _CONTACT_H, _ZONE) = range(24)  # fmt: skip
+ _FLIP, _CONTACT_W, _CONTACT_H, _LOST, _ZONE) = range(25)  # fmt: skip
 
 
 def _params(c: RewardConfig) -> np.ndarray:
@@ -261,6 +268,7 @@ def _params(c: RewardConfig) -> np.ndarray:
             c.smooth_flip,
             c.contact_weight,
             c.contact_horizon,
+            c.lost,
             *zone_factors(c.safety_zone),
         ]
     )
@@ -336,7 +344,7 @@ def reward_terms(
     :func:`outcome_code`.
     """
     x, y, v, w = robot[0], robot[1], robot[3], robot[4]
-    terms[0] = c[_GOAL] if outcome == 1 else 0.0
+    terms[0] = c[_GOAL] if outcome == 1 else c[_LOST] if outcome == 3 else 0.0
     terms[1] = c[_COLLISION] if outcome == 2 else 0.0
     closest = np.inf
     for k in range(scan.shape[0]):

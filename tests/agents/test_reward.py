@@ -349,6 +349,21 @@ def test_goal():
     only(terms, goal=2.0, progress=FIRST)
 
 
+@pytest.mark.parametrize("lost", [0.0, -4.0])
+def test_losing_the_vip_costs_what_the_config_says(lost):
+    """The paper's reward ends an episode whose VIP was lost for free; ``lost`` prices it, in the goal term."""
+    episode = navigation(n=1, task="guiding")
+    away_from_the_robot(episode)
+    episode.task.started = True
+    episode.world.peds.pos[episode.task.vip] = (5.0 + episode.task.config.lost_distance + 1.0, 5.0)
+    reward = started(episode, dataclasses.replace(PAPER, lost=lost))
+    episode.step(0.0, 0.0)
+    assert episode.outcome == "vip_lost"
+    total, terms = reward(episode)
+    check_sum(total, terms)
+    only(terms, goal=lost, progress=terms["progress"])
+
+
 def test_no_goal_reward_without_success():
     episode = navigation(goal=(5.52, 5.0))
     reward = started(episode, RewardConfig(goal=5.0))
@@ -386,6 +401,7 @@ def test_reward_before_reset_is_an_error():
         ("safety_zone", "wide"),
         ("contact_weight", -0.1),
         ("contact_horizon", 0.0),
+        ("lost", 1.0),
     ],
 )
 def test_config_is_validated_naming_the_field(field, value):
