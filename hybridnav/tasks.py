@@ -61,6 +61,7 @@ from hybridnav.sim.world import World
 __all__ = [
     "OUTCOMES",
     "TASKS",
+    "TASK_FLAGS",
     "FollowingTask",
     "GuidingTask",
     "NavigationTask",
@@ -88,6 +89,14 @@ class TaskFlag(IntEnum):
     """Following: the VIP walks to the goal: as :attr:`REQUESTING_FOLLOWER`."""
     CLEARING_GOAL = 5
     """Following: the VIP is delivered and clears the goal: drive to the goal."""
+
+
+TASK_FLAGS = {
+    "navigation": (TaskFlag.NAVIGATION,),
+    "guiding": (TaskFlag.REQUESTING_GUIDE, TaskFlag.FOLLOWING_GUIDE),
+    "following": (TaskFlag.REQUESTING_FOLLOWER, TaskFlag.GUIDE_TO_GOAL, TaskFlag.CLEARING_GOAL),
+}
+"""The flags each task of :data:`TASKS` raises."""
 
 
 OUTCOMES = ("success", "collision", "timeout", "vip_lost", "error")

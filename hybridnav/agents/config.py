@@ -228,3 +228,8 @@ class TrainConfig:
         check=integer(ge=0),
         doc="imitation_weight falls linearly to 0 over this many steps (0: it stays)",
     )
+    rehearsal_tasks: tuple[str, ...] = setting(
+        TASKS,
+        check=names(TASKS, empty=False),
+        doc="the tasks whose demonstration steps the rehearsal (imitation_weight) keeps up; cloning uses them all",
+    )

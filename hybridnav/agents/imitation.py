@@ -16,11 +16,11 @@ serves all four agents. :func:`clone` fits a policy's action head to them by cro
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
-from dataclasses import dataclass
 from functools import partial
 from multiprocessing import get_context
 from pathlib import Path
@@ -33,11 +33,11 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from hybridnav import scenarios
 from hybridnav.agents.config import DEMONSTRATION_NOISE, DEMONSTRATION_TEACHER
 from hybridnav.agents.env import DISCRETE_ACTIONS, action_table
-from hybridnav.agents.observation import INVALID, ObservationEncoder
+from hybridnav.agents.observation import INVALID, SLICES, ObservationEncoder
 from hybridnav.episode import run_episode
 from hybridnav.interface import Command, EpisodeInfo, Observation
 from hybridnav.planners import make_planner
-from hybridnav.tasks import TASKS
+from hybridnav.tasks import TASK_FLAGS, TASKS
 
 __all__ = ["DEMONSTRATION_SEED_OFFSET", "Demonstrations", "Rehearsal", "clone", "demonstrate", "nearest_action"]
 
@@ -53,7 +53,7 @@ def nearest_action(v: float, w: float, actions: np.ndarray = DISCRETE_ACTIONS) -
     return int(np.argmin(d))
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class Demonstrations:
     """A teacher's steps: ``complete`` observation vectors ``(N, 504)`` float32, actions ``(N,)``, and one
     outcome per episode; ``failures``, the reason of each episode that ended in ``error`` (not saved)."""
@@ -68,6 +68,16 @@ class Demonstrations:
         x = self.observations_complete.copy()
         x[:, ObservationEncoder(variant).mask] = INVALID
         return x
+
+    def of_tasks(self, tasks: Sequence[str]) -> Demonstrations:
+        """The steps whose task flag (the observation's) is one of ``tasks``' (:data:`~hybridnav.tasks.TASK_FLAGS`);
+        the outcomes kept whole."""
+        flags = [int(f) for task in tasks for f in TASK_FLAGS[task]]
+        keep = np.isin(self.observations_complete[:, SLICES["flag"].start], flags)
+        if keep.all():
+            return self
+        x, actions = self.observations_complete[keep], self.actions[keep]
+        return dataclasses.replace(self, observations_complete=x, actions=actions)
 
     def save(self, path: str | Path) -> None:
         """Write the demonstrations to ``path`` itself (``numpy.savez_compressed`` would add ``.npz`` to a name

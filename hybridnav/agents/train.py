@@ -499,7 +499,8 @@ def train(
 
     Raises:
         ValueError: naming the setting or the file, before anything is trained: a missing demonstrations file,
-            a resume with other settings, a damaged checkpoint, an ``out`` that cannot be written.
+            a resume with other settings, a damaged checkpoint, an ``out`` that cannot be written, a rehearsal of
+            tasks the demonstrations hold no steps of.
     """
     if config.demonstrations and not Path(config.demonstrations).is_file():  # before anything is built
         raise ValueError(
@@ -546,10 +547,17 @@ def train(
     fresh = model.num_timesteps == 0
     if config.demonstrations and (fresh or config.imitation_weight):
         fit = Demonstrations.load(config.demonstrations)  # once: 600 episodes are ~0.9 GB of observations
+        rehearsed = fit.of_tasks(config.rehearsal_tasks)
+        if config.imitation_weight and not len(rehearsed.actions):
+            env.close()
+            raise ValueError(
+                f"TrainConfig.rehearsal_tasks={config.rehearsal_tasks!r} is invalid: {config.demonstrations} holds "
+                f"no steps of them; allowed: tasks of its steps, or imitation_weight=0"
+            )
         if fresh:
             imitate(config, model, callback, out, fit)
         if config.imitation_weight:
-            callback.rehearsal = Rehearsal(model.policy, fit, config.agent, seed=config.seed)
+            callback.rehearsal = Rehearsal(model.policy, rehearsed, config.agent, seed=config.seed)
     if model.num_timesteps < config.critic_warmup:  # also when a run resumes within the warm-up
         callback.init_callback(model)
         callback.freeze_policy()

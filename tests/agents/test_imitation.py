@@ -4,6 +4,7 @@ demonstrations, the fit, and a training run that starts from it."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import itertools
 import json
 from pathlib import Path
@@ -15,12 +16,12 @@ import torch
 from hybridnav import cli, run_episode, scenarios
 from hybridnav.agents.env import DISCRETE_ACTIONS, action_table
 from hybridnav.agents.imitation import DEMONSTRATION_SEED_OFFSET, Demonstrations, clone, demonstrate, nearest_action
-from hybridnav.agents.observation import VARIANTS, ObservationEncoder, index_table
+from hybridnav.agents.observation import SLICES, VARIANTS, ObservationEncoder, index_table
 from hybridnav.agents.policy import load_policy
 from hybridnav.agents.train import STAGES, TrainConfig, make_env, make_model, train
 from hybridnav.episode import Episode
 from hybridnav.interface import Command
-from hybridnav.tasks import TASKS
+from hybridnav.tasks import TASK_FLAGS, TASKS, TaskFlag
 
 CONDITIONS = (("random", "running"), ("open", "indoor"))
 
@@ -226,3 +227,45 @@ def test_demonstrations_in_the_real_world_label_the_walking_robots_actions():
     assert result.outcome == d.outcomes[0] and np.array_equal(
         np.array(replay.seen), d.observations_complete[: result.steps]
     )
+
+
+def test_demonstrations_of_some_tasks_keep_the_steps_of_their_flags(demonstrations: Demonstrations):
+    x = demonstrations.observations_complete.copy()
+    flag = SLICES["flag"].start
+    x[:, flag] = np.arange(len(x)) % len(TaskFlag)  # every flag in turn
+    every = Demonstrations(x, demonstrations.actions, demonstrations.outcomes)
+    assert every.of_tasks(TASKS) is every
+    kept = every.of_tasks(("navigation", "guiding"))
+    rows = np.flatnonzero(np.arange(len(x)) % len(TaskFlag) <= TaskFlag.FOLLOWING_GUIDE)
+    np.testing.assert_array_equal(kept.observations_complete, x[rows])
+    np.testing.assert_array_equal(kept.actions, demonstrations.actions[rows])
+    assert kept.outcomes == every.outcomes
+    assert sorted(f for flags in TASK_FLAGS.values() for f in flags) == list(TaskFlag)  # each flag one task's
+
+
+def test_a_rehearsal_of_some_tasks_fits_their_steps_alone(demonstrations: Demonstrations, tmp_path: Path, monkeypatch):
+    """``rehearsal_tasks``: cloning fits every step, the rehearsal only those of the named tasks; a rehearsal of
+    tasks the demonstrations hold no step of is refused naming the setting."""
+    import hybridnav.agents.train as train_module
+
+    x = demonstrations.observations_complete.copy()
+    flag = SLICES["flag"].start
+    x[: len(x) // 2, flag], x[len(x) // 2 :, flag] = TaskFlag.NAVIGATION, TaskFlag.REQUESTING_GUIDE
+    Demonstrations(x, demonstrations.actions, demonstrations.outcomes).save(tmp_path / "d.npz")
+    rehearsed = []
+
+    class Recorded(train_module.Rehearsal):
+        def __init__(self, policy, fit, *args, **kwargs):
+            rehearsed.append(len(fit.actions))
+            super().__init__(policy, fit, *args, **kwargs)
+
+    monkeypatch.setattr(train_module, "Rehearsal", Recorded)
+    config = TrainConfig(
+        steps=128, n_envs=2, n_steps=64, batch_size=64, eval_every=10**6, eval_episodes=2,
+        demonstrations=str(tmp_path / "d.npz"), imitation_epochs=1, imitation_weight=0.3, rehearsal_tasks=("guiding",),
+    )  # fmt: skip
+    out = train(config, tmp_path / "run", progress=False)
+    assert rehearsed == [len(x) - len(x) // 2]
+    assert json.loads((out / "imitation.json").read_text())["steps"] == len(x)  # the clone saw them all
+    with pytest.raises(ValueError, match=r"TrainConfig.rehearsal_tasks=\('following',\) is invalid: .* no steps"):
+        train(dataclasses.replace(config, rehearsal_tasks=("following",)), tmp_path / "none", progress=False)
