@@ -547,7 +547,7 @@ def train(
     fresh = model.num_timesteps == 0
     if config.demonstrations and (fresh or config.imitation_weight):
         fit = Demonstrations.load(config.demonstrations)  # once: 600 episodes are ~0.9 GB of observations
-        rehearsed = fit.of_tasks(config.rehearsal_tasks)
+        rehearsed = fit.of_tasks(config.rehearsal_tasks) if config.imitation_weight else fit
         if config.imitation_weight and not len(rehearsed.actions):
             env.close()
             raise ValueError(
